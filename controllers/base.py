@@ -1,0 +1,59 @@
+"""What every controller provides: a batched control law and its static compliance."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from harness.kinematics import BatchKinematics
+
+
+class Controller(ABC):
+    """A torque controller holding a batch of episodes at their commanded configurations.
+
+    Attributes:
+        name: the controller's name in scenarios and in the data.
+        gains: the gains a scenario may set, each with its length (a scalar is repeated);
+            ``kp`` is required, the others have defaults.
+    """
+
+    name: ClassVar[str]
+    gains: ClassVar[dict[str, int]]
+
+    @abstractmethod
+    def resolved_gains(self) -> dict[str, object]:
+        """Every gain in force, defaults and critical damping included, for the manifest."""
+
+    @abstractmethod
+    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
+        """Start a batch of episodes holding the commanded configurations.
+
+        Args:
+            q_star: commanded joint configurations [rad], (n, 7).
+            kin: the batch's kinematics at those configurations (tool pose targets are read
+                from it).
+        """
+
+    @abstractmethod
+    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """Joint torques [N·m], (n, 7), from the current state of the batch."""
+
+    @abstractmethod
+    def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """Static compliance H of the tool point [m/N], (k, 3, 3).
+
+        Args:
+            M: joint-space inertia [kg·m²], (k, 7, 7).
+            J_world_tcp: world-aligned tool Jacobian, linear rows first, (k, 6, 7).
+
+        Returns:
+            H such that the static deviation of the tool point is ``H f`` for a force ``f``
+            [N] applied at the tool point (world frame, position only).
+        """
+
+
+def critical_damping(kp: np.ndarray) -> np.ndarray:
+    """Damping 2√kp [1/s] that makes ë + kd ė + kp e = 0 critically damped, kp in [1/s²]."""
+    return 2.0 * np.sqrt(kp)

@@ -1,0 +1,85 @@
+"""Cartesian computed torque / task-space inverse dynamics (paper eq. 9-11), prediction eq. 13.
+
+Control law, holding the tool pose x* = fk(q*) (ẍ* = ẋ* = 0), with a null-space posture task:
+
+    ẍ_d = K_Px (x* ⊖ x) - K_Dx J q̇                       (6-D pose task, eq. 9)
+    q̈_p = k_p (q* - q) - k_d q̇                           (posture)
+    q̈_d = q̈_p + M⁻¹Jᵀ Λ (ẍ_d - J̇q̇ - J q̈_p),  Λ = (J M⁻¹ Jᵀ)⁻¹
+    τ   = M q̈_d + h + g
+
+The posture acceleration is projected into the dynamically consistent null space of the task,
+so that the task sees ë = J M⁻¹ Jᵀ f - K_Dx ė - K_Px e (eq. 12) and the static deviation is
+eq. 13, ε̂ = K_Px⁻¹ J M⁻¹ Jᵀ f, exactly at the configuration where the robot settles. Without
+the posture task the null space drifts under the force and most episodes end on a joint limit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controllers.base import Controller, critical_damping
+from harness.kinematics import BatchKinematics, pose_error
+
+
+class CartesianComputedTorque(Controller):
+    """Task-space inverse-dynamics controller with a null-space posture task.
+
+    Args:
+        kp: pose stiffness K_Px [1/s²], (6,): translation x, y, z, then rotation.
+        kd: pose damping K_Dx [1/s], (6,); critical when None.
+        posture_kp: posture stiffness [1/s²], (7,).
+        posture_kd: posture damping [1/s], (7,); critical when None.
+    """
+
+    name = "cartesian_ct"
+    gains = {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+
+    def __init__(
+        self,
+        kp: Sequence[float],
+        kd: Sequence[float] | None = None,
+        posture_kp: Sequence[float] = (100.0,) * 7,
+        posture_kd: Sequence[float] | None = None,
+    ) -> None:
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = critical_damping(self.kp) if kd is None else np.asarray(kd, dtype=float)
+        self.posture_kp = np.asarray(posture_kp, dtype=float)
+        self.posture_kd = (
+            critical_damping(self.posture_kp)
+            if posture_kd is None
+            else np.asarray(posture_kd, dtype=float)
+        )
+        self._q_star = np.zeros((0, 7))
+        self._p_star = np.zeros((0, 3))
+        self._R_star = np.zeros((0, 3, 3))
+
+    def resolved_gains(self) -> dict[str, object]:
+        return {
+            "kp": self.kp.tolist(),
+            "kd": self.kd.tolist(),
+            "posture_kp": self.posture_kp.tolist(),
+            "posture_kd": self.posture_kd.tolist(),
+        }
+
+    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
+        self._q_star = q_star.copy()
+        self._p_star = kin.p_world_tcp.copy()
+        self._R_star = kin.R_world_tcp.copy()
+
+    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        J, M = kin.J_world_tcp, kin.M
+        e = pose_error(self._p_star, self._R_star, kin.p_world_tcp, kin.R_world_tcp)
+        xdd_task = self.kp * e - self.kd * np.matmul(J, qvel[:, :, None])[:, :, 0]
+        qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
+        Minv_Jt = np.linalg.solve(M, J.transpose(0, 2, 1))  # (n, 7, 6)
+        A = np.matmul(J, Minv_Jt)  # Λ⁻¹ = J M⁻¹ Jᵀ
+        rhs = xdd_task - kin.Jdot_qdot - np.matmul(J, qdd_posture[:, :, None])[:, :, 0]
+        qdd = qdd_posture + np.matmul(Minv_Jt, np.linalg.solve(A, rhs[:, :, None]))[:, :, 0]
+        return np.matmul(M, qdd[:, :, None])[:, :, 0] + kin.bias
+
+    def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        J = J_world_tcp[:, :3, :]
+        A = np.matmul(J, np.linalg.solve(M, J.transpose(0, 2, 1)))  # J M⁻¹ Jᵀ, position block
+        return A / self.kp[:3, None]

@@ -1,0 +1,108 @@
+"""Quasi-static Jacobian-transpose control with gravity compensation (eq. 14-15), eq. 18.
+
+Control law, holding the tool pose x* = fk(q*):
+
+    f_d = K_Px (x* ⊖ x) - K_Dx J q̇                      (eq. 14, a spring-damper at the tool)
+    τ_n = K_n (q* - q) - D_n q̇                          (a posture spring-damper)
+    τ   = Jᵀ f_d + g + P τ_n,  P = I - Jᵀ (J Jᵀ)⁻¹ J      (eq. 15, plus the posture in null(J))
+
+P is the orthogonal projector onto the null space of J, whose range is orthogonal to that of
+Jᵀ: at rest both parts of Jᵀ (K_Px e + f) + P K_n (q* - q) = 0 vanish on their own, hence
+e = -K_Px⁻¹ f and the tool deviation is ε̂ = K_Px⁻¹ f (eq. 18) whatever the posture gains.
+Without the posture the redundant degree of freedom has no stiffness: the force sets it
+drifting, and the apparent mass, hence the task dynamics, drift with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controllers.base import Controller
+from harness.kinematics import BatchKinematics, pose_error
+
+
+class JacobianTranspose(Controller):
+    """Jacobian-transpose controller.
+
+    Args:
+        kp: tool stiffness K_Px, (6,): [N/m] on x, y, z, then [N·m/rad].
+        kd: tool damping K_Dx, (6,): [N·s/m], then [N·m·s/rad]. When None, the damping
+            matrix is that of a critically damped spring-mass system with the apparent mass
+            Λ = (J M⁻¹ Jᵀ)⁻¹ at the commanded configuration,
+            D = 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½, so that every task-space mode of Λ ẍ + D ẋ + K x
+            is critically damped (a diagonal D tuned on Λ_ii over-damps the light directions
+            until explicit integration diverges).
+        posture_kp: joint stiffness K_n of the posture in the null space [N·m/rad], (7,).
+        posture_kd: joint damping D_n of the posture in the null space [N·m·s/rad], (7,).
+    """
+
+    name = "jacobian_transpose"
+    gains = {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+
+    def __init__(
+        self,
+        kp: Sequence[float],
+        kd: Sequence[float] | None = None,
+        posture_kp: Sequence[float] = (10.0,) * 7,
+        posture_kd: Sequence[float] = (10.0,) * 7,
+    ) -> None:
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = None if kd is None else np.asarray(kd, dtype=float)
+        self.posture_kp = np.asarray(posture_kp, dtype=float)
+        self.posture_kd = np.asarray(posture_kd, dtype=float)
+        self._q_star = np.zeros((0, 7))
+        self._D = np.zeros((0, 6, 6))
+        self._p_star = np.zeros((0, 3))
+        self._R_star = np.zeros((0, 3, 3))
+
+    def resolved_gains(self) -> dict[str, object]:
+        kd = "critical: 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ at q*" if self.kd is None else self.kd.tolist()
+        return {
+            "kp": self.kp.tolist(),
+            "kd": kd,
+            "posture_kp": self.posture_kp.tolist(),
+            "posture_kd": self.posture_kd.tolist(),
+        }
+
+    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
+        self._q_star = q_star.copy()
+        self._p_star = kin.p_world_tcp.copy()
+        self._R_star = kin.R_world_tcp.copy()
+        if self.kd is None:
+            J = kin.J_world_tcp
+            A = np.matmul(J, np.linalg.solve(kin.M, J.transpose(0, 2, 1)))  # Λ⁻¹
+            self._D = critical_damping_matrix(np.linalg.inv(A), self.kp)
+        else:
+            self._D = np.broadcast_to(np.diag(self.kd), (len(q_star), 6, 6)).copy()
+
+    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        J = kin.J_world_tcp
+        Jt = J.transpose(0, 2, 1)
+        e = pose_error(self._p_star, self._R_star, kin.p_world_tcp, kin.R_world_tcp)
+        twist = np.matmul(J, qvel[:, :, None])
+        f_d = self.kp * e - np.matmul(self._D, twist)[:, :, 0]
+        tau_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
+        # P τ_n = τ_n - Jᵀ (J Jᵀ)⁻¹ J τ_n.
+        in_range = np.linalg.solve(np.matmul(J, Jt), np.matmul(J, tau_posture[:, :, None]))
+        tau_null = tau_posture - np.matmul(Jt, in_range)[:, :, 0]
+        return np.matmul(Jt, f_d[:, :, None])[:, :, 0] + kin.gravity + tau_null
+
+    def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        H = np.diag(1.0 / self.kp[:3])
+        return np.broadcast_to(H, (len(M), 3, 3)).copy()
+
+
+def _sqrtm_spd(A: np.ndarray) -> np.ndarray:
+    """Square roots of symmetric positive-definite matrices, (n, k, k)."""
+    w, V = np.linalg.eigh(A)
+    return np.matmul(V * np.sqrt(w)[:, None, :], V.transpose(0, 2, 1))
+
+
+def critical_damping_matrix(apparent_mass: np.ndarray, kp: np.ndarray) -> np.ndarray:
+    """D = 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ for Λ (n, 6, 6) and K = diag(kp): critical damping."""
+    L_half = _sqrtm_spd(apparent_mass)
+    L_minus_half = np.linalg.inv(L_half)
+    S = np.matmul(L_minus_half * kp[None, None, :], L_minus_half)  # Λ^-½ K Λ^-½
+    return 2.0 * np.matmul(np.matmul(L_half, _sqrtm_spd(S)), L_half)

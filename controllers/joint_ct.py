@@ -1,0 +1,51 @@
+"""Joint-space computed torque (paper eq. 2-3) and its prediction (eq. 8).
+
+Control law, with q̈* = q̇* = 0 (holding q*):
+
+    q̈_d = K_Pq (q* - q) - K_Dq q̇,        τ = M q̈_d + h + g.
+
+A tool force f gives the static joint deviation K_Pq⁻¹ M⁻¹ Jᵀ f (eq. 7) exactly; eq. 8 maps it
+to the tool point through the Jacobian, ε̂ = J K_Pq⁻¹ M⁻¹ Jᵀ f, a first-order approximation of
+the forward kinematics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controllers.base import Controller, critical_damping
+from harness.kinematics import BatchKinematics
+
+
+class JointComputedTorque(Controller):
+    """Joint-space computed-torque controller.
+
+    Args:
+        kp: joint stiffness K_Pq [1/s²], (7,).
+        kd: joint damping K_Dq [1/s], (7,); critical (2√kp) when None.
+    """
+
+    name = "joint_ct"
+    gains = {"kp": 7, "kd": 7}
+
+    def __init__(self, kp: Sequence[float], kd: Sequence[float] | None = None) -> None:
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = critical_damping(self.kp) if kd is None else np.asarray(kd, dtype=float)
+        self._q_star = np.zeros((0, 7))
+
+    def resolved_gains(self) -> dict[str, object]:
+        return {"kp": self.kp.tolist(), "kd": self.kd.tolist()}
+
+    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
+        self._q_star = q_star.copy()
+
+    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        qdd = self.kp * (self._q_star - qpos) - self.kd * qvel
+        return np.matmul(kin.M, qdd[:, :, None])[:, :, 0] + kin.bias
+
+    def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        J = J_world_tcp[:, :3, :]
+        dq_per_f = np.linalg.solve(M, J.transpose(0, 2, 1)) / self.kp[:, None]  # K⁻¹ M⁻¹ Jᵀ
+        return np.matmul(J, dq_per_f)

@@ -1,0 +1,105 @@
+"""Command-line entry points: ``run-campaign``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from harness.errors import HarnessError
+
+SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+DEFAULT_SCENARIO = SCENARIOS_DIR / "paper-random.toml"
+
+# The paper's section IV-B, Cartesian computed torque, 767 of 1000 configurations [µm].
+PAPER_STATIC = {"x": (0.16, 4.61), "y": (0.20, 5.67), "z": (0.10, 3.59)}
+PAPER_CONTROLLER = "cartesian_ct"
+
+
+def summary_table(summary: dict[str, Any]) -> str:
+    """The end-of-campaign table: kept counts and static errors [µm] beside the paper's."""
+    header = (
+        f"{'controller':<20}{'axis':<6}{'kept':>6}{'n':>7}"
+        f"{'online med':>12}{'online IQR':>12}{'apriori med':>13}{'apriori IQR':>13}{'|dev| med':>11}"
+        f"{'paper med':>11}{'paper IQR':>11}"
+    )
+    lines = [
+        f"configurations: {summary['configs']['sampled']} sampled, "
+        f"{summary['configs']['self_collision']} self-colliding",
+        "static error ‖ε̂‖ - ‖ε_s‖ in µm (|dev| in mm)",
+        header,
+        "-" * len(header),
+    ]
+    for controller, entry in summary["controllers"].items():
+        for axis, stats in entry["axes"].items():
+            online, apriori = stats["online"], stats["apriori"]
+            paper = PAPER_STATIC.get(axis) if controller == PAPER_CONTROLLER else None
+            lines.append(
+                f"{controller:<20}{axis:<6}{entry['kept_configs']:>6}{online['n']:>7}"
+                f"{online['median'] * 1e6:>12.4g}{online['iqr'] * 1e6:>12.4g}"
+                f"{apriori['median'] * 1e6:>13.4g}{apriori['iqr'] * 1e6:>13.4g}"
+                f"{stats['deviation_norm']['median'] * 1e3:>11.3g}"
+                + (f"{paper[0]:>11.2f}{paper[1]:>11.2f}" if paper else f"{'':>11}{'':>11}")
+            )
+        excluded = {k: v for k, v in entry["episodes_by_status"].items() if k != "ok"}
+        lines.append(f"{'':<20}excluded episodes: {excluded or 'none'}")
+    return "\n".join(lines)
+
+
+def _progress(start: float):
+    def report(done: int, total: int, shard) -> None:
+        elapsed = time.perf_counter() - start
+        eta = elapsed / done * (total - done)
+        ok = shard.status_counts.get("ok", 0)
+        total_episodes = sum(shard.status_counts.values())
+        print(
+            f"[{done}/{total}] {shard.name}: {ok}/{total_episodes} ok, "
+            f"{shard.wall_s:.1f} s; elapsed {elapsed:.0f} s, about {eta:.0f} s left",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return report
+
+
+def run_campaign_main(argv: list[str] | None = None) -> int:
+    """``run-campaign [SCENARIO] [--out DIR] [--workers N]``."""
+    from harness.campaign import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
+    from harness.scenario import load_scenario
+
+    parser = argparse.ArgumentParser(
+        prog="run-campaign",
+        description="Run a force-step validation campaign and print its static-error table.",
+    )
+    parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario TOML file (default: %(default)s)")
+    parser.add_argument("--out", type=Path, default=None, help="output directory (default: results/<scenario name>)")
+    parser.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: %(default)s, the CPU count)")
+    parser.add_argument("--shard-configs", type=int, default=DEFAULT_SHARD_CONFIGS, help="configurations per shard (default: %(default)s)")
+    args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error("--workers must be at least 1")
+    if args.shard_configs < 1:
+        parser.error("--shard-configs must be at least 1")
+    try:
+        scenario = load_scenario(args.scenario)
+        out_dir = args.out if args.out is not None else Path("results") / scenario.name
+        start = time.perf_counter()
+        print(f"campaign {scenario.name}: {scenario.n_configs} configurations, "
+              f"{len(scenario.forces.steps())} force steps, {len(scenario.controllers)} controllers -> {out_dir}",
+              file=sys.stderr, flush=True)
+        summary = run_campaign(scenario, out_dir, workers=args.workers, shard_configs=args.shard_configs, progress=_progress(start))
+    except HarnessError as exc:
+        print(f"run-campaign: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("run-campaign: interrupted", file=sys.stderr)
+        return 130
+    print(summary_table(summary))
+    print(f"wall time {time.perf_counter() - start:.1f} s; results in {out_dir}")
+    return 0
+
+
+def run_campaign_entry() -> None:
+    sys.exit(run_campaign_main())

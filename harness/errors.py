@@ -1,0 +1,29 @@
+"""The harness's exceptions: one family, each message naming what was wrong and what is allowed."""
+
+from __future__ import annotations
+
+
+class HarnessError(Exception):
+    """Base class of every error the harness reports to its user without a traceback."""
+
+
+class ScenarioError(HarnessError):
+    """A scenario file that cannot be read, or whose content is invalid.
+
+    The message names the file, the key and what is allowed.
+    """
+
+    def __init__(self, path: object, key: str | None, problem: str) -> None:
+        where = f"{path}" if key is None else f"{path}: key '{key}'"
+        super().__init__(f"{where}: {problem}")
+        self.path = path
+        self.key = key
+        self.problem = problem
+
+
+class OutputError(HarnessError):
+    """An output directory that cannot be written, or holds another campaign."""
+
+
+class RobotModelError(HarnessError):
+    """The robot description cannot be found or loaded."""

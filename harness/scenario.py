@@ -1,0 +1,283 @@
+"""Scenarios: typed, frozen descriptions of a campaign, read from TOML with every key checked.
+
+A scenario file names the campaign, its seed, how many random configurations to sample, the
+episode timeline, the force steps and the controllers to run with their gains. Unknown keys,
+wrong types, out-of-range values and unknown controllers are refused with a
+:class:`~harness.errors.ScenarioError` naming the file, the key and what is allowed.
+``scenarios/README.md`` documents every key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from controllers import CONTROLLERS, Controller
+from harness.errors import ScenarioError
+
+AXES = ("x", "y", "z")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Episode timeline.
+
+    Attributes:
+        dt: simulation and control step [s] (the paper's 1 kHz: 0.001).
+        hold: time holding q* before the force step [s].
+        force: duration of the force step [s].
+        release: time after the force is released [s].
+        record_rate_hz: rate of the recorded traces [Hz].
+    """
+
+    dt: float = 0.001
+    hold: float = 0.5
+    force: float = 2.0
+    release: float = 0.5
+    record_rate_hz: float = 100.0
+
+
+@dataclass(frozen=True)
+class Forces:
+    """Force steps applied at the tool point: every magnitude along every axis.
+
+    Attributes:
+        magnitudes_n: signed magnitudes [N].
+        axes: world axes among ``x``, ``y``, ``z``.
+    """
+
+    magnitudes_n: tuple[float, ...] = (20.0, -20.0)
+    axes: tuple[str, ...] = AXES
+
+    def steps(self) -> list[tuple[str, float]]:
+        """The (axis, signed magnitude [N]) of each episode of a configuration, in order."""
+        return [(axis, magnitude) for axis in self.axes for magnitude in self.magnitudes_n]
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """When an episode is excluded.
+
+    Attributes:
+        settle_window: time at the end of the force phase over which the tool must be still
+            [s].
+        settle_tol: largest spread of the tool position over that window [m].
+        max_joint_speed: joint speed above which the simulation counts as diverged [rad/s].
+    """
+
+    settle_window: float = 0.1
+    settle_tol: float = 1e-8
+    max_joint_speed: float = 20.0
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller and the gains the scenario sets (the others take their defaults).
+
+    Attributes:
+        name: one of :data:`controllers.CONTROLLERS`.
+        gains: (gain name, values) pairs, each of the controller's declared length.
+    """
+
+    name: str
+    gains: tuple[tuple[str, tuple[float, ...]], ...]
+
+    def build(self) -> Controller:
+        """A fresh controller with these gains."""
+        return CONTROLLERS[self.name](**dict(self.gains))  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole campaign.
+
+    Attributes:
+        name: the campaign's name, also its output folder's.
+        seed: seed of the random configurations.
+        n_configs: number of random configurations.
+        timing: the episode timeline.
+        forces: the force steps.
+        criteria: the exclusion criteria.
+        controllers: the controllers to run, in the file's order.
+        description: free text.
+    """
+
+    name: str
+    seed: int
+    n_configs: int
+    timing: Timing = field(default_factory=Timing)
+    forces: Forces = field(default_factory=Forces)
+    criteria: Criteria = field(default_factory=Criteria)
+    controllers: tuple[ControllerSpec, ...] = ()
+    description: str = ""
+
+    def resolved(self) -> dict[str, Any]:
+        """Every setting in force, defaults and controller gains included (JSON-ready)."""
+        return {
+            "name": self.name,
+            "seed": self.seed,
+            "sampling": {"n_configs": self.n_configs},
+            "timing": vars(self.timing),
+            "forces": {"magnitudes_n": list(self.forces.magnitudes_n), "axes": list(self.forces.axes)},
+            "criteria": vars(self.criteria),
+            "controllers": {c.name: c.build().resolved_gains() for c in self.controllers},
+        }
+
+    def digest(self) -> str:
+        """SHA-256 of the resolved scenario: two campaigns with the same digest are the same."""
+        text = json.dumps(self.resolved(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Raises:
+        ScenarioError: the file is unreadable or any key is unknown, mistyped or out of range.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(path, None, "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(path, None, f"cannot be read ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(path, None, f"is not valid TOML ({exc})") from None
+    return _Parser(path).scenario(data)
+
+
+class _Parser:
+    """Turns a scenario's TOML tables into dataclasses, naming the key of every problem."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def error(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.path, key, problem)
+
+    def table(self, data: dict[str, Any], key: str, allowed: tuple[str, ...]) -> dict[str, Any]:
+        value = data.get(key.rsplit(".", 1)[-1], {})
+        if not isinstance(value, dict):
+            raise self.error(key, f"must be a table, got {type(value).__name__}")
+        self.only(value, key, allowed)
+        return value
+
+    def only(self, data: dict[str, Any], prefix: str, allowed: tuple[str, ...]) -> None:
+        for key in data:
+            if key not in allowed:
+                full = f"{prefix}.{key}" if prefix else key
+                raise self.error(full, f"unknown key; allowed here: {', '.join(allowed)}")
+
+    def number(self, data: dict[str, Any], key: str, full: str, default: float, *, positive: bool = True) -> float:
+        value = data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise self.error(full, f"must be a number, got {value!r}")
+        if positive and value <= 0:
+            raise self.error(full, f"must be > 0, got {value!r}")
+        return float(value)
+
+    def integer(self, data: dict[str, Any], key: str, full: str, *, minimum: int) -> int:
+        if key not in data:
+            raise self.error(full, "is required")
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(full, f"must be an integer, got {value!r}")
+        if value < minimum:
+            raise self.error(full, f"must be >= {minimum}, got {value!r}")
+        return value
+
+    def scenario(self, data: dict[str, Any]) -> Scenario:
+        self.only(data, "", ("name", "seed", "description", "sampling", "timing", "forces", "criteria", "controllers"))
+        name = data.get("name")
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise self.error("description", f"must be a string, got {description!r}")
+        seed = self.integer(data, "seed", "seed", minimum=0)
+        sampling = self.table(data, "sampling", ("n_configs",))
+        n_configs = self.integer(sampling, "n_configs", "sampling.n_configs", minimum=1)
+        return Scenario(
+            name=name,
+            seed=seed,
+            n_configs=n_configs,
+            timing=self.timing(self.table(data, "timing", tuple(vars(Timing())))),
+            forces=self.forces(self.table(data, "forces", ("magnitudes_n", "axes"))),
+            criteria=self.criteria(self.table(data, "criteria", tuple(vars(Criteria())))),
+            controllers=self.controllers(data),
+            description=description,
+        )
+
+    def timing(self, data: dict[str, Any]) -> Timing:
+        defaults = Timing()
+        values = {key: self.number(data, key, f"timing.{key}", getattr(defaults, key)) for key in vars(defaults)}
+        timing = Timing(**values)
+        if timing.dt > 0.01:
+            raise self.error("timing.dt", f"must be at most 0.01 s for a stable simulation, got {timing.dt}")
+        for key in ("hold", "force", "release"):
+            if getattr(timing, key) < timing.dt:
+                raise self.error(f"timing.{key}", f"must be at least one step (dt = {timing.dt} s)")
+        if timing.record_rate_hz * timing.dt > 1.0:
+            raise self.error("timing.record_rate_hz", f"must be at most 1/dt = {1 / timing.dt:g} Hz")
+        return timing
+
+    def forces(self, data: dict[str, Any]) -> Forces:
+        magnitudes = data.get("magnitudes_n", list(Forces().magnitudes_n))
+        if not isinstance(magnitudes, list) or not magnitudes:
+            raise self.error("forces.magnitudes_n", "must be a non-empty list of forces [N]")
+        for value in magnitudes:
+            if isinstance(value, bool) or not isinstance(value, int | float) or value == 0 or not math.isfinite(value):
+                raise self.error("forces.magnitudes_n", f"must hold non-zero numbers [N], got {value!r}")
+        axes = data.get("axes", list(AXES))
+        if not isinstance(axes, list) or not axes:
+            raise self.error("forces.axes", f"must be a non-empty list of axes among {list(AXES)}")
+        for axis in axes:
+            if axis not in AXES:
+                raise self.error("forces.axes", f"unknown axis {axis!r}; allowed: {list(AXES)}")
+        if len(set(axes)) != len(axes) or len(set(magnitudes)) != len(magnitudes):
+            raise self.error("forces", "axes and magnitudes_n must not repeat")
+        return Forces(magnitudes_n=tuple(float(m) for m in magnitudes), axes=tuple(axes))
+
+    def criteria(self, data: dict[str, Any]) -> Criteria:
+        defaults = Criteria()
+        return Criteria(**{key: self.number(data, key, f"criteria.{key}", getattr(defaults, key)) for key in vars(defaults)})
+
+    def controllers(self, data: dict[str, Any]) -> tuple[ControllerSpec, ...]:
+        tables = data.get("controllers")
+        if not isinstance(tables, dict) or not tables:
+            raise self.error("controllers", f"needs at least one [controllers.<name>] table; available: {', '.join(CONTROLLERS)}")
+        specs = []
+        for name, table in tables.items():
+            full = f"controllers.{name}"
+            if name not in CONTROLLERS:
+                raise self.error(full, f"unknown controller; available: {', '.join(CONTROLLERS)}")
+            if not isinstance(table, dict):
+                raise self.error(full, "must be a table of gains")
+            lengths = CONTROLLERS[name].gains
+            self.only(table, full, tuple(lengths))
+            if "kp" not in table:
+                raise self.error(f"{full}.kp", "is required")
+            gains = tuple((key, self.gain(table[key], f"{full}.{key}", lengths[key])) for key in lengths if key in table)
+            specs.append(ControllerSpec(name=name, gains=gains))
+        return tuple(specs)
+
+    def gain(self, value: Any, full: str, length: int) -> tuple[float, ...]:
+        values = value if isinstance(value, list) else [value]
+        if len(values) not in (1, length):
+            raise self.error(full, f"must be a number or a list of {length} numbers, got {len(values)} values")
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise self.error(full, f"must hold numbers, got {v!r}")
+            if v < 0 or (v == 0 and full.endswith(".kp")):
+                raise self.error(full, f"must be {'> 0' if full.endswith('.kp') else '>= 0'}, got {v!r}")
+        return tuple(float(v) for v in values) * (length if len(values) == 1 else 1)

@@ -1,0 +1,210 @@
+"""One shard of a campaign: a lockstep batch of episodes, simulated, predicted and written.
+
+A shard holds every force step of a contiguous range of configurations for one controller.
+It is a pure function of the scenario and of the configurations it is given: the same shard
+gives the same files on any worker.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+
+from harness import robot, store
+from harness.predictions import PinocchioDynamics, predict_deviation
+from harness.scenario import AXES, Scenario
+from harness.simulation import EpisodeResults, Status, Timeline, simulate_episodes
+
+
+@dataclass(frozen=True)
+class Shard:
+    """Episodes of one controller over configurations ``[first_config, stop_config)``.
+
+    Attributes:
+        controller_index: position of the controller in the scenario.
+        first_config: first configuration id.
+        stop_config: one past the last configuration id.
+    """
+
+    controller_index: int
+    first_config: int
+    stop_config: int
+
+    def name(self, scenario: Scenario) -> str:
+        """File name stem of the shard's tables."""
+        controller = scenario.controllers[self.controller_index].name
+        return f"{controller}-{self.first_config:06d}-{self.stop_config:06d}"
+
+
+@dataclass(frozen=True)
+class ShardTask:
+    """Everything a worker needs to run a shard.
+
+    Attributes:
+        scenario: the campaign.
+        shard: which episodes.
+        q_star: commanded configurations of the shard's configurations [rad], (k, 7).
+        self_collision: whether each of them collides with itself, (k,).
+        out_dir: the campaign's output directory.
+    """
+
+    scenario: Scenario
+    shard: Shard
+    q_star: np.ndarray
+    self_collision: np.ndarray
+    out_dir: Path
+
+
+@dataclass(frozen=True)
+class ShardReport:
+    """What a finished shard tells the campaign: its name, counts by status, and wall time."""
+
+    name: str
+    status_counts: dict[str, int]
+    wall_s: float
+
+
+def timeline_of(scenario: Scenario) -> Timeline:
+    """The episode timeline of a scenario."""
+    t = scenario.timing
+    return Timeline.from_seconds(
+        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window
+    )
+
+
+@functools.cache
+def _mujoco_model(dt: float) -> mujoco.MjModel:
+    return robot.mujoco_model(dt)
+
+
+@functools.cache
+def _pinocchio_dynamics() -> PinocchioDynamics:
+    return PinocchioDynamics(robot.PinocchioPanda.load())
+
+
+def episode_ids(scenario: Scenario, controller_index: int, config_ids: np.ndarray, force_index: np.ndarray) -> np.ndarray:
+    """Campaign-wide episode ids: controller-major, then configuration, then force step."""
+    n_forces = len(scenario.forces.steps())
+    return (controller_index * scenario.n_configs + config_ids) * n_forces + force_index
+
+
+def run_shard(task: ShardTask, nthread: int = 1) -> ShardReport:
+    """Simulate a shard's episodes, predict their deviations, write its two tables."""
+    start = time.perf_counter()
+    scenario, shard = task.scenario, task.shard
+    spec = scenario.controllers[shard.controller_index]
+    controller = spec.build()
+    steps = scenario.forces.steps()
+    n_configs = shard.stop_config - shard.first_config
+    local = np.repeat(np.arange(n_configs), len(steps))
+    config_ids = shard.first_config + local
+    force_index = np.tile(np.arange(len(steps)), n_configs)
+    axis = np.array([steps[i][0] for i in force_index], dtype=object)
+    force_n = np.array([steps[i][1] for i in force_index])
+    force_world = np.zeros((len(local), 3))
+    force_world[np.arange(len(local)), [AXES.index(a) for a in axis]] = force_n
+    q_star = task.q_star[local]
+    simulated = ~task.self_collision[local]
+
+    timeline = timeline_of(scenario)
+    n = len(local)
+    status = np.full(n, Status.self_collision, dtype=np.int8)
+    q_final = np.full((n, 7), np.nan)
+    dev_sim = np.full((n, 3), np.nan)
+    settle_spread = np.full(n, np.nan)
+    results: EpisodeResults | None = None
+    if simulated.any():
+        results = simulate_episodes(
+            _mujoco_model(scenario.timing.dt),
+            controller,
+            q_star[simulated],
+            force_world[simulated],
+            timeline,
+            settle_tol=scenario.criteria.settle_tol,
+            max_joint_speed=scenario.criteria.max_joint_speed,
+            nthread=nthread,
+        )
+        status[simulated] = results.status
+        q_final[simulated] = results.q_final
+        dev_sim[simulated] = results.dev_sim
+        settle_spread[simulated] = results.settle_spread
+
+    dynamics = _pinocchio_dynamics()
+    pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
+    pred_apriori[~simulated] = np.nan
+    pred_online = predict_deviation(controller, dynamics, q_final, force_world)
+    norm_sim = np.linalg.norm(dev_sim, axis=1)
+    ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
+    status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
+    episodes = pa.table(
+        {
+            "episode_id": pa.array(ids, pa.int64()),
+            "config_id": pa.array(config_ids, pa.int32()),
+            "controller": pa.array([spec.name] * n, pa.string()),
+            "axis": pa.array(axis, pa.string()),
+            "force_n": pa.array(force_n, pa.float64()),
+            "status": pa.array(status_names, pa.string()),
+            "q_star": store.vectors(q_star),
+            "q_final": store.vectors(q_final),
+            "dev_sim": store.vectors(dev_sim),
+            "dev_pred_online": store.vectors(pred_online),
+            "dev_pred_apriori": store.vectors(pred_apriori),
+            "err_online": pa.array(np.linalg.norm(pred_online, axis=1) - norm_sim, pa.float64()),
+            "err_apriori": pa.array(np.linalg.norm(pred_apriori, axis=1) - norm_sim, pa.float64()),
+            "settle_spread": pa.array(settle_spread, pa.float64()),
+        }
+    )
+    name = shard.name(scenario)
+    if results is not None:
+        traces = _trace_table(controller, dynamics, ids[simulated], force_world[simulated], timeline, results)
+    else:
+        traces = _trace_table_empty()
+    # Traces first: a shard counts as done once its episodes file exists.
+    store.write_parquet(traces, task.out_dir / store.TRACES / f"{name}.parquet")
+    store.write_parquet(episodes, task.out_dir / store.EPISODES / f"{name}.parquet")
+    counts = {s.name: int((status == s).sum()) for s in Status}
+    return ShardReport(name=name, status_counts=counts, wall_s=time.perf_counter() - start)
+
+
+_TRACE_SCHEMA = pa.schema(
+    [("episode_id", pa.int64()), ("t", pa.float32())]
+    + [(f"dev_sim_{a}", pa.float32()) for a in AXES]
+    + [(f"dev_pred_{a}", pa.float32()) for a in AXES]
+    + [("err", pa.float32())]
+)
+
+
+def _trace_table_empty() -> pa.Table:
+    return _TRACE_SCHEMA.empty_table()
+
+
+def _trace_table(controller, dynamics, ids, force_world, timeline: Timeline, results: EpisodeResults) -> pa.Table:
+    """Long table of the recorded samples: simulated and online-predicted deviations.
+
+    The prediction at a sample is H(q(t)) f(t), with f(t) the force acting then (zero before
+    the step and after the release); ``err`` is ‖ε̂(t)‖ - ‖ε_s(t)‖ [m].
+    """
+    n, n_samples = results.trace_dev.shape[:2]
+    on = timeline.sample_force_on
+    pred = np.zeros((n, n_samples, 3))
+    q_on = results.trace_q[:, on].reshape(-1, 7)
+    f_on = np.repeat(force_world, on.sum(), axis=0)
+    pred[:, on] = predict_deviation(controller, dynamics, q_on, f_on).reshape(n, -1, 3)
+    pred[np.isnan(results.trace_dev[:, :, 0])] = np.nan
+    err = np.linalg.norm(pred, axis=2) - np.linalg.norm(results.trace_dev, axis=2)
+    columns = {
+        "episode_id": np.repeat(ids, n_samples),
+        "t": np.tile(timeline.sample_times, n).astype(np.float32),
+    }
+    for k, a in enumerate(AXES):
+        columns[f"dev_sim_{a}"] = results.trace_dev[:, :, k].reshape(-1).astype(np.float32)
+    for k, a in enumerate(AXES):
+        columns[f"dev_pred_{a}"] = pred[:, :, k].reshape(-1).astype(np.float32)
+    columns["err"] = err.reshape(-1).astype(np.float32)
+    return pa.table(columns, schema=_TRACE_SCHEMA)

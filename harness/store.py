@@ -1,0 +1,103 @@
+"""The campaign's files: Parquet tables and JSON, written atomically, read back whole.
+
+Layout of an output directory::
+
+    manifest.json      the resolved scenario, versions, git commit, seed, wall time
+    configs.parquet    one row per sampled configuration
+    episodes/          one Parquet file per shard, one row per episode
+    traces/            one Parquet file per shard, one row per episode and recorded sample
+    profile.parquet    error profile over time, per controller x axis x sign
+    summary.json       static-phase statistics per controller x axis
+
+Every file is written to a temporary name in its folder, then renamed: a reader never sees a
+half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+MANIFEST = "manifest.json"
+CONFIGS = "configs.parquet"
+EPISODES = "episodes"
+TRACES = "traces"
+PROFILE = "profile.parquet"
+SUMMARY = "summary.json"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
+
+
+def _atomic_target(path: Path) -> tuple[int, Path]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.chmod(tmp, _FILE_MODE)  # mkstemp makes it private; the data is not
+    return fd, Path(tmp)
+
+
+def write_parquet(table: pa.Table, path: Path) -> None:
+    """Write ``table`` to ``path`` atomically (zstd-compressed)."""
+    fd, tmp = _atomic_target(path)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_json(data: Any, path: Path) -> None:
+    """Write ``data`` as indented JSON to ``path`` atomically."""
+    fd, tmp = _atomic_target(path)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2, sort_keys=False)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def read_json(path: Path) -> Any:
+    """The JSON document at ``path``."""
+    return json.loads(path.read_text())
+
+
+def vectors(array: np.ndarray) -> pa.FixedSizeListArray:
+    """A (n, k) float array as a Parquet column of k floats per row."""
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    return pa.FixedSizeListArray.from_arrays(pa.array(array.reshape(-1)), array.shape[1])
+
+
+def read_episodes(out_dir: Path) -> pd.DataFrame:
+    """Every episode of a campaign, sorted by ``episode_id``."""
+    frame = pd.read_parquet(out_dir / EPISODES)
+    return frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
+
+
+def read_traces(out_dir: Path, columns: list[str] | None = None) -> pd.DataFrame:
+    """Every recorded sample of a campaign, sorted by episode then time."""
+    frame = pd.read_parquet(out_dir / TRACES, columns=columns)
+    return frame.sort_values(["episode_id", "t"], kind="stable").reset_index(drop=True)
+
+
+def column_matrix(frame: pd.DataFrame, column: str) -> np.ndarray:
+    """A column of fixed-size float lists as an (n, k) array."""
+    return np.stack(frame[column].to_numpy()) if len(frame) else np.zeros((0, 0))
