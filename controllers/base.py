@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from typing import ClassVar
 
 import numpy as np
@@ -20,7 +21,7 @@ class Controller(ABC):
     """
 
     name: ClassVar[str]
-    gains: ClassVar[dict[str, int]]
+    gains: ClassVar[Mapping[str, int]]
 
     @abstractmethod
     def resolved_gains(self) -> dict[str, object]:

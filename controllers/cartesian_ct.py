@@ -15,7 +15,9 @@ the posture task the null space drifts under the force and most episodes end on 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
+from typing import ClassVar
 
 import numpy as np
 
@@ -34,7 +36,9 @@ class CartesianComputedTorque(Controller):
     """
 
     name = "cartesian_ct"
-    gains = {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+    gains: ClassVar[Mapping[str, int]] = MappingProxyType(
+        {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+    )
 
     def __init__(
         self,
@@ -47,9 +51,7 @@ class CartesianComputedTorque(Controller):
         self.kd = critical_damping(self.kp) if kd is None else np.asarray(kd, dtype=float)
         self.posture_kp = np.asarray(posture_kp, dtype=float)
         self.posture_kd = (
-            critical_damping(self.posture_kp)
-            if posture_kd is None
-            else np.asarray(posture_kd, dtype=float)
+            critical_damping(self.posture_kp) if posture_kd is None else np.asarray(posture_kd, dtype=float)
         )
         self._q_star = np.zeros((0, 7))
         self._p_star = np.zeros((0, 3))

@@ -15,7 +15,9 @@ drifting, and the apparent mass, hence the task dynamics, drift with it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
+from typing import ClassVar
 
 import numpy as np
 
@@ -39,7 +41,9 @@ class JacobianTranspose(Controller):
     """
 
     name = "jacobian_transpose"
-    gains = {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+    gains: ClassVar[Mapping[str, int]] = MappingProxyType(
+        {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+    )
 
     def __init__(
         self,

@@ -11,7 +11,9 @@ the forward kinematics.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
+from typing import ClassVar
 
 import numpy as np
 
@@ -28,7 +30,7 @@ class JointComputedTorque(Controller):
     """
 
     name = "joint_ct"
-    gains = {"kp": 7, "kd": 7}
+    gains: ClassVar[Mapping[str, int]] = MappingProxyType({"kp": 7, "kd": 7})
 
     def __init__(self, kp: Sequence[float], kd: Sequence[float] | None = None) -> None:
         self.kp = np.asarray(kp, dtype=float)

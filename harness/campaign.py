@@ -49,14 +49,18 @@ def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS
     q_star = sample_configurations(rng, scenario.n_configs, panda.q_lower, panda.q_upper)
     self_collision = SelfCollisionChecker().collides(q_star)
     shards = tuple(
-        Shard(controller_index=c, first_config=first, stop_config=min(first + shard_configs, scenario.n_configs))
+        Shard(
+            controller_index=c, first_config=first, stop_config=min(first + shard_configs, scenario.n_configs)
+        )
         for c in range(len(scenario.controllers))
         for first in range(0, scenario.n_configs, shard_configs)
     )
     return CampaignPlan(q_star=q_star, self_collision=self_collision, shards=shards)
 
 
-def shard_tasks(scenario: Scenario, plan: CampaignPlan, out_dir: Path, shards: tuple[Shard, ...]) -> Iterator[ShardTask]:
+def shard_tasks(
+    scenario: Scenario, plan: CampaignPlan, out_dir: Path, shards: tuple[Shard, ...]
+) -> Iterator[ShardTask]:
     """The worker tasks of the given shards."""
     for shard in shards:
         window = slice(shard.first_config, shard.stop_config)
@@ -116,7 +120,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     configs: dict[str, Any] = {
         "config_id": pa.array(np.arange(scenario.n_configs), pa.int32()),
         "q_star": store.vectors(plan.q_star),
-        "exclusion": pa.array(np.where(plan.self_collision, "self_collision", None), pa.string()),
+        "exclusion": pa.array(["self_collision" if c else None for c in plan.self_collision], pa.string()),
     }
     for spec in scenario.controllers:
         rows = episodes[episodes["controller"] == spec.name]
@@ -135,7 +139,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
 
 
 def _manifest(scenario: Scenario, shard_configs: int, workers: int) -> dict[str, Any]:
-    versions = {}
+    versions: dict[str, str | None] = {}
     for name in _VERSIONED:
         try:
             versions[name] = metadata.version(name)

@@ -73,10 +73,24 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         prog="run-campaign",
         description="Run a force-step validation campaign and print its static-error table.",
     )
-    parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario TOML file (default: %(default)s)")
-    parser.add_argument("--out", type=Path, default=None, help="output directory (default: results/<scenario name>)")
-    parser.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: %(default)s, the CPU count)")
-    parser.add_argument("--shard-configs", type=int, default=DEFAULT_SHARD_CONFIGS, help="configurations per shard (default: %(default)s)")
+    parser.add_argument(
+        "scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario TOML file (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output directory (default: results/<scenario name>)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=default_workers(),
+        help="worker processes (default: %(default)s, the CPU count)",
+    )
+    parser.add_argument(
+        "--shard-configs",
+        type=int,
+        default=DEFAULT_SHARD_CONFIGS,
+        help="configurations per shard (default: %(default)s)",
+    )
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error("--workers must be at least 1")
@@ -86,10 +100,20 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         scenario = load_scenario(args.scenario)
         out_dir = args.out if args.out is not None else Path("results") / scenario.name
         start = time.perf_counter()
-        print(f"campaign {scenario.name}: {scenario.n_configs} configurations, "
-              f"{len(scenario.forces.steps())} force steps, {len(scenario.controllers)} controllers -> {out_dir}",
-              file=sys.stderr, flush=True)
-        summary = run_campaign(scenario, out_dir, workers=args.workers, shard_configs=args.shard_configs, progress=_progress(start))
+        print(
+            f"campaign {scenario.name}: {scenario.n_configs} configurations, "
+            f"{len(scenario.forces.steps())} force steps, "
+            f"{len(scenario.controllers)} controllers -> {out_dir}",
+            file=sys.stderr,
+            flush=True,
+        )
+        summary = run_campaign(
+            scenario,
+            out_dir,
+            workers=args.workers,
+            shard_configs=args.shard_configs,
+            progress=_progress(start),
+        )
     except HarnessError as exc:
         print(f"run-campaign: error: {exc}", file=sys.stderr)
         return 2
@@ -103,3 +127,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
 
 def run_campaign_entry() -> None:
     sys.exit(run_campaign_main())
+
+
+if __name__ == "__main__":
+    run_campaign_entry()

@@ -90,9 +90,7 @@ class KinematicsReader:
         a_spatial = np.matmul(self._cdof_dot.transpose(0, 2, 1), qvel[:, :, None])[:, :, 0]
         twist = np.matmul(s.J_world_tcp, qvel[:, :, None])[:, :, 0]
         v_tcp, w_tcp = twist[:, :3], twist[:, 3:]
-        s.Jdot_qdot[:, :3] = (
-            a_spatial[:, 3:] + np.cross(a_spatial[:, :3], r[:, 0]) + np.cross(w_tcp, v_tcp)
-        )
+        s.Jdot_qdot[:, :3] = a_spatial[:, 3:] + np.cross(a_spatial[:, :3], r[:, 0]) + np.cross(w_tcp, v_tcp)
         s.Jdot_qdot[:, 3:] = a_spatial[:, :3]
 
         M = s.M.reshape(len(s.M), -1)

@@ -36,7 +36,9 @@ class PinocchioDynamics:
         return M, J
 
 
-def predict_deviation(controller: Controller, dynamics: PinocchioDynamics, q: np.ndarray, force_world: np.ndarray) -> np.ndarray:
+def predict_deviation(
+    controller: Controller, dynamics: PinocchioDynamics, q: np.ndarray, force_world: np.ndarray
+) -> np.ndarray:
     """Predicted static tool deviation H(q) f [m], (k, 3), for configurations q [rad] (k, 7)
     and tool forces f [N] (k, 3). Rows with a non-finite configuration give NaN."""
     prediction = np.full((len(q), 3), np.nan)

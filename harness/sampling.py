@@ -8,7 +8,9 @@ import numpy as np
 from harness import robot
 
 
-def sample_configurations(rng: np.random.Generator, n: int, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def sample_configurations(
+    rng: np.random.Generator, n: int, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
     """``n`` configurations drawn uniformly within the joint limits [rad], (n, 7)."""
     return rng.uniform(lower, upper, size=(n, len(lower)))
 
@@ -42,7 +44,9 @@ class SelfCollisionChecker:
         for contact in d.contact[: d.ncon]:
             g1, g2 = contact.geom
             if contact.dist < 0 and self._counts[g1, g2]:
-                pairs.append((self._model.geom(g1).name.split("/")[0], self._model.geom(g2).name.split("/")[0]))
+                pairs.append(
+                    (self._model.geom(g1).name.split("/")[0], self._model.geom(g2).name.split("/")[0])
+                )
         return pairs
 
     def collides(self, q: np.ndarray) -> np.ndarray:

@@ -178,7 +178,9 @@ class _Parser:
                 full = f"{prefix}.{key}" if prefix else key
                 raise self.error(full, f"unknown key; allowed here: {', '.join(allowed)}")
 
-    def number(self, data: dict[str, Any], key: str, full: str, default: float, *, positive: bool = True) -> float:
+    def number(
+        self, data: dict[str, Any], key: str, full: str, default: float, *, positive: bool = True
+    ) -> float:
         value = data.get(key, default)
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise self.error(full, f"must be a number, got {value!r}")
@@ -197,7 +199,11 @@ class _Parser:
         return value
 
     def scenario(self, data: dict[str, Any]) -> Scenario:
-        self.only(data, "", ("name", "seed", "description", "sampling", "timing", "forces", "criteria", "controllers"))
+        self.only(
+            data,
+            "",
+            ("name", "seed", "description", "sampling", "timing", "forces", "criteria", "controllers"),
+        )
         name = data.get("name")
         if not isinstance(name, str) or not _NAME.match(name):
             raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
@@ -220,7 +226,9 @@ class _Parser:
 
     def timing(self, data: dict[str, Any]) -> Timing:
         defaults = Timing()
-        values = {key: self.number(data, key, f"timing.{key}", getattr(defaults, key)) for key in vars(defaults)}
+        values = {
+            key: self.number(data, key, f"timing.{key}", getattr(defaults, key)) for key in vars(defaults)
+        }
         timing = Timing(**values)
         if timing.dt > 0.01:
             raise self.error("timing.dt", f"must be at most 0.01 s for a stable simulation, got {timing.dt}")
@@ -236,7 +244,12 @@ class _Parser:
         if not isinstance(magnitudes, list) or not magnitudes:
             raise self.error("forces.magnitudes_n", "must be a non-empty list of forces [N]")
         for value in magnitudes:
-            if isinstance(value, bool) or not isinstance(value, int | float) or value == 0 or not math.isfinite(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or value == 0
+                or not math.isfinite(value)
+            ):
                 raise self.error("forces.magnitudes_n", f"must hold non-zero numbers [N], got {value!r}")
         axes = data.get("axes", list(AXES))
         if not isinstance(axes, list) or not axes:
@@ -250,12 +263,20 @@ class _Parser:
 
     def criteria(self, data: dict[str, Any]) -> Criteria:
         defaults = Criteria()
-        return Criteria(**{key: self.number(data, key, f"criteria.{key}", getattr(defaults, key)) for key in vars(defaults)})
+        return Criteria(
+            **{
+                key: self.number(data, key, f"criteria.{key}", getattr(defaults, key))
+                for key in vars(defaults)
+            }
+        )
 
     def controllers(self, data: dict[str, Any]) -> tuple[ControllerSpec, ...]:
         tables = data.get("controllers")
         if not isinstance(tables, dict) or not tables:
-            raise self.error("controllers", f"needs at least one [controllers.<name>] table; available: {', '.join(CONTROLLERS)}")
+            raise self.error(
+                "controllers",
+                f"needs at least one [controllers.<name>] table; available: {', '.join(CONTROLLERS)}",
+            )
         specs = []
         for name, table in tables.items():
             full = f"controllers.{name}"
@@ -267,14 +288,18 @@ class _Parser:
             self.only(table, full, tuple(lengths))
             if "kp" not in table:
                 raise self.error(f"{full}.kp", "is required")
-            gains = tuple((key, self.gain(table[key], f"{full}.{key}", lengths[key])) for key in lengths if key in table)
+            gains = tuple(
+                (key, self.gain(table[key], f"{full}.{key}", lengths[key])) for key in lengths if key in table
+            )
             specs.append(ControllerSpec(name=name, gains=gains))
         return tuple(specs)
 
     def gain(self, value: Any, full: str, length: int) -> tuple[float, ...]:
         values = value if isinstance(value, list) else [value]
         if len(values) not in (1, length):
-            raise self.error(full, f"must be a number or a list of {length} numbers, got {len(values)} values")
+            raise self.error(
+                full, f"must be a number or a list of {length} numbers, got {len(values)} values"
+            )
         for v in values:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise self.error(full, f"must hold numbers, got {v!r}")

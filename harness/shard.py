@@ -88,7 +88,9 @@ def _pinocchio_dynamics() -> PinocchioDynamics:
     return PinocchioDynamics(robot.PinocchioPanda.load())
 
 
-def episode_ids(scenario: Scenario, controller_index: int, config_ids: np.ndarray, force_index: np.ndarray) -> np.ndarray:
+def episode_ids(
+    scenario: Scenario, controller_index: int, config_ids: np.ndarray, force_index: np.ndarray
+) -> np.ndarray:
     """Campaign-wide episode ids: controller-major, then configuration, then force step."""
     n_forces = len(scenario.forces.steps())
     return (controller_index * scenario.n_configs + config_ids) * n_forces + force_index
@@ -184,7 +186,9 @@ def _trace_table_empty() -> pa.Table:
     return _TRACE_SCHEMA.empty_table()
 
 
-def _trace_table(controller, dynamics, ids, force_world, timeline: Timeline, results: EpisodeResults) -> pa.Table:
+def _trace_table(
+    controller, dynamics, ids, force_world, timeline: Timeline, results: EpisodeResults
+) -> pa.Table:
     """Long table of the recorded samples: simulated and online-predicted deviations.
 
     The prediction at a sample is H(q(t)) f(t), with f(t) the force acting then (zero before

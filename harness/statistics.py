@@ -25,7 +25,7 @@ def kept_episodes(episodes: pd.DataFrame) -> pd.Series:
 def describe(values: np.ndarray) -> dict[str, float | int]:
     """n, quantiles and IQR of a sample [same unit as values]; NaN statistics when empty."""
     values = values[np.isfinite(values)]
-    out: dict[str, float | int] = {"n": int(len(values))}
+    out: dict[str, float | int] = {"n": len(values)}
     q = np.percentile(values, list(QUANTILES.values())) if len(values) else [np.nan] * len(QUANTILES)
     out.update({name: float(v) for name, v in zip(QUANTILES, q, strict=True)})
     out["iqr"] = out["q75"] - out["q25"]
@@ -76,7 +76,9 @@ def error_profile(episodes: pd.DataFrame, traces: pd.DataFrame) -> pd.DataFrame:
     if len(n_samples) and n_samples.nunique() != 1:
         raise ValueError("every episode must have the same samples")
     per_episode = int(n_samples.iloc[0]) if len(n_samples) else 0
-    err = traces["err"].to_numpy(dtype=np.float64).reshape(-1, per_episode) if per_episode else np.zeros((0, 0))
+    err = (
+        traces["err"].to_numpy(dtype=np.float64).reshape(-1, per_episode) if per_episode else np.zeros((0, 0))
+    )
     row_of = pd.Series(np.arange(len(n_samples)), index=n_samples.index)
     times = traces["t"].to_numpy()[:per_episode]
     frames = []

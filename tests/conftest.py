@@ -1,0 +1,76 @@
+"""Shared fixtures: the two models of the arm, and small scenario files."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from harness import robot
+from harness.predictions import PinocchioDynamics
+
+SMALL_SCENARIO = """
+name = "tiny"
+seed = 7
+
+[sampling]
+n_configs = 3
+
+[timing]
+dt = 0.001
+hold = 0.05
+force = 1.0
+release = 0.05
+record_rate_hz = 50.0
+
+[forces]
+magnitudes_n = [20.0, -20.0]
+axes = ["x", "z"]
+
+[criteria]
+settle_tol = 1e-6
+
+[controllers.cartesian_ct]
+kp = 500.0
+posture_kp = 100.0
+
+[controllers.jacobian_transpose]
+kp = [2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0]
+"""
+
+
+@pytest.fixture(scope="session")
+def mj_model() -> mujoco.MjModel:
+    return robot.mujoco_model(0.001)
+
+
+@pytest.fixture(scope="session")
+def pin_panda() -> robot.PinocchioPanda:
+    return robot.PinocchioPanda.load()
+
+
+@pytest.fixture(scope="session")
+def pin_dynamics(pin_panda: robot.PinocchioPanda) -> PinocchioDynamics:
+    return PinocchioDynamics(pin_panda)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+def random_configurations(
+    model: mujoco.MjModel, rng: np.random.Generator, n: int, margin: float = 0.3
+) -> np.ndarray:
+    """Configurations uniformly within the joint limits, ``margin`` [rad] away from them."""
+    lower, upper = model.jnt_range[:, 0] + margin, model.jnt_range[:, 1] - margin
+    return rng.uniform(lower, upper, size=(n, model.nv))
+
+
+def write_scenario(tmp_path: Path, text: str = SMALL_SCENARIO, name: str = "scenario.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path

@@ -1,0 +1,92 @@
+"""Scenarios are read strictly: every bad input stops with one message naming the file, the
+key and what is allowed, before any simulation."""
+
+from __future__ import annotations
+
+import pytest
+
+from harness.errors import ScenarioError
+from harness.scenario import load_scenario
+from tests.conftest import SMALL_SCENARIO, write_scenario
+
+
+def test_the_shipped_scenarios_load():
+    """Both shipped scenarios load and have the same shape (forces, timing, controllers)."""
+    paper = load_scenario("scenarios/paper-random.toml")
+    smoke = load_scenario("scenarios/smoke.toml")
+    assert paper.n_configs == 1000 and smoke.n_configs < paper.n_configs
+    assert paper.forces == smoke.forces and paper.timing == smoke.timing
+    assert paper.forces.steps() == [(a, m) for a in "xyz" for m in (20.0, -20.0)]
+    assert [c.name for c in paper.controllers] == ["joint_ct", "cartesian_ct", "jacobian_transpose"]
+    assert paper.controllers == smoke.controllers
+
+
+def test_scalar_gains_are_repeated_and_defaults_resolved(tmp_path):
+    """A scalar kp applies to every axis; unset damping is critical (2√kp) and listed in the
+    resolved scenario."""
+    scenario = load_scenario(write_scenario(tmp_path))
+    gains = scenario.resolved()["controllers"]["cartesian_ct"]
+    assert gains["kp"] == [500.0] * 6
+    assert gains["kd"] == pytest.approx([2 * 500.0**0.5] * 6)
+    assert gains["posture_kp"] == [100.0] * 7
+
+
+def test_digest_changes_with_any_setting(tmp_path):
+    """Two scenarios differing in one gain have different digests; the same file, the same."""
+    a = load_scenario(write_scenario(tmp_path, name="a.toml"))
+    b = load_scenario(
+        write_scenario(tmp_path, SMALL_SCENARIO.replace("posture_kp = 100.0", "posture_kp = 50.0"), "b.toml")
+    )
+    assert a.digest() == load_scenario(tmp_path / "a.toml").digest()
+    assert a.digest() != b.digest()
+
+
+BAD = {
+    "unknown top-level key": (("seed = 7", "seed = 7\ncolour = 'red'"), "colour", "allowed here"),
+    "unknown timing key": (("dt = 0.001", "dt = 0.001\nstep = 2"), "timing.step", "allowed here"),
+    "wrong type": (("n_configs = 3", "n_configs = 'three'"), "sampling.n_configs", "integer"),
+    "negative gain": (("kp = 500.0", "kp = -500.0"), "controllers.cartesian_ct.kp", "> 0"),
+    "wrong gain length": (("kp = 500.0", "kp = [1.0, 2.0]"), "controllers.cartesian_ct.kp", "list of 6"),
+    "empty axes": (('axes = ["x", "z"]', "axes = []"), "forces.axes", "non-empty"),
+    "unknown axis": (('axes = ["x", "z"]', 'axes = ["x", "w"]'), "forces.axes", "unknown axis"),
+    "unknown controller": (
+        ("[controllers.cartesian_ct]", "[controllers.impedance]"),
+        "controllers.impedance",
+        "available: joint_ct",
+    ),
+    "unknown gain": (
+        ("posture_kp = 100.0", "posture_kp = 100.0\nki = 3.0"),
+        "controllers.cartesian_ct.ki",
+        "allowed here",
+    ),
+    "zero force": (
+        ("magnitudes_n = [20.0, -20.0]", "magnitudes_n = [0.0]"),
+        "forces.magnitudes_n",
+        "non-zero",
+    ),
+    "boolean for a number": (("hold = 0.05", "hold = true"), "timing.hold", "number"),
+    "missing seed": (("seed = 7", ""), "seed", "required"),
+}
+
+
+@pytest.mark.parametrize("case", BAD, ids=list(BAD))
+def test_bad_scenarios_are_refused_with_file_and_key(tmp_path, case):
+    (old, new), key, allowed = BAD[case]
+    assert old in SMALL_SCENARIO
+    path = write_scenario(tmp_path, SMALL_SCENARIO.replace(old, new, 1))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert str(path) in message and f"'{key}'" in message and allowed in message
+
+
+def test_unreadable_and_invalid_files_are_refused(tmp_path):
+    """A missing file, a directory and invalid TOML each give a message naming the file."""
+    for path, problem in [
+        (tmp_path / "missing.toml", "no such file"),
+        (tmp_path, "cannot be read"),
+        (write_scenario(tmp_path, "name = [", "broken.toml"), "not valid TOML"),
+    ]:
+        with pytest.raises(ScenarioError, match=problem) as info:
+            load_scenario(path)
+        assert str(path) in str(info.value)
