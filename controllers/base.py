@@ -18,10 +18,13 @@ class Controller(ABC):
         name: the controller's name in scenarios and in the data.
         gains: the gains a scenario may set, each with its length (a scalar is repeated);
             ``kp`` is required, the others have defaults.
+        needs: the fields of :class:`~harness.kinematics.BatchKinematics` the control law
+            reads beyond the tool pose and Jacobian (see :data:`harness.kinematics.NEEDS`).
     """
 
     name: ClassVar[str]
     gains: ClassVar[Mapping[str, int]]
+    needs: ClassVar[frozenset[str]]
 
     @abstractmethod
     def resolved_gains(self) -> dict[str, object]:

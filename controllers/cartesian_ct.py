@@ -22,7 +22,16 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import Controller, critical_damping
-from harness.kinematics import BatchKinematics, pose_error
+from harness.batch_linalg import cholesky_solve, gram
+from harness.kinematics import (
+    BIAS,
+    JACOBIAN_BATCH_LAST,
+    JDOT_QDOT,
+    MASS_FACTOR,
+    MASS_MATRIX,
+    BatchKinematics,
+    pose_error,
+)
 
 
 class CartesianComputedTorque(Controller):
@@ -36,6 +45,7 @@ class CartesianComputedTorque(Controller):
     """
 
     name = "cartesian_ct"
+    needs = frozenset((JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, JACOBIAN_BATCH_LAST, BIAS))
     gains: ClassVar[Mapping[str, int]] = MappingProxyType(
         {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
     )
@@ -71,15 +81,17 @@ class CartesianComputedTorque(Controller):
         self._R_star = kin.R_world_tcp.copy()
 
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        J, M = kin.J_world_tcp, kin.M
+        J = kin.J_world_tcp
         e = pose_error(self._p_star, self._R_star, kin.p_world_tcp, kin.R_world_tcp)
         xdd_task = self.kp * e - self.kd * np.matmul(J, qvel[:, :, None])[:, :, 0]
         qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
-        Minv_Jt = np.linalg.solve(M, J.transpose(0, 2, 1))  # (n, 7, 6)
-        A = np.matmul(J, Minv_Jt)  # Λ⁻¹ = J M⁻¹ Jᵀ
         rhs = xdd_task - kin.Jdot_qdot - np.matmul(J, qdd_posture[:, :, None])[:, :, 0]
-        qdd = qdd_posture + np.matmul(Minv_Jt, np.linalg.solve(A, rhs[:, :, None]))[:, :, 0]
-        return np.matmul(M, qdd[:, :, None])[:, :, 0] + kin.bias
+        # Λ⁻¹ = J M⁻¹ Jᵀ = Wᵀ W with W = D^-½ L⁻ᵀ Jᵀ, from MuJoCo's factor M = Lᵀ D L.
+        W = kin.mass_factor.half_solve(kin.Jt_batch_last)
+        y = cholesky_solve(gram(W), rhs.T).T  # Λ (ẍ_d - J̇q̇ - J q̈_p)
+        # τ = M q̈_d + h + g with q̈_d = q̈_p + M⁻¹ Jᵀ y, so M q̈_d = M q̈_p + Jᵀ y.
+        tau = np.matmul(kin.M, qdd_posture[:, :, None]) + np.matmul(J.transpose(0, 2, 1), y[:, :, None])
+        return tau[:, :, 0] + kin.bias
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         J = J_world_tcp[:, :3, :]

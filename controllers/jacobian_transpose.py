@@ -22,7 +22,8 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import Controller
-from harness.kinematics import BatchKinematics, pose_error
+from harness.batch_linalg import cholesky_solve, gram
+from harness.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, BatchKinematics, pose_error
 
 
 class JacobianTranspose(Controller):
@@ -41,6 +42,8 @@ class JacobianTranspose(Controller):
     """
 
     name = "jacobian_transpose"
+    # M only at reset, for the critical damping; the control law itself is model-free.
+    needs = frozenset((GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX))
     gains: ClassVar[Mapping[str, int]] = MappingProxyType(
         {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
     )
@@ -83,15 +86,15 @@ class JacobianTranspose(Controller):
 
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         J = kin.J_world_tcp
-        Jt = J.transpose(0, 2, 1)
         e = pose_error(self._p_star, self._R_star, kin.p_world_tcp, kin.R_world_tcp)
         twist = np.matmul(J, qvel[:, :, None])
         f_d = self.kp * e - np.matmul(self._D, twist)[:, :, 0]
         tau_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
-        # P τ_n = τ_n - Jᵀ (J Jᵀ)⁻¹ J τ_n.
-        in_range = np.linalg.solve(np.matmul(J, Jt), np.matmul(J, tau_posture[:, :, None]))
-        tau_null = tau_posture - np.matmul(Jt, in_range)[:, :, 0]
-        return np.matmul(Jt, f_d[:, :, None])[:, :, 0] + kin.gravity + tau_null
+        # P τ_n = τ_n - Jᵀ (J Jᵀ)⁻¹ J τ_n, folded into one product with Jᵀ.
+        J_tau = np.matmul(J, tau_posture[:, :, None])[:, :, 0]
+        in_range = cholesky_solve(gram(kin.Jt_batch_last), J_tau.T).T
+        tau = np.matmul(J.transpose(0, 2, 1), (f_d - in_range)[:, :, None])[:, :, 0]
+        return tau + kin.gravity + tau_posture
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         H = np.diag(1.0 / self.kp[:3])

@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import Controller, critical_damping
-from harness.kinematics import BatchKinematics
+from harness.kinematics import BIAS, MASS_MATRIX, BatchKinematics
 
 
 class JointComputedTorque(Controller):
@@ -30,6 +30,7 @@ class JointComputedTorque(Controller):
     """
 
     name = "joint_ct"
+    needs = frozenset((MASS_MATRIX, BIAS))
     gains: ClassVar[Mapping[str, int]] = MappingProxyType({"kp": 7, "kd": 7})
 
     def __init__(self, kp: Sequence[float], kd: Sequence[float] | None = None) -> None:

@@ -128,8 +128,8 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
         status = first_failure.reindex(np.arange(scenario.n_configs)).fillna("ok")
         configs[f"status_{spec.name}"] = pa.array(status.to_numpy(dtype=object), pa.string())
     store.write_parquet(pa.table(configs), out_dir / store.CONFIGS)
-    traces = store.read_traces(out_dir, columns=["episode_id", "t", "err"])
-    profile = statistics.error_profile(episodes, traces)
+    blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(episodes))
+    profile = statistics.error_profile(episodes, blocks)
     store.write_parquet(pa.Table.from_pandas(profile, preserve_index=False), out_dir / store.PROFILE)
     summary = statistics.summarize(episodes, scenario.n_configs)
     summary["scenario"] = scenario.name

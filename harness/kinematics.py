@@ -14,18 +14,34 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from harness.batch_linalg import MassFactor
+
+# What a controller may ask the reader for, beyond the tool pose and Jacobian.
+JDOT_QDOT = "jdot_qdot"
+MASS_MATRIX = "mass_matrix"
+MASS_FACTOR = "mass_factor"
+GRAVITY = "gravity"
+BIAS = "bias"
+JACOBIAN_BATCH_LAST = "jacobian_batch_last"
+NEEDS = frozenset((JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, GRAVITY, BIAS, JACOBIAN_BATCH_LAST))
+
 
 @dataclass
 class BatchKinematics:
-    """Preallocated arrays of one control step, (n, ...) each, refreshed by :func:`update`.
+    """Preallocated arrays of one control step, (n, ...) each, refreshed by
+    :meth:`KinematicsReader.update`. Only the fields the reader was asked for are kept
+    current; the others stay zero.
 
     Attributes:
         p_world_tcp: tool-point position [m], (n, 3).
         R_world_tcp: tool orientation, (n, 3, 3).
         J_world_tcp: world-aligned tool Jacobian, linear rows first [m/rad; 1], (n, 6, 7).
+        Jt_batch_last: its transpose with the batch axis last, (7, 6, n), for
+            :mod:`harness.batch_linalg`.
         Jdot_qdot: classical tool acceleration at zero joint acceleration, J̇q̇ [m/s²; rad/s²],
             (n, 6).
         M: joint-space inertia [kg·m²], (n, 7, 7).
+        mass_factor: MuJoCo's factor M = Lᵀ D L, batch-last.
         bias: Coriolis, centrifugal and gravity torques h + g [N·m], (n, 7).
         gravity: gravity torques g [N·m], (n, 7).
     """
@@ -33,74 +49,112 @@ class BatchKinematics:
     p_world_tcp: np.ndarray
     R_world_tcp: np.ndarray
     J_world_tcp: np.ndarray
+    Jt_batch_last: np.ndarray
     Jdot_qdot: np.ndarray
     M: np.ndarray
+    mass_factor: MassFactor
     bias: np.ndarray
     gravity: np.ndarray
 
 
-class KinematicsReader:
-    """Reads :class:`BatchKinematics` out of a batch's bound fields; ids resolved once."""
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """a x b over the last axis, broadcast, into out (np.cross is several times slower)."""
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
-    def __init__(self, model: mujoco.MjModel, batch: mujoco.batch.Batch, site: str) -> None:
+
+class KinematicsReader:
+    """Reads :class:`BatchKinematics` out of a batch's bound fields; ids resolved once.
+
+    Args:
+        model: the arm.
+        batch: the batch whose fields are read.
+        site: the tool site.
+        needs: the optional fields to compute (see :data:`NEEDS`).
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, batch: mujoco.batch.Batch, site: str, needs: frozenset[str] = NEEDS
+    ) -> None:
         n, nv = batch.nsim, model.nv
         if not np.array_equal(model.dof_bodyid, np.arange(1, nv + 1)):
             raise ValueError("KinematicsReader expects a serial chain with one dof per body")
+        unknown = set(needs) - NEEDS
+        if unknown:
+            raise ValueError(f"unknown kinematics fields {sorted(unknown)}; available: {sorted(NEEDS)}")
+        self._needs = needs
         self._site = model.site(site).id
         self._qvel = batch.bind("qvel")
         self._cdof = batch.bind("cdof")
-        self._cdof_dot = batch.bind("cdof_dot")
+        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else None
         self._subtree_com = batch.bind("subtree_com")
         self._site_xpos = batch.bind("site_xpos")
         self._site_xmat = batch.bind("site_xmat")
-        self._M_sparse = batch.bind("M")
-        self._qfrc_bias = batch.bind("qfrc_bias")
+        self._M_sparse = batch.bind("M") if MASS_MATRIX in needs else None
+        self._qLD = batch.bind("qLD") if MASS_FACTOR in needs else None
+        self._qLDiagInv = batch.bind("qLDiagInv") if MASS_FACTOR in needs else None
+        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else None
         # Sparse lower-triangular M -> dense: flat indices of (row, col) and (col, row).
         rows = np.repeat(np.arange(nv), model.M_rownnz)
-        cols = model.M_colind
-        self._M_lower = rows * nv + cols
-        self._M_upper = cols * nv + rows
-        # Gravity torque of dof j: the weight of the subtree it carries, m_j g, through the
-        # Jacobian at that subtree's centre of mass.
-        self._subtree_weight = model.body_subtreemass[1:, None] * -model.opt.gravity  # [N]
+        self._M_lower = rows * nv + model.M_colind
+        self._M_upper = model.M_colind * nv + rows
+        # Gravity torque of dof j: the weight of the subtree it carries, vertical [N].
+        self._subtree_weight = model.body_subtreemass[1:] * -model.opt.gravity[2]
+        if np.any(model.opt.gravity[:2]):
+            raise ValueError("KinematicsReader expects gravity along -z")
+        self._r = np.zeros((n, 1, 3))
+        self._ang_x_r = np.zeros((n, nv, 3))
+        self._tmp3 = np.zeros((n, 3))
         self.state = BatchKinematics(
             p_world_tcp=np.zeros((n, 3)),
             R_world_tcp=np.zeros((n, 3, 3)),
             J_world_tcp=np.zeros((n, 6, nv)),
+            Jt_batch_last=np.zeros((nv, 6, n)),
             Jdot_qdot=np.zeros((n, 6)),
             M=np.zeros((n, nv, nv)),
+            mass_factor=MassFactor(model, n),
             bias=np.zeros((n, nv)),
             gravity=np.zeros((n, nv)),
         )
 
     def update(self) -> BatchKinematics:
         """Refresh and return the state from the batch's current derived fields."""
-        s = self.state
-        qvel = self._qvel
+        s, needs = self.state, self._needs
         ang, lin = self._cdof[:, :, :3], self._cdof[:, :, 3:]
         origin = self._subtree_com[:, 1:2, :]  # O, (n, 1, 3)
         s.p_world_tcp[:] = self._site_xpos[:, self._site]
-        s.R_world_tcp[:] = self._site_xmat[:, self._site].reshape(-1, 3, 3)
-        r = s.p_world_tcp[:, None, :] - origin  # (n, 1, 3)
-        s.J_world_tcp[:, :3, :] = (lin + np.cross(ang, r)).transpose(0, 2, 1)
+        s.R_world_tcp.reshape(-1, 9)[:] = self._site_xmat[:, self._site]
+        r = np.subtract(s.p_world_tcp[:, None, :], origin, out=self._r)
+        J_lin = lin + _cross(ang, r, self._ang_x_r)
+        s.J_world_tcp[:, :3, :] = J_lin.transpose(0, 2, 1)
         s.J_world_tcp[:, 3:, :] = ang.transpose(0, 2, 1)
 
-        # J̇q̇: spatial acceleration at O from cdof_dot, moved to the tool point, plus the
-        # classical term ω × v of the tool point.
-        a_spatial = np.matmul(self._cdof_dot.transpose(0, 2, 1), qvel[:, :, None])[:, :, 0]
-        twist = np.matmul(s.J_world_tcp, qvel[:, :, None])[:, :, 0]
-        v_tcp, w_tcp = twist[:, :3], twist[:, 3:]
-        s.Jdot_qdot[:, :3] = a_spatial[:, 3:] + np.cross(a_spatial[:, :3], r[:, 0]) + np.cross(w_tcp, v_tcp)
-        s.Jdot_qdot[:, 3:] = a_spatial[:, :3]
-
-        M = s.M.reshape(len(s.M), -1)
-        M[:, self._M_lower] = self._M_sparse
-        M[:, self._M_upper] = self._M_sparse
-        s.bias[:] = self._qfrc_bias
-
-        r_com = self._subtree_com[:, 1:, :] - origin  # (n, 7, 3)
-        j_com = lin + np.cross(ang, r_com)  # column j of the Jacobian at subtree j's COM
-        s.gravity[:] = np.einsum("njk,jk->nj", j_com, self._subtree_weight)
+        if JDOT_QDOT in needs:
+            # Spatial acceleration at O from cdof_dot, moved to the tool point, plus the
+            # classical term ω × v of the tool point.
+            qvel = self._qvel[:, :, None]
+            a_spatial = np.matmul(self._cdof_dot.transpose(0, 2, 1), qvel)[:, :, 0]
+            twist = np.matmul(s.J_world_tcp, qvel)[:, :, 0]
+            s.Jdot_qdot[:, :3] = a_spatial[:, 3:] + _cross(a_spatial[:, :3], r[:, 0], self._tmp3)
+            s.Jdot_qdot[:, :3] += _cross(twist[:, 3:], twist[:, :3], self._tmp3)
+            s.Jdot_qdot[:, 3:] = a_spatial[:, :3]
+        if MASS_MATRIX in needs:
+            M = s.M.reshape(len(s.M), -1)
+            M[:, self._M_lower] = self._M_sparse
+            M[:, self._M_upper] = self._M_sparse
+        if MASS_FACTOR in needs:
+            s.mass_factor.update(self._qLD, self._qLDiagInv)
+        if JACOBIAN_BATCH_LAST in needs:
+            s.Jt_batch_last[:] = s.J_world_tcp.transpose(2, 1, 0)
+        if BIAS in needs:
+            s.bias[:] = self._qfrc_bias
+        if GRAVITY in needs:
+            # z-component of column j of the Jacobian at subtree j's centre of mass.
+            r_com = self._subtree_com[:, 1:, :] - origin  # (n, 7, 3)
+            jz = lin[:, :, 2] + ang[:, :, 0] * r_com[:, :, 1] - ang[:, :, 1] * r_com[:, :, 0]
+            np.multiply(jz, self._subtree_weight, out=s.gravity)
         return s
 
 

@@ -152,7 +152,7 @@ def simulate_episodes(
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     qfrc_applied = batch.bind("qfrc_applied")
     q_lower, q_upper = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    reader = KinematicsReader(model, batch, TCP_SITE)
+    reader = KinematicsReader(model, batch, TCP_SITE, controller.needs)
     vel_stage = mujoco.mjtStage.mjSTAGE_VEL
 
     qpos[:] = q_star

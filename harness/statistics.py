@@ -7,6 +7,7 @@ episode for that controller ended ``ok`` (the paper kept 767 of 1000 configurati
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -60,39 +61,45 @@ def summarize(episodes: pd.DataFrame, n_configs: int) -> dict[str, Any]:
     return summary
 
 
-def error_profile(episodes: pd.DataFrame, traces: pd.DataFrame) -> pd.DataFrame:
+def error_profile(episodes: pd.DataFrame, blocks: Iterable[tuple[np.ndarray, np.ndarray]]) -> pd.DataFrame:
     """Quantiles of the error over kept episodes at each sample time.
 
     Args:
         episodes: the episodes table.
-        traces: ``episode_id``, ``t`` and ``err`` of every sample, sorted by episode then time.
+        blocks: (times (k,) [s], err (n_kept, k) [m]) blocks of the kept episodes' traces,
+            rows in ``profile_episode_ids(episodes)`` order (see
+            :func:`harness.store.trace_error_blocks`).
 
     Returns:
         One row per controller x axis x force sign x time: ``n`` and the quantiles of
         ``QUANTILES`` [m].
     """
     meta = episodes.loc[kept_episodes(episodes), ["episode_id", "controller", "axis", "force_n"]]
-    n_samples = traces.groupby("episode_id").size()
-    if len(n_samples) and n_samples.nunique() != 1:
-        raise ValueError("every episode must have the same samples")
-    per_episode = int(n_samples.iloc[0]) if len(n_samples) else 0
-    err = (
-        traces["err"].to_numpy(dtype=np.float64).reshape(-1, per_episode) if per_episode else np.zeros((0, 0))
-    )
-    row_of = pd.Series(np.arange(len(n_samples)), index=n_samples.index)
-    times = traces["t"].to_numpy()[:per_episode]
+    meta = meta.sort_values("episode_id").assign(sign=np.sign(meta["force_n"]).astype(int))
+    groups = [
+        (key, rows.to_numpy())
+        for key, rows in meta.reset_index(drop=True)
+        .groupby(["controller", "axis", "sign"], sort=False)
+        .groups.items()
+    ]
     frames = []
-    meta = meta.assign(sign=np.sign(meta["force_n"]).astype(int))
-    for (controller, axis, sign), group in meta.groupby(["controller", "axis", "sign"], sort=False):
-        block = err[row_of[group["episode_id"]].to_numpy()]
-        with np.errstate(all="ignore"):
-            q = np.nanpercentile(block, list(QUANTILES.values()), axis=0)
-        frame = pd.DataFrame({name: q[i] for i, name in enumerate(QUANTILES)})
-        frame.insert(0, "n", np.isfinite(block).sum(axis=0))
-        frame.insert(0, "t", times)
-        frame.insert(0, "sign", sign)
-        frame.insert(0, "axis", axis)
-        frame.insert(0, "controller", controller)
-        frames.append(frame)
+    for times, err in blocks:
+        for (controller, axis, sign), rows in groups:
+            block = err[rows].astype(np.float64)
+            with np.errstate(all="ignore"):
+                q = np.nanpercentile(block, list(QUANTILES.values()), axis=0)
+            frame = pd.DataFrame({"controller": controller, "axis": axis, "sign": sign, "t": times})
+            frame["n"] = np.isfinite(block).sum(axis=0)
+            for i, name in enumerate(QUANTILES):
+                frame[name] = q[i]
+            frames.append(frame)
     columns = ["controller", "axis", "sign", "t", "n", *QUANTILES]
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=columns)
+    if not frames:
+        return pd.DataFrame(columns=columns)
+    profile = pd.concat(frames, ignore_index=True)
+    return profile.sort_values(["controller", "axis", "sign", "t"], kind="stable", ignore_index=True)[columns]
+
+
+def profile_episode_ids(episodes: pd.DataFrame) -> np.ndarray:
+    """The sorted ids of the episodes the profile pools (the kept ones)."""
+    return np.sort(episodes.loc[kept_episodes(episodes), "episode_id"].to_numpy())

@@ -18,12 +18,15 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 MANIFEST = "manifest.json"
@@ -96,6 +99,43 @@ def read_traces(out_dir: Path, columns: list[str] | None = None) -> pd.DataFrame
     """Every recorded sample of a campaign, sorted by episode then time."""
     frame = pd.read_parquet(out_dir / TRACES, columns=columns)
     return frame.sort_values(["episode_id", "t"], kind="stable").reset_index(drop=True)
+
+
+def trace_error_blocks(
+    out_dir: Path, episode_ids: np.ndarray, max_values: int = 20_000_000
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The traces' ``err`` of the given episodes, a block of sample times at a time.
+
+    Memory stays bounded whatever the campaign's size: each block holds at most about
+    ``max_values`` values, and the dataset is scanned once per block.
+
+    Args:
+        out_dir: the campaign's output directory.
+        episode_ids: the episodes to read, sorted.
+        max_values: values per block.
+
+    Yields:
+        (times (k,) [s], err (len(episode_ids), k) [m]) with rows in ``episode_ids`` order.
+    """
+    dataset = ds.dataset(out_dir / TRACES, format="parquet")
+    first = dataset.head(1, columns=["episode_id"])
+    if len(episode_ids) == 0 or first.num_rows == 0:
+        return
+    one_episode = pc.field("episode_id") == first["episode_id"][0]
+    times = dataset.to_table(columns=["t"], filter=one_episode)["t"].to_numpy()
+    times = np.sort(times)
+    per_block = max(1, max_values // len(episode_ids))
+    wanted = pc.field("episode_id").isin(pa.array(episode_ids, pa.int64()))
+    for start in range(0, len(times), per_block):
+        block = times[start : start + per_block]
+        in_block = (pc.field("t") >= pa.scalar(block[0], pa.float32())) & (
+            pc.field("t") <= pa.scalar(block[-1], pa.float32())
+        )
+        table = dataset.to_table(columns=["episode_id", "t", "err"], filter=wanted & in_block)
+        table = table.sort_by([("episode_id", "ascending"), ("t", "ascending")])
+        if table.num_rows != len(episode_ids) * len(block):
+            raise ValueError(f"traces of {out_dir} miss samples: every episode must have the same samples")
+        yield block, table["err"].to_numpy().reshape(len(episode_ids), len(block))
 
 
 def column_matrix(frame: pd.DataFrame, column: str) -> np.ndarray:

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import store
+from harness import statistics, store
 from harness.campaign import run_campaign
 from harness.cli import run_campaign_main
 from harness.scenario import load_scenario
@@ -126,3 +126,16 @@ def test_unwritable_output_directory_is_reported(tmp_path):
     assert result.returncode == 2
     assert "cannot write to the output directory" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_profile_is_the_same_whatever_the_block_size(tiny_campaign):
+    """The error profile, read from the traces a block of sample times at a time to bound
+    memory, does not depend on the block size."""
+    _, out = tiny_campaign
+    episodes = store.read_episodes(out)
+    ids = statistics.profile_episode_ids(episodes)
+    whole = statistics.error_profile(episodes, store.trace_error_blocks(out, ids))
+    blocked = statistics.error_profile(episodes, store.trace_error_blocks(out, ids, max_values=len(ids) * 7))
+    assert len(whole) > 0
+    pd.testing.assert_frame_equal(whole, blocked, check_exact=True)
+    pd.testing.assert_frame_equal(whole, pd.read_parquet(out / store.PROFILE), check_exact=True)

@@ -1,0 +1,175 @@
+"""Cost of one simulated step of one episode: bare MuJoCo, the harness, and a naive loop.
+
+Prints one JSON object on stdout:
+
+- ``bare_us_per_env_step``: ``mujoco.batch.Batch`` stepping the Panda with zero torques, one
+  ``step`` call per time step and nothing else in between;
+- ``controlled_us_per_env_step``: per controller, the harness's episode loop
+  (``simulate_episodes``: kinematics, control law, force step, recording, exclusion checks)
+  divided by episodes x steps;
+- ``naive_us_per_env_step``: the usual single-``MjData`` Python loop with the same Cartesian
+  controller computed from ``mj_fullM`` / ``mj_jacSite`` per step;
+- ``ratio_controlled_over_bare`` per controller, ``ratio_naive_over_controlled`` for
+  ``cartesian_ct``; ``nsim``, ``nthread``, ``mujoco_version``, ``repeats``.
+
+Every figure is the median of ``--repeat`` runs measured in this one process, on the same
+model, batch size and thread count.
+
+    python3 benchmarks/step_cost.py [--nsim 768] [--nthread 1] [--steps 600] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from harness import robot
+from harness.kinematics import pose_error
+from harness.scenario import load_scenario
+from harness.simulation import Timeline, simulate_episodes
+
+_READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+def _configurations(model: mujoco.MjModel, n: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    lower, upper = model.jnt_range[:, 0] + 0.3, model.jnt_range[:, 1] - 0.3
+    return rng.uniform(lower, upper, size=(n, model.nv))
+
+
+def _forces(n: int) -> np.ndarray:
+    force = np.zeros((n, 3))
+    force[np.arange(n), np.arange(n) % 3] = np.where(np.arange(n) % 2 == 0, 20.0, -20.0)
+    return force
+
+
+def bare(model: mujoco.MjModel, q: np.ndarray, steps: int, nthread: int) -> float:
+    """Seconds per env-step of the batch stepping with zero torques."""
+    batch = mujoco.batch.Batch(model, len(q), nthread, persistent=True)
+    batch.bind("qpos")[:] = q
+    batch.forward()
+    stage = mujoco.mjtStage.mjSTAGE_VEL  # the harness's call: derived fields kept current
+    start = time.perf_counter()
+    for _ in range(steps):
+        batch.step(stage=stage)
+    return (time.perf_counter() - start) / (len(q) * steps)
+
+
+def controlled(model, controller, q, steps: int, nthread: int, scenario) -> float:
+    """Seconds per env-step of the harness's episode loop, force step and recording included."""
+    dt = model.opt.timestep
+    third = steps * dt / 6.0
+    timeline = Timeline.from_seconds(
+        dt,
+        hold=third,
+        force=4 * third,
+        release=third,
+        record_rate_hz=scenario.timing.record_rate_hz,
+        settle_window=min(0.1, third),
+    )
+    start = time.perf_counter()
+    simulate_episodes(
+        model,
+        controller,
+        q,
+        _forces(len(q)),
+        timeline,
+        settle_tol=scenario.criteria.settle_tol,
+        max_joint_speed=scenario.criteria.max_joint_speed,
+        nthread=nthread,
+    )
+    return (time.perf_counter() - start) / (len(q) * timeline.end)
+
+
+def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -> float:
+    """Seconds per env-step of one MjData stepped in a Python loop, episode after episode,
+    with the Cartesian computed-torque controller written per step as users usually do."""
+    data = mujoco.MjData(model)
+    site = model.site(robot.TCP_SITE).id
+    kd, posture_kd = 2 * np.sqrt(kp), 2 * np.sqrt(posture_kp)
+    M = np.zeros((model.nv, model.nv))
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    jdp, jdr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    start = time.perf_counter()
+    for qs, f in zip(q_star, _forces(len(q_star)), strict=True):
+        data.qpos[:] = qs
+        data.qvel[:] = 0
+        mujoco.mj_forward(model, data)
+        p_star, R_star = data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy()
+        for k in range(steps):
+            mujoco.mj_fullM(model, data, M)
+            mujoco.mj_jacSite(model, data, jacp, jacr, site)
+            mujoco.mj_jacDot(model, data, jdp, jdr, data.site_xpos[site], model.site_bodyid[site])
+            J = np.vstack((jacp, jacr))
+            e = pose_error(
+                p_star[None], R_star[None], data.site_xpos[site][None], data.site_xmat[site].reshape(1, 3, 3)
+            )[0]
+            xdd = kp * e - kd * (J @ data.qvel) - np.concatenate((jdp, jdr)) @ data.qvel
+            qdd_p = posture_kp * (qs - data.qpos) - posture_kd * data.qvel
+            Minv_Jt = np.linalg.solve(M, J.T)
+            y = np.linalg.solve(J @ Minv_Jt, xdd - J @ qdd_p)
+            tau = M @ (qdd_p + Minv_Jt @ y) + data.qfrc_bias
+            if steps // 6 <= k < 5 * steps // 6:
+                tau += jacp.T @ f
+            data.qfrc_applied[:] = tau
+            mujoco.mj_step(model, data)
+    return (time.perf_counter() - start) / (len(q_star) * steps)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="scenarios/paper-random.toml", help="gains from this scenario")
+    parser.add_argument("--nsim", type=int, default=768, help="episodes in the batch")
+    parser.add_argument("--nthread", type=int, default=1, help="MuJoCo threads of the batch")
+    parser.add_argument("--steps", type=int, default=600, help="steps per episode")
+    parser.add_argument("--repeat", type=int, default=5, help="repetitions; the median is kept")
+    parser.add_argument("--naive-episodes", type=int, default=4, help="episodes of the naive loop")
+    args = parser.parse_args(argv)
+
+    scenario = load_scenario(args.scenario)
+    model = robot.mujoco_model(scenario.timing.dt)
+    q = _configurations(model, args.nsim)
+    cartesian = next(c for c in scenario.controllers if c.name == "cartesian_ct").build()
+    runs: dict[str, list[float]] = {"bare": [], "naive": []}
+    runs.update({c.name: [] for c in scenario.controllers})
+    for _ in range(args.repeat):
+        runs["bare"].append(bare(model, q, args.steps, args.nthread))
+        for spec in scenario.controllers:
+            runs[spec.name].append(controlled(model, spec.build(), q, args.steps, args.nthread, scenario))
+        runs["naive"].append(
+            naive(
+                model,
+                q[: args.naive_episodes],
+                args.steps,
+                float(cartesian.kp[0]),
+                float(cartesian.posture_kp[0]),
+            )
+        )
+    us = {name: statistics.median(values) * 1e6 for name, values in runs.items()}
+    controllers = [c.name for c in scenario.controllers]
+    result = {
+        "bare_us_per_env_step": us["bare"],
+        "controlled_us_per_env_step": {name: us[name] for name in controllers},
+        "naive_us_per_env_step": us["naive"],
+        "ratio_controlled_over_bare": {name: us[name] / us["bare"] for name in controllers},
+        "ratio_naive_over_controlled": us["naive"] / us["cartesian_ct"],
+        "nsim": args.nsim,
+        "nthread": args.nthread,
+        "steps": args.steps,
+        "repeats": args.repeat,
+        "mujoco_version": mujoco.__version__,
+    }
+    json.dump(result, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""Small dense linear algebra over a whole batch, batch axis last.
+
+NumPy's batched ``linalg.solve`` calls LAPACK once per 7x7 matrix, which costs microseconds
+per simulation and step. Here the batch is the last, contiguous axis of every array
+(``(rows, cols, n)``), so each scalar step of the textbook algorithm is one vectorised
+operation over all ``n`` simulations. The mass matrix is not factorised again: MuJoCo's own
+factor M = Lᵀ D L (``qLD``, ``qLDiagInv``), computed in every step, is reused.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+class MassFactor:
+    """MuJoCo's factor of the mass matrix, M = Lᵀ D L (L unit lower-triangular), batch-last.
+
+    Args:
+        model: the model, whose dofs form one chain (dense lower-triangular rows).
+        n: number of simulations.
+    """
+
+    def __init__(self, model: mujoco.MjModel, n: int) -> None:
+        nv = model.nv
+        if not np.array_equal(model.M_rownnz, np.arange(1, nv + 1)):
+            raise ValueError("MassFactor expects a serial chain: dense lower-triangular M")
+        rows = np.repeat(np.arange(nv), model.M_rownnz)
+        self._flat = rows * nv + model.M_colind  # (row, col) -> row * nv + col
+        self.nv = nv
+        self.L = np.zeros((nv, nv, n))  # strictly lower part used; diagonal holds D
+        self.d_inv_sqrt = np.zeros((nv, n))
+
+    def update(self, qLD: np.ndarray, qLDiagInv: np.ndarray) -> None:
+        """Read the factor from the batch's ``qLD`` (n, nM) and ``qLDiagInv`` (n, nv)."""
+        self.L.reshape(self.nv * self.nv, -1)[self._flat] = qLD.T
+        np.sqrt(qLDiagInv.T, out=self.d_inv_sqrt)
+
+    def half_solve(self, X: np.ndarray) -> np.ndarray:
+        """D^-½ L⁻ᵀ X for X (nv, k, n); so that (half_solve X)ᵀ (half_solve Y) = Xᵀ M⁻¹ Y."""
+        X = X.copy()
+        for i in range(self.nv - 1, 0, -1):
+            X[:i] -= self.L[i, :i, None, :] * X[i][None]
+        X *= self.d_inv_sqrt[:, None, :]
+        return X
+
+    def half_solve_transposed(self, y: np.ndarray) -> np.ndarray:
+        """L⁻¹ D^-½ y for y (nv, n): M⁻¹ x = half_solve_transposed(half_solve(x))."""
+        y = y * self.d_inv_sqrt
+        for i in range(1, self.nv):
+            y[i] -= (self.L[i, :i] * y[:i]).sum(axis=0)
+        return y
+
+    def solve(self, x: np.ndarray) -> np.ndarray:
+        """M⁻¹ x for x (nv, n)."""
+        return self.half_solve_transposed(self.half_solve(x[:, None, :])[:, 0, :])
+
+
+def gram(W: np.ndarray) -> np.ndarray:
+    """Wᵀ W for W (m, k, n): (k, k, n)."""
+    out = W[0, :, None, :] * W[0, None, :, :]
+    for i in range(1, len(W)):
+        out += W[i, :, None, :] * W[i, None, :, :]
+    return out
+
+
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x for A (m, k, n) and x (k, n): (m, n)."""
+    out = A[:, 0, :] * x[0]
+    for j in range(1, A.shape[1]):
+        out += A[:, j, :] * x[j]
+    return out
+
+
+def cholesky_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve A y = b for symmetric positive-definite A (m, m, n) and b (m, n).
+
+    A matrix that is not positive definite (a singular configuration) gives NaN in its
+    column, which the simulation then reports as a diverged episode.
+    """
+    m = len(A)
+    L = np.zeros_like(A)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(m):
+            L[j, j] = np.sqrt(A[j, j] - (L[j, :j] ** 2).sum(axis=0))
+            if j + 1 < m:
+                L[j + 1 :, j] = (A[j + 1 :, j] - (L[j + 1 :, :j] * L[j, None, :j]).sum(axis=1)) / L[j, j]
+        z = b.copy()
+        for i in range(m):
+            z[i] = (z[i] - (L[i, :i] * z[:i]).sum(axis=0)) / L[i, i]
+        for i in range(m - 1, -1, -1):
+            z[i] = (z[i] - (L[i + 1 :, i] * z[i + 1 :]).sum(axis=0)) / L[i, i]
+    return z
