@@ -1,8 +1,10 @@
 """Wall time and peak memory of a whole campaign, workers included.
 
-Runs ``run-campaign`` as a subprocess and samples, every 0.2 s, the resident memory of it and
-of all its descendants (from /proc, Linux only), summed. Prints one JSON object:
-``wall_s``, ``peak_rss_mb`` (the largest sum seen), ``scenario``, ``workers``.
+Runs ``run-campaign`` as a subprocess and samples, every 0.2 s, the memory of it and of all
+its descendants (from /proc, Linux only), summed. Prints one JSON object: ``wall_s``,
+``peak_pss_mb`` (the largest sum of proportional set sizes seen: shared library pages counted
+once, the fair total), ``peak_rss_mb`` (the same with resident set sizes, which count the
+libraries every worker maps again), ``scenario``, ``workers``.
 
     python3 benchmarks/campaign_cost.py [SCENARIO] [--out DIR] [--workers N]
 """
@@ -34,15 +36,23 @@ def _children() -> dict[int, list[int]]:
     return tree
 
 
-def tree_rss_bytes(pid: int) -> int:
-    """Resident memory of a process and all its descendants [bytes]."""
-    tree, total, todo = _children(), 0, [pid]
+def _pss_bytes(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+        if line.startswith("Pss:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def tree_memory_bytes(pid: int) -> tuple[int, int]:
+    """(PSS, RSS) of a process and all its descendants, summed [bytes]."""
+    tree, pss, rss, todo = _children(), 0, 0, [pid]
     while todo:
         p = todo.pop()
         with contextlib.suppress(OSError, IndexError, ValueError):  # the process just ended
-            total += int(Path(f"/proc/{p}/statm").read_text().split()[1]) * _PAGE
+            rss += int(Path(f"/proc/{p}/statm").read_text().split()[1]) * _PAGE
+            pss += _pss_bytes(p)
         todo.extend(tree.get(p, []))
-    return total
+    return pss, rss
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,9 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     ]
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    peak = 0
+    peak_pss = peak_rss = 0
     while process.poll() is None:
-        peak = max(peak, tree_rss_bytes(process.pid))
+        pss, rss = tree_memory_bytes(process.pid)
+        peak_pss, peak_rss = max(peak_pss, pss), max(peak_rss, rss)
         time.sleep(0.2)
     wall = time.perf_counter() - start
     result = {
@@ -74,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         "workers": args.workers,
         "returncode": process.returncode,
         "wall_s": wall,
-        "peak_rss_mb": peak / 2**20,
+        "peak_pss_mb": peak_pss / 2**20,
+        "peak_rss_mb": peak_rss / 2**20,
         "out": out,
     }
     json.dump(result, sys.stdout, indent=2)

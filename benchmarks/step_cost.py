@@ -30,6 +30,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from controllers import CartesianComputedTorque
 from harness import robot
 from harness.kinematics import pose_error
 from harness.scenario import load_scenario
@@ -137,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     model = robot.mujoco_model(scenario.timing.dt)
     q = _configurations(model, args.nsim)
     cartesian = next(c for c in scenario.controllers if c.name == "cartesian_ct").build()
+    assert isinstance(cartesian, CartesianComputedTorque)
     runs: dict[str, list[float]] = {"bare": [], "naive": []}
     runs.update({c.name: [] for c in scenario.controllers})
     for _ in range(args.repeat):

@@ -1,5 +1,10 @@
-"""A whole campaign: sample the configurations, cut the episodes into shards, run them,
-then gather the statistics from the files the shards wrote."""
+"""A whole campaign: sample the configurations, cut the episodes into shards, run the shards
+not done yet, write each as it finishes, then gather the statistics from the files.
+
+An output directory belongs to one scenario, recorded by the digest of the resolved scenario
+in ``manifest.json``. Running the same scenario again on it resumes: whole shards are kept,
+missing or damaged ones are run. Another scenario is refused unless ``overwrite`` is set.
+"""
 
 from __future__ import annotations
 
@@ -16,12 +21,12 @@ import numpy as np
 import pyarrow as pa
 
 from harness import statistics, store
-from harness.errors import OutputError
-from harness.executors import run_local
+from harness.errors import CampaignInterrupted, OutputError
+from harness.executors import run_dask, run_local
 from harness.robot import PinocchioPanda
 from harness.sampling import SelfCollisionChecker, sample_configurations
 from harness.scenario import Scenario
-from harness.shard import Shard, ShardReport, ShardTask
+from harness.shard import Shard, ShardOutput, ShardTask
 
 DEFAULT_SHARD_CONFIGS = 64
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
@@ -58,65 +63,150 @@ def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS
     return CampaignPlan(q_star=q_star, self_collision=self_collision, shards=shards)
 
 
-def shard_tasks(
-    scenario: Scenario, plan: CampaignPlan, out_dir: Path, shards: tuple[Shard, ...]
-) -> Iterator[ShardTask]:
-    """The worker tasks of the given shards."""
-    for shard in shards:
-        window = slice(shard.first_config, shard.stop_config)
-        yield ShardTask(
+def shard_tasks(scenario: Scenario, plan: CampaignPlan) -> list[ShardTask]:
+    """The worker task of every shard of the plan."""
+    return [
+        ShardTask(
             scenario=scenario,
             shard=shard,
-            q_star=plan.q_star[window],
-            self_collision=plan.self_collision[window],
-            out_dir=out_dir,
+            q_star=plan.q_star[shard.first_config : shard.stop_config],
+            self_collision=plan.self_collision[shard.first_config : shard.stop_config],
         )
+        for shard in plan.shards
+    ]
 
 
 def prepare_output(out_dir: Path) -> None:
     """Create the output directory, or say clearly why it cannot be written."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / ".write-test"
+        probe = out_dir / ".write-test.tmp"
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
         raise OutputError(f"cannot write to the output directory {out_dir}: {exc.strerror or exc}") from None
 
 
+def open_output(
+    scenario: Scenario, out_dir: Path, shard_configs: int, overwrite: bool, log: Callable[[str], None]
+) -> dict[str, Any]:
+    """Check that ``out_dir`` may receive this campaign; return the manifest to run under.
+
+    A directory with the same scenario resumes under its recorded shard size; another
+    scenario's is refused, or emptied when ``overwrite`` is set.
+    """
+    prepare_output(out_dir)
+    manifest_path = out_dir / store.MANIFEST
+    if overwrite:
+        store.remove_campaign(out_dir)
+    if manifest_path.exists():
+        try:
+            old = store.read_json(manifest_path)
+            digest, name = old["scenario_digest"], old["scenario"]["name"]
+            recorded_shard_configs = int(old["shard_configs"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise OutputError(
+                f"{manifest_path} is unreadable ({exc.__class__.__name__}); pass --overwrite to start afresh"
+            ) from None
+        if digest != scenario.digest():
+            raise OutputError(
+                f"{out_dir} holds another campaign ('{name}', scenario digest {digest[:12]}), not "
+                f"'{scenario.name}' ({scenario.digest()[:12]}): choose another --out, or pass "
+                "--overwrite to delete it and start afresh"
+            )
+        if recorded_shard_configs != shard_configs:
+            log(f"resuming with the recorded shard size of {recorded_shard_configs} configurations")
+        old["shard_configs"] = recorded_shard_configs
+        return old
+    if any(
+        (out_dir / folder).exists() and any((out_dir / folder).iterdir())
+        for folder in (store.EPISODES, store.TRACES)
+    ):
+        raise OutputError(
+            f"{out_dir} holds campaign files but no {store.MANIFEST}: choose another --out, or pass "
+            "--overwrite to delete them"
+        )
+    return _new_manifest(scenario, shard_configs)
+
+
 def run_campaign(
     scenario: Scenario,
     out_dir: Path,
     *,
+    executor: str = "local",
     workers: int = 1,
+    scheduler: str | None = None,
     shard_configs: int = DEFAULT_SHARD_CONFIGS,
-    progress: Callable[[int, int, ShardReport], None] | None = None,
+    overwrite: bool = False,
+    progress: Callable[[int, int, ShardOutput], None] | None = None,
+    log: Callable[[str], None] = lambda message: None,
 ) -> dict[str, Any]:
-    """Run every shard of the campaign, then write configs, profile, summary and manifest.
+    """Run every shard not yet done, then write configs, profile, summary and manifest.
+
+    Args:
+        scenario: the campaign.
+        out_dir: its output directory.
+        executor: ``local`` (this machine's processes) or ``dask``.
+        workers: worker processes (``local``, or ``dask`` without ``scheduler``).
+        scheduler: address of a running Dask scheduler (``dask`` only).
+        shard_configs: configurations per shard, for a new output directory.
+        overwrite: delete what ``out_dir`` holds and start afresh.
+        progress: called after each shard with (shards done, shards in all, output).
+        log: called with a line for each notable event (resume, damaged shard).
 
     Returns:
         The summary (as written to ``summary.json``).
+
+    Raises:
+        OutputError: ``out_dir`` cannot be written or holds another campaign.
+        CampaignInterrupted: on Ctrl-C; the shards finished so far are kept.
     """
-    prepare_output(out_dir)
     start = time.perf_counter()
-    plan = plan_campaign(scenario, shard_configs)
-    manifest = _manifest(scenario, shard_configs, workers)
+    manifest = open_output(scenario, out_dir, shard_configs, overwrite, log)
+    plan = plan_campaign(scenario, manifest["shard_configs"])
+    tasks = shard_tasks(scenario, plan)
+    removed = store.remove_temporary_files(out_dir)
+    if removed:
+        log(f"removed {removed} partly written files of an interrupted run")
+    todo = []
+    for task in tasks:
+        damage = store.shard_damage(out_dir, task.name, task.expected_rows)
+        if damage is None:
+            continue
+        if damage != "missing":
+            log(f"shard {task.name} is damaged ({damage}): recomputing it")
+        todo.append(task)
+    done = len(tasks) - len(todo)
+    if done:
+        log(f"resuming: {done} of {len(tasks)} shards already done in {out_dir}")
+    manifest.update(complete=False, executor=executor, workers=workers)
     store.write_json(manifest, out_dir / store.MANIFEST)
-    tasks = list(shard_tasks(scenario, plan, out_dir, plan.shards))
-    for done, report in enumerate(run_local(tasks, workers), start=1):
-        if progress is not None:
-            progress(done, len(tasks), report)
+    try:
+        for output in _execute(todo, executor, workers, scheduler):
+            store.write_shard(out_dir, output.name, output.episodes, output.traces)
+            done += 1
+            if progress is not None:
+                progress(done, len(tasks), output)
+    except KeyboardInterrupt:
+        raise CampaignInterrupted(done, len(tasks), out_dir) from None
     summary = finalize(scenario, plan, out_dir)
-    manifest["wall_time_s"] = time.perf_counter() - start
     manifest["complete"] = True
+    manifest["wall_time_s"] = time.perf_counter() - start
     store.write_json(manifest, out_dir / store.MANIFEST)
     return summary
+
+
+def _execute(
+    tasks: list[ShardTask], executor: str, workers: int, scheduler: str | None
+) -> Iterator[ShardOutput]:
+    if executor == "dask":
+        return run_dask(tasks, scheduler=scheduler, workers=workers)
+    return run_local(tasks, workers)
 
 
 def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str, Any]:
     """Write ``configs.parquet``, ``profile.parquet`` and ``summary.json`` from the shards."""
     episodes = store.read_episodes(out_dir)
-    kept = statistics.kept_episodes(episodes)
     configs: dict[str, Any] = {
         "config_id": pa.array(np.arange(scenario.n_configs), pa.int32()),
         "q_star": store.vectors(plan.q_star),
@@ -133,12 +223,12 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     store.write_parquet(pa.Table.from_pandas(profile, preserve_index=False), out_dir / store.PROFILE)
     summary = statistics.summarize(episodes, scenario.n_configs)
     summary["scenario"] = scenario.name
-    summary["kept_episodes"] = int(kept.sum())
+    summary["kept_episodes"] = int(statistics.kept_episodes(episodes).sum())
     store.write_json(summary, out_dir / store.SUMMARY)
     return summary
 
 
-def _manifest(scenario: Scenario, shard_configs: int, workers: int) -> dict[str, Any]:
+def _new_manifest(scenario: Scenario, shard_configs: int) -> dict[str, Any]:
     versions: dict[str, str | None] = {}
     for name in _VERSIONED:
         try:
@@ -152,7 +242,6 @@ def _manifest(scenario: Scenario, shard_configs: int, workers: int) -> dict[str,
         "versions": versions,
         "git_commit": _git_commit(),
         "shard_configs": shard_configs,
-        "workers": workers,
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "complete": False,
         "wall_time_s": None,

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from harness.errors import HarnessError
+from harness.errors import CampaignInterrupted, HarnessError
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "paper-random.toml"
@@ -65,13 +65,15 @@ def _progress(start: float):
 
 
 def run_campaign_main(argv: list[str] | None = None) -> int:
-    """``run-campaign [SCENARIO] [--out DIR] [--workers N]``."""
+    """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
     from harness.campaign import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
+    from harness.executors import EXECUTORS
     from harness.scenario import load_scenario
 
     parser = argparse.ArgumentParser(
         prog="run-campaign",
-        description="Run a force-step validation campaign and print its static-error table.",
+        description="Run a force-step validation campaign and print its static-error table. "
+        "Run again on the same output directory to resume an interrupted campaign.",
     )
     parser.add_argument(
         "scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario TOML file (default: %(default)s)"
@@ -86,40 +88,61 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         help="worker processes (default: %(default)s, the CPU count)",
     )
     parser.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default=None,
+        help="where shards run (default: local; dask with --scheduler)",
+    )
+    parser.add_argument(
+        "--scheduler", default=None, help="address of a running Dask scheduler, tcp://HOST:PORT"
+    )
+    parser.add_argument(
         "--shard-configs",
         type=int,
         default=DEFAULT_SHARD_CONFIGS,
         help="configurations per shard (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--overwrite", action="store_true", help="delete what the output directory holds, start afresh"
     )
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error("--workers must be at least 1")
     if args.shard_configs < 1:
         parser.error("--shard-configs must be at least 1")
+    executor = args.executor or ("dask" if args.scheduler else "local")
+    if args.scheduler and executor != "dask":
+        parser.error("--scheduler goes with --executor dask")
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
     try:
         scenario = load_scenario(args.scenario)
         out_dir = args.out if args.out is not None else Path("results") / scenario.name
         start = time.perf_counter()
-        print(
+        log(
             f"campaign {scenario.name}: {scenario.n_configs} configurations, "
             f"{len(scenario.forces.steps())} force steps, "
-            f"{len(scenario.controllers)} controllers -> {out_dir}",
-            file=sys.stderr,
-            flush=True,
+            f"{len(scenario.controllers)} controllers -> {out_dir} ({executor} executor)"
         )
         summary = run_campaign(
             scenario,
             out_dir,
+            executor=executor,
             workers=args.workers,
+            scheduler=args.scheduler,
             shard_configs=args.shard_configs,
+            overwrite=args.overwrite,
             progress=_progress(start),
+            log=log,
         )
+    except CampaignInterrupted as exc:
+        print(f"run-campaign: {exc}", file=sys.stderr)
+        return 130
     except HarnessError as exc:
         print(f"run-campaign: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("run-campaign: interrupted", file=sys.stderr)
-        return 130
     print(summary_table(summary))
     print(f"wall time {time.perf_counter() - start:.1f} s; results in {out_dir}")
     return 0

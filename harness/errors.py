@@ -27,3 +27,20 @@ class OutputError(HarnessError):
 
 class RobotModelError(HarnessError):
     """The robot description cannot be found or loaded."""
+
+
+class RegressionInputError(HarnessError):
+    """A regression check that cannot be made: a missing or unreadable campaign or baseline file,
+    or a baseline recorded for another scenario. The message names the file."""
+
+
+class CampaignInterrupted(HarnessError):
+    """The user stopped a campaign (Ctrl-C); the shards finished so far are kept."""
+
+    def __init__(self, done: int, total: int, out_dir: object) -> None:
+        super().__init__(
+            f"interrupted: {done} of {total} shards are finished and kept in {out_dir}; "
+            "run the same command again to resume"
+        )
+        self.done = done
+        self.total = total

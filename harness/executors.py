@@ -1,32 +1,108 @@
-"""Where shards run: in this process, or in a pool of local worker processes.
+"""Where shards run: this machine's processes, or a Dask cluster.
 
-An executor takes shard tasks and yields their reports as they finish, in any order. Shards
-are independent and their results do not depend on where they ran.
+An executor takes shard tasks and yields their outputs as they finish, in any order; the
+campaign writes each one as it arrives. Shards are independent and pure, so where they ran,
+and how often, does not change their results.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import multiprocessing
+import signal
 from collections.abc import Iterable, Iterator
 
-from harness.shard import ShardReport, ShardTask, run_shard
+from harness.errors import HarnessError
+from harness.shard import ShardOutput, ShardTask, run_shard
+
+EXECUTORS = ("local", "dask")
+_POOL_RESTARTS = 3
 
 
-def run_local(tasks: Iterable[ShardTask], workers: int) -> Iterator[ShardReport]:
-    """Run the tasks on ``workers`` processes of this machine (in this process for 1)."""
-    tasks = list(tasks)
-    if workers <= 1 or len(tasks) <= 1:
-        for task in tasks:
+def _ignore_sigint() -> None:
+    # Ctrl-C is the campaign's to handle: it stops the pool itself, workers included.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_local(tasks: Iterable[ShardTask], workers: int) -> Iterator[ShardOutput]:
+    """Run the tasks on ``workers`` processes of this machine (in this process for 1).
+
+    A worker process that dies (killed, out of memory) loses only the shard it was running,
+    which runs again in a fresh pool, up to a few times.
+    """
+    pending = {task.name: task for task in tasks}
+    if workers <= 1:
+        for task in pending.values():
             yield run_shard(task)
         return
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = [pool.submit(run_shard, task) for task in tasks]
+    for attempt in range(_POOL_RESTARTS + 1):
+        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
+        futures = {pool.submit(run_shard, task): name for name, task in pending.items()}
         try:
             for future in concurrent.futures.as_completed(futures):
+                output = future.result()
+                del pending[futures[future]]
+                yield output
+        except concurrent.futures.process.BrokenProcessPool:
+            if attempt == _POOL_RESTARTS:
+                raise HarnessError(f"worker processes kept dying; {len(pending)} shards not run") from None
+            continue
+        finally:
+            _stop(pool)
+        return
+
+
+def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Shut the pool down now, ending the shards still running (they wrote nothing)."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=10)
+
+
+def run_dask(
+    tasks: Iterable[ShardTask], *, scheduler: str | None = None, workers: int = 1
+) -> Iterator[ShardOutput]:
+    """Run the tasks on a Dask cluster.
+
+    Args:
+        tasks: the shards.
+        scheduler: address of an existing scheduler (``tcp://HOST:PORT``); when None, a
+            ``distributed.LocalCluster`` of ``workers`` single-threaded processes is started
+            for the run and stopped after it.
+        workers: worker processes of the local cluster.
+
+    The scheduler reruns the shard of a worker that dies on another worker.
+    """
+    try:
+        import distributed
+    except ImportError:
+        raise HarnessError(
+            "the dask executor needs Dask distributed: install it with "
+            '`python3 -m pip install -e ".[cluster]"`'
+        ) from None
+    cluster = None
+    try:
+        if scheduler is None:
+            cluster = distributed.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            client = distributed.Client(cluster)
+        else:
+            try:
+                client = distributed.Client(scheduler, timeout="20s")
+            except OSError as exc:
+                raise HarnessError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        with client:
+            # pure=False: a rerun after an interruption must really run again.
+            futures = [client.submit(run_shard, task, key=f"shard-{task.name}", pure=False) for task in tasks]
+            for future in distributed.as_completed(futures):
                 yield future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+                future.release()
+    finally:
+        if cluster is not None:
+            cluster.close()

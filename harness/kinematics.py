@@ -88,14 +88,17 @@ class KinematicsReader:
         self._site = model.site(site).id
         self._qvel = batch.bind("qvel")
         self._cdof = batch.bind("cdof")
-        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else None
         self._subtree_com = batch.bind("subtree_com")
         self._site_xpos = batch.bind("site_xpos")
         self._site_xmat = batch.bind("site_xmat")
-        self._M_sparse = batch.bind("M") if MASS_MATRIX in needs else None
-        self._qLD = batch.bind("qLD") if MASS_FACTOR in needs else None
-        self._qLDiagInv = batch.bind("qLDiagInv") if MASS_FACTOR in needs else None
-        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else None
+        # Bind only what is needed: every bound output is copied out after each step.
+        sources = {
+            JDOT_QDOT: ("cdof_dot",),
+            MASS_MATRIX: ("M",),
+            MASS_FACTOR: ("qLD", "qLDiagInv"),
+            BIAS: ("qfrc_bias",),
+        }
+        self._fields = {field: batch.bind(field) for need in needs for field in sources.get(need, ())}
         # Sparse lower-triangular M -> dense: flat indices of (row, col) and (col, row).
         rows = np.repeat(np.arange(nv), model.M_rownnz)
         self._M_lower = rows * nv + model.M_colind
@@ -135,21 +138,21 @@ class KinematicsReader:
             # Spatial acceleration at O from cdof_dot, moved to the tool point, plus the
             # classical term ω × v of the tool point.
             qvel = self._qvel[:, :, None]
-            a_spatial = np.matmul(self._cdof_dot.transpose(0, 2, 1), qvel)[:, :, 0]
+            a_spatial = np.matmul(self._fields["cdof_dot"].transpose(0, 2, 1), qvel)[:, :, 0]
             twist = np.matmul(s.J_world_tcp, qvel)[:, :, 0]
             s.Jdot_qdot[:, :3] = a_spatial[:, 3:] + _cross(a_spatial[:, :3], r[:, 0], self._tmp3)
             s.Jdot_qdot[:, :3] += _cross(twist[:, 3:], twist[:, :3], self._tmp3)
             s.Jdot_qdot[:, 3:] = a_spatial[:, :3]
         if MASS_MATRIX in needs:
             M = s.M.reshape(len(s.M), -1)
-            M[:, self._M_lower] = self._M_sparse
-            M[:, self._M_upper] = self._M_sparse
+            M[:, self._M_lower] = self._fields["M"]
+            M[:, self._M_upper] = self._fields["M"]
         if MASS_FACTOR in needs:
-            s.mass_factor.update(self._qLD, self._qLDiagInv)
+            s.mass_factor.update(self._fields["qLD"], self._fields["qLDiagInv"])
         if JACOBIAN_BATCH_LAST in needs:
             s.Jt_batch_last[:] = s.J_world_tcp.transpose(2, 1, 0)
         if BIAS in needs:
-            s.bias[:] = self._qfrc_bias
+            s.bias[:] = self._fields["qfrc_bias"]
         if GRAVITY in needs:
             # z-component of column j of the Jacobian at subtree j's centre of mass.
             r_com = self._subtree_com[:, 1:, :] - origin  # (n, 7, 3)

@@ -31,8 +31,8 @@ class PinocchioDynamics:
             M[i] = pinocchio.crba(self._model, self._data, qi)
             J[i] = pinocchio.computeFrameJacobian(self._model, self._data, qi, self._frame, frame)
         # crba fills the upper triangle only.
-        upper = np.triu(M)
-        M[:] = upper + np.triu(upper, 1).transpose(0, 2, 1)
+        lower = np.tril_indices(nv, -1)
+        M[:, lower[0], lower[1]] = M[:, lower[1], lower[0]]
         return M, J
 
 

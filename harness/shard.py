@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -51,21 +50,34 @@ class ShardTask:
         shard: which episodes.
         q_star: commanded configurations of the shard's configurations [rad], (k, 7).
         self_collision: whether each of them collides with itself, (k,).
-        out_dir: the campaign's output directory.
     """
 
     scenario: Scenario
     shard: Shard
     q_star: np.ndarray
     self_collision: np.ndarray
-    out_dir: Path
+
+    @property
+    def name(self) -> str:
+        """File name stem of the shard's tables."""
+        return self.shard.name(self.scenario)
+
+    @property
+    def expected_rows(self) -> tuple[int, int]:
+        """Rows of the shard's (episodes, traces) tables."""
+        n_forces = len(self.scenario.forces.steps())
+        n_samples = len(timeline_of(self.scenario).sample_steps)
+        simulated = int((~self.self_collision).sum()) * n_forces
+        return len(self.self_collision) * n_forces, simulated * n_samples
 
 
 @dataclass(frozen=True)
-class ShardReport:
-    """What a finished shard tells the campaign: its name, counts by status, and wall time."""
+class ShardOutput:
+    """A finished shard: its tables, its counts by status, and its wall time [s]."""
 
     name: str
+    episodes: pa.Table
+    traces: pa.Table
     status_counts: dict[str, int]
     wall_s: float
 
@@ -96,8 +108,8 @@ def episode_ids(
     return (controller_index * scenario.n_configs + config_ids) * n_forces + force_index
 
 
-def run_shard(task: ShardTask, nthread: int = 1) -> ShardReport:
-    """Simulate a shard's episodes, predict their deviations, write its two tables."""
+def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
+    """Simulate a shard's episodes and predict their deviations; return its two tables."""
     start = time.perf_counter()
     scenario, shard = task.scenario, task.shard
     spec = scenario.controllers[shard.controller_index]
@@ -162,28 +174,26 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardReport:
             "settle_spread": pa.array(settle_spread, pa.float64()),
         }
     )
-    name = shard.name(scenario)
     if results is not None:
         traces = _trace_table(controller, dynamics, ids[simulated], force_world[simulated], timeline, results)
     else:
-        traces = _trace_table_empty()
-    # Traces first: a shard counts as done once its episodes file exists.
-    store.write_parquet(traces, task.out_dir / store.TRACES / f"{name}.parquet")
-    store.write_parquet(episodes, task.out_dir / store.EPISODES / f"{name}.parquet")
+        traces = TRACE_SCHEMA.empty_table()
     counts = {s.name: int((status == s).sum()) for s in Status}
-    return ShardReport(name=name, status_counts=counts, wall_s=time.perf_counter() - start)
+    return ShardOutput(
+        name=task.name,
+        episodes=episodes,
+        traces=traces,
+        status_counts=counts,
+        wall_s=time.perf_counter() - start,
+    )
 
 
-_TRACE_SCHEMA = pa.schema(
+TRACE_SCHEMA = pa.schema(
     [("episode_id", pa.int64()), ("t", pa.float32())]
     + [(f"dev_sim_{a}", pa.float32()) for a in AXES]
     + [(f"dev_pred_{a}", pa.float32()) for a in AXES]
     + [("err", pa.float32())]
 )
-
-
-def _trace_table_empty() -> pa.Table:
-    return _TRACE_SCHEMA.empty_table()
 
 
 def _trace_table(
@@ -211,4 +221,4 @@ def _trace_table(
     for k, a in enumerate(AXES):
         columns[f"dev_pred_{a}"] = pred[:, :, k].reshape(-1).astype(np.float32)
     columns["err"] = err.reshape(-1).astype(np.float32)
-    return pa.table(columns, schema=_TRACE_SCHEMA)
+    return pa.table(columns, schema=TRACE_SCHEMA)

@@ -78,6 +78,57 @@ def write_json(data: Any, path: Path) -> None:
         raise
 
 
+def write_shard(out_dir: Path, name: str, episodes: pa.Table, traces: pa.Table) -> None:
+    """Write a finished shard's two tables. Traces first: a shard counts as done once its
+    episodes file exists (and both read back whole, see :func:`shard_damage`)."""
+    write_parquet(traces, out_dir / TRACES / f"{name}.parquet")
+    write_parquet(episodes, out_dir / EPISODES / f"{name}.parquet")
+
+
+def shard_files(out_dir: Path, name: str) -> tuple[Path, Path]:
+    """Paths of a shard's (episodes, traces) files."""
+    return out_dir / EPISODES / f"{name}.parquet", out_dir / TRACES / f"{name}.parquet"
+
+
+def shard_damage(out_dir: Path, name: str, expected_rows: tuple[int, int]) -> str | None:
+    """Why a shard written earlier cannot be kept, or None if it is whole.
+
+    Returns:
+        ``"missing"`` when its episodes file does not exist (it never finished), else a
+        description of the damage (unreadable or truncated file, wrong row count).
+    """
+    paths = shard_files(out_dir, name)
+    if not paths[0].exists():
+        return "missing"
+    for path, rows in zip(paths, expected_rows, strict=True):
+        try:
+            found = pq.read_table(path).num_rows
+        except (OSError, pa.ArrowException) as exc:
+            return f"{path.name} in {path.parent.name}/ is unreadable ({exc.__class__.__name__})"
+        if found != rows:
+            return f"{path.name} in {path.parent.name}/ has {found} rows instead of {rows}"
+    return None
+
+
+def remove_temporary_files(out_dir: Path) -> int:
+    """Delete what interrupted writes left behind; return how many files."""
+    leftovers = [p for folder in (EPISODES, TRACES) for p in (out_dir / folder).glob(".*.tmp")]
+    leftovers += list(out_dir.glob(".*.tmp"))
+    for path in leftovers:
+        path.unlink(missing_ok=True)
+    return len(leftovers)
+
+
+def remove_campaign(out_dir: Path) -> None:
+    """Delete every file a campaign writes in ``out_dir`` (for ``--overwrite``)."""
+    for folder in (EPISODES, TRACES):
+        for path in (out_dir / folder).glob("*.parquet"):
+            path.unlink()
+    remove_temporary_files(out_dir)
+    for name in (MANIFEST, CONFIGS, PROFILE, SUMMARY):
+        (out_dir / name).unlink(missing_ok=True)
+
+
 def read_json(path: Path) -> Any:
     """The JSON document at ``path``."""
     return json.loads(path.read_text())

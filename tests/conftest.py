@@ -7,9 +7,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pandas as pd
 import pytest
 
-from harness import robot
+from harness import robot, store
 from harness.predictions import PinocchioDynamics
 
 SMALL_SCENARIO = """
@@ -74,3 +75,20 @@ def write_scenario(tmp_path: Path, text: str = SMALL_SCENARIO, name: str = "scen
     path = tmp_path / name
     path.write_text(textwrap.dedent(text))
     return path
+
+
+def read_dataset(out: Path) -> dict[str, pd.DataFrame]:
+    """Every table of a campaign, rows in a canonical order (files may come in any order)."""
+    return {
+        "episodes": store.read_episodes(out),
+        "traces": store.read_traces(out),
+        "configs": pd.read_parquet(out / store.CONFIGS),
+        "profile": pd.read_parquet(out / store.PROFILE),
+    }
+
+
+def assert_same_dataset(a: Path, b: Path) -> None:
+    """The two campaigns hold the same rows and values in every table."""
+    first, second = read_dataset(a), read_dataset(b)
+    for name in first:
+        pd.testing.assert_frame_equal(first[name], second[name], check_exact=True, obj=name)

@@ -63,5 +63,5 @@ def test_campaign_cost_benchmark_measures_a_real_run(tmp_path):
         timeout=120,
     )
     figures = json.loads(result.stdout)
-    assert figures["returncode"] == 0 and figures["wall_s"] > 0 and figures["peak_rss_mb"] > 10
+    assert figures["returncode"] == 0 and figures["wall_s"] > 0 and figures["peak_pss_mb"] > 10
     assert (tmp_path / "out" / "summary.json").is_file()

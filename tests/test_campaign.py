@@ -14,7 +14,7 @@ from harness import statistics, store
 from harness.campaign import run_campaign
 from harness.cli import run_campaign_main
 from harness.scenario import load_scenario
-from tests.conftest import SMALL_SCENARIO, write_scenario
+from tests.conftest import SMALL_SCENARIO, assert_same_dataset, read_dataset, write_scenario
 
 
 @pytest.fixture(scope="module")
@@ -27,21 +27,12 @@ def tiny_campaign(tmp_path_factory) -> tuple[Path, Path]:
     return scenario_path, out
 
 
-def _dataset(out: Path) -> dict[str, pd.DataFrame]:
-    return {
-        "episodes": store.read_episodes(out),
-        "traces": store.read_traces(out),
-        "configs": pd.read_parquet(out / store.CONFIGS),
-        "profile": pd.read_parquet(out / store.PROFILE),
-    }
-
-
 def test_campaign_writes_every_table(tiny_campaign):
     """One configs row per sample, one episode row per controller x config x force step,
     traces for the simulated episodes, a profile and a summary per controller and axis."""
     scenario_path, out = tiny_campaign
     scenario = load_scenario(scenario_path)
-    data = _dataset(out)
+    data = read_dataset(out)
     n_episodes = scenario.n_configs * len(scenario.forces.steps()) * len(scenario.controllers)
     assert len(data["configs"]) == scenario.n_configs
     assert len(data["episodes"]) == n_episodes
@@ -87,9 +78,7 @@ def test_same_seed_gives_identical_files_whatever_the_sharding(tiny_campaign, tm
     scenario_path, out = tiny_campaign
     again = tmp_path / "again"
     run_campaign(load_scenario(scenario_path), again, workers=2, shard_configs=2)
-    first, second = _dataset(out), _dataset(again)
-    for name in first:
-        pd.testing.assert_frame_equal(first[name], second[name], check_exact=True, obj=name)
+    assert_same_dataset(out, again)
 
 
 def test_divergent_simulations_are_recorded_not_fatal(tmp_path):

@@ -1,0 +1,136 @@
+"""Campaigns never lose work: shards are written atomically as they finish, a rerun resumes,
+damaged shards are recomputed, another scenario is refused, and the Dask executor gives the
+same data as the local one."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from harness import store
+from harness.campaign import run_campaign
+from harness.errors import OutputError
+from harness.scenario import load_scenario
+from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
+
+# The tiny scenario on 6 configurations, one per shard: 12 shards of 4 episodes.
+SCENARIO = SMALL_SCENARIO.replace("n_configs = 3", "n_configs = 6")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, Path]:
+    """The scenario file and one uninterrupted run of it."""
+    root = tmp_path_factory.mktemp("reference")
+    path = write_scenario(root, SCENARIO)
+    out = root / "out"
+    run_campaign(load_scenario(path), out, workers=1, shard_configs=1)
+    return path, out
+
+
+def _command(scenario: Path, out: Path, *extra: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "harness.cli",
+        str(scenario),
+        "--out",
+        str(out),
+        "--shard-configs",
+        "1",
+        *extra,
+    ]
+
+
+def _start(command: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+
+
+def _wait_for_shards(out: Path, count: int, process: subprocess.Popen, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        if len(list((out / store.EPISODES).glob("*.parquet"))) >= count:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"no {count} shards in {out} in time (exit {process.poll()})")
+
+
+def test_killed_campaign_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
+    """SIGKILL part-way through, then the same command again: finished shards are kept, the
+    rest run, and every table equals an uninterrupted run's."""
+    scenario, expected = reference
+    out = tmp_path / "out"
+    process = _start(_command(scenario, out, "--workers", "1"))
+    _wait_for_shards(out, 3, process)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    assert process.returncode == -signal.SIGKILL
+    kept = len(list((out / store.EPISODES).glob("*.parquet")))
+    assert 3 <= kept < 12
+    resumed = subprocess.run(
+        _command(scenario, out, "--workers", "1"), cwd=ROOT, capture_output=True, text=True
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"resuming: {kept} of 12 shards already done" in resumed.stderr
+    assert_same_dataset(out, expected)
+
+
+def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
+    """SIGINT (Ctrl-C) to a two-worker run: exit 130 with a message on how to resume; the
+    finished shards stay whole, and resuming completes the dataset."""
+    scenario, expected = reference
+    out = tmp_path / "out"
+    process = _start(_command(scenario, out, "--workers", "2"))
+    _wait_for_shards(out, 2, process)
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "run the same command again to resume" in stderr and "Traceback" not in stderr
+    run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1)
+    assert_same_dataset(out, expected)
+
+
+def test_damaged_shard_is_recomputed_on_resume(reference, tmp_path):
+    """A truncated shard file is detected on resume, named in the log, and recomputed."""
+    scenario, expected = reference
+    out = tmp_path / "out"
+    run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1)
+    victim = sorted((out / store.EPISODES).glob("*.parquet"))[3]
+    victim.write_bytes(victim.read_bytes()[: victim.stat().st_size // 2])
+    lines: list[str] = []
+    run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1, log=lines.append)
+    assert any(victim.stem in line and "damaged" in line and "recomputing" in line for line in lines)
+    assert any("resuming: 11 of 12 shards already done" in line for line in lines)
+    assert_same_dataset(out, expected)
+
+
+def test_another_scenario_is_refused_unless_overwrite(reference, tmp_path):
+    """An output directory holding another scenario is refused with a message naming both;
+    --overwrite empties it and runs the new one."""
+    _, expected = reference
+    other = write_scenario(tmp_path, SCENARIO.replace("seed = 7", "seed = 8"), "other.toml")
+    copy = tmp_path / "copy"
+    run_campaign(load_scenario(other), copy, workers=1)
+    with pytest.raises(OutputError, match="holds another campaign") as info:
+        run_campaign(load_scenario(reference[0]), copy, workers=1, shard_configs=1)
+    assert "--overwrite" in str(info.value)
+    run_campaign(load_scenario(reference[0]), copy, workers=1, shard_configs=1, overwrite=True)
+    assert_same_dataset(copy, expected)
+
+
+def test_dask_local_cluster_gives_the_local_dataset(reference, tmp_path):
+    """The dask executor on a two-worker LocalCluster, with another shard size, writes the
+    same rows and values as the local executor."""
+    scenario, expected = reference
+    out = tmp_path / "dask"
+    run_campaign(load_scenario(scenario), out, executor="dask", workers=2, shard_configs=2)
+    assert_same_dataset(out, expected)
+    assert store.read_json(out / store.MANIFEST)["executor"] == "dask"
