@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow as pa
 
 from harness import statistics, store
-from harness.errors import CampaignInterrupted, OutputError
+from harness.errors import CampaignInterruptedError, OutputError
 from harness.executors import run_dask, run_local
 from harness.robot import PinocchioPanda
 from harness.sampling import SelfCollisionChecker, sample_configurations
@@ -159,7 +159,7 @@ def run_campaign(
 
     Raises:
         OutputError: ``out_dir`` cannot be written or holds another campaign.
-        CampaignInterrupted: on Ctrl-C; the shards finished so far are kept.
+        CampaignInterruptedError: on Ctrl-C; the shards finished so far are kept.
     """
     start = time.perf_counter()
     manifest = open_output(scenario, out_dir, shard_configs, overwrite, log)
@@ -188,7 +188,7 @@ def run_campaign(
             if progress is not None:
                 progress(done, len(tasks), output)
     except KeyboardInterrupt:
-        raise CampaignInterrupted(done, len(tasks), out_dir) from None
+        raise CampaignInterruptedError(done, len(tasks), out_dir) from None
     summary = finalize(scenario, plan, out_dir)
     manifest["complete"] = True
     manifest["wall_time_s"] = time.perf_counter() - start

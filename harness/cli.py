@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from harness.errors import CampaignInterrupted, HarnessError
+from harness.errors import CampaignInterruptedError, HarnessError
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "paper-random.toml"
@@ -137,7 +137,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             progress=_progress(start),
             log=log,
         )
-    except CampaignInterrupted as exc:
+    except CampaignInterruptedError as exc:
         print(f"run-campaign: {exc}", file=sys.stderr)
         return 130
     except HarnessError as exc:

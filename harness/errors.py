@@ -34,7 +34,7 @@ class RegressionInputError(HarnessError):
     or a baseline recorded for another scenario. The message names the file."""
 
 
-class CampaignInterrupted(HarnessError):
+class CampaignInterruptedError(HarnessError):
     """The user stopped a campaign (Ctrl-C); the shards finished so far are kept."""
 
     def __init__(self, done: int, total: int, out_dir: object) -> None:

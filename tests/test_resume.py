@@ -4,10 +4,12 @@ same data as the local one."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -134,3 +136,62 @@ def test_dask_local_cluster_gives_the_local_dataset(reference, tmp_path):
     run_campaign(load_scenario(scenario), out, executor="dask", workers=2, shard_configs=2)
     assert_same_dataset(out, expected)
     assert store.read_json(out / store.MANIFEST)["executor"] == "dask"
+
+
+def _run_in_thread(**kwargs) -> tuple[threading.Thread, list[BaseException]]:
+    errors: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            run_campaign(**kwargs)
+        except BaseException as exc:  # reported by the test
+            errors.append(exc)
+
+    thread = threading.Thread(target=target)
+    thread.start()
+    return thread, errors
+
+
+def _wait_for_files(out: Path, count: int, thread: threading.Thread) -> None:
+    deadline = time.monotonic() + 60
+    while len(list((out / store.EPISODES).glob("*.parquet"))) < count:
+        assert thread.is_alive() and time.monotonic() < deadline, "campaign ended before the kill"
+        time.sleep(0.01)
+
+
+def test_local_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path):
+    """SIGKILL one of the local worker processes while it runs a shard: the pool is started
+    again, the lost shards rerun, and the dataset equals the uninterrupted one."""
+    scenario, expected = reference
+    out = tmp_path / "out"
+    thread, errors = _run_in_thread(scenario=load_scenario(scenario), out_dir=out, workers=2, shard_configs=1)
+    _wait_for_files(out, 2, thread)
+    victims = [p for p in multiprocessing.active_children() if "Process" in type(p).__name__]
+    assert victims
+    os.kill(victims[0].pid, signal.SIGKILL)
+    thread.join(timeout=120)
+    assert not errors, errors
+    assert_same_dataset(out, expected)
+
+
+def test_dask_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path):
+    """SIGKILL a Dask worker of an existing cluster while it runs a shard: the scheduler
+    reruns that shard elsewhere, and the dataset equals the uninterrupted one."""
+    distributed = pytest.importorskip("distributed")
+    scenario, expected = reference
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            pids = list(client.run(os.getpid).values())
+        thread, errors = _run_in_thread(
+            scenario=load_scenario(scenario),
+            out_dir=out,
+            executor="dask",
+            scheduler=cluster.scheduler_address,
+            shard_configs=1,
+        )
+        _wait_for_files(out, 2, thread)
+        os.kill(pids[0], signal.SIGKILL)
+        thread.join(timeout=120)
+    assert not errors, errors
+    assert_same_dataset(out, expected)

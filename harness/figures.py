@@ -1,0 +1,371 @@
+"""The report's figures, drawn with matplotlib's Agg backend in one style.
+
+Every length is stored in metres and shown with an SI prefix chosen for its size (pm, nm,
+µm, mm), so that a picometre plateau and a millimetre transient each read at a glance.
+
+Figures:
+
+- :func:`profile_figure`: the paper's Fig. 2 for one controller, one panel per force axis:
+  the error ‖ε̂(t)‖ - ‖ε_s(t)‖ over time, median as a line, interquartile range and 5-95 %
+  as bands, the force onset marked, and an inset zoomed on the static phase.
+- :func:`static_distribution_figure`: histograms of the static |error|, online and a priori,
+  on a log axis, one panel per controller.
+- :func:`error_vs_deviation_figure`: the static |error| against the size of the simulated
+  deviation ‖ε_s‖, one panel per controller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
+from matplotlib.transforms import blended_transform_factory
+
+STYLE: dict[str, Any] = {
+    "figure.dpi": 100,
+    "savefig.dpi": 110,
+    "font.size": 10.5,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10.5,
+    "legend.fontsize": 9.5,
+    "xtick.labelsize": 9.5,
+    "ytick.labelsize": 9.5,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.color": "0.9",
+    "grid.linewidth": 0.8,
+    "axes.axisbelow": True,
+}
+
+# The paper's Fig. 2 colours: solid blue median, blue IQR, light blue 5-95 %, purple onset.
+MEDIAN_COLOR = "#1f4e9c"
+IQR_COLOR = "#7ea6dc"
+P90_COLOR = "#d3e2f4"
+ONSET_COLOR = "#8e44ad"
+RELEASE_COLOR = "0.45"
+ONLINE_COLOR = "#1f4e9c"
+APRIORI_COLOR = "#d9730d"
+
+# (scale [m], unit), largest first.
+_PREFIXES = ((1.0, "m"), (1e-3, "mm"), (1e-6, "µm"), (1e-9, "nm"), (1e-12, "pm"), (1e-15, "fm"))
+# Fractions of the force phase: the inset shows its last quarter, its height fitted to the
+# bands over the last tenth, where the error has settled; it is drawn above 35-98 % of it.
+INSET_WINDOW = (0.75, 1.0)
+INSET_FIT = (0.9, 1.0)
+INSET_PLACE = (0.35, 0.98)
+
+
+def length_unit(magnitude_m: float) -> tuple[float, str]:
+    """The SI-prefixed unit (scale [m], name) in which ``magnitude_m`` [m] reads 1 to 999."""
+    for scale, unit in _PREFIXES:
+        if magnitude_m >= scale:
+            return scale, unit
+    return _PREFIXES[-1]
+
+
+def si_length(value_m: float, digits: int = 3, trailing_zeros: bool = False) -> str:
+    """A length [m] with ``digits`` significant digits and an SI prefix: ``-6.3 µm``, ``583 µm``.
+
+    With ``trailing_zeros`` every digit is written (``3.80 mm``, for tables). NaN reads as an
+    em dash and zero as ``0``.
+    """
+    if not math.isfinite(value_m):
+        return "—"
+    rounded = float(f"{value_m:.{digits}g}")
+    if rounded == 0:
+        return "0"
+    scale, unit = length_unit(abs(rounded))
+    number = (
+        f"{rounded / scale:#.{digits}g}".rstrip(".") if trailing_zeros else f"{rounded / scale:.{digits}g}"
+    )
+    return f"{number} {unit}".replace("-", "−")
+
+
+@contextmanager
+def _styled() -> Iterator[None]:
+    with plt.style.context(STYLE):
+        yield
+
+
+def _save(fig: Figure, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _log_length_axis(axis, lo_m: float, hi_m: float) -> None:
+    """A log axis of lengths [m] labelled with SI prefixes: every decade, or every third
+    (1 pm, 1 nm, 1 µm...) when the range spans more than four."""
+    decades = math.log10(hi_m / lo_m)
+    base = 1000.0 if decades > 4 else 10.0
+    axis.set_major_locator(LogLocator(base=base, numticks=40))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: si_length(v)))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=(1.0,) if base > 10 else "auto", numticks=40))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _empty(ax: Axes, title: str) -> None:
+    """A panel without data: its title and a word saying so."""
+    ax.set_axis_off()
+    ax.set_title(title)
+    ax.text(0.5, 0.5, "no kept episode", ha="center", va="center", transform=ax.transAxes, color="0.4")
+
+
+def _unit_formatter(scale: float) -> FuncFormatter:
+    return FuncFormatter(lambda v, _: f"{v / scale:g}".replace("-", "−"))
+
+
+def _bands(ax: Axes, frame: pd.DataFrame) -> None:
+    t = frame["t"].to_numpy()
+    ax.fill_between(t, frame["p05"], frame["p95"], color=P90_COLOR, hatch="..", edgecolor="#a9c4e6", lw=0)
+    ax.fill_between(t, frame["q25"], frame["q75"], color=IQR_COLOR, lw=0)
+    ax.plot(t, frame["median"], color=MEDIAN_COLOR, lw=1.6)
+
+
+def _zoom_limits(frame: pd.DataFrame, force_s: float) -> tuple[float, float]:
+    """Heights [m] of the inset: the 5-95 % band over the settled part of the force phase."""
+    fit = frame[(frame["t"] >= INSET_FIT[0] * force_s) & (frame["t"] < INSET_FIT[1] * force_s)]
+    lo, hi = float(fit["p05"].min()), float(fit["p95"].max())
+    span = hi - lo
+    if not span > 0:
+        span = max(abs(hi), 1e-12)
+    return lo - 0.25 * span, hi + 0.25 * span
+
+
+def _profile_panel(ax: Axes, frame: pd.DataFrame, force_s: float) -> None:
+    t = frame["t"].to_numpy()
+    _bands(ax, frame)
+    ax.axvline(0.0, color=ONSET_COLOR, ls="--", lw=1.4)
+    ax.axvline(force_s, color=RELEASE_COLOR, ls=":", lw=1.4)
+    lo, hi = float(frame["p05"].min()), float(frame["p95"].max())
+    extent = max(abs(lo), abs(hi), 1e-12)
+    ax.set_ylim(-1.1 * extent, 1.1 * extent)
+    ax.set_xlim(t[0], t[-1])
+    scale, unit = length_unit(extent)
+    ax.yaxis.set_major_formatter(_unit_formatter(scale))
+    ax.set_ylabel(f"‖ε̂‖ − ‖ε_s‖ [{unit}]")
+    ax.set_xlabel("time from the force onset [s]")
+
+    window = frame[(frame["t"] >= INSET_WINDOW[0] * force_s) & (frame["t"] < INSET_WINDOW[1] * force_s)]
+    if window.empty:
+        return
+    zoom_lo, zoom_hi = _zoom_limits(frame, force_s)
+    # The inset sits above the static phase, its right edge at the release; x in data units,
+    # y in axes fractions.
+    x0, x1 = INSET_PLACE[0] * force_s, INSET_PLACE[1] * force_s
+    inset = ax.inset_axes(
+        (x0, 0.56, x1 - x0, 0.32), transform=blended_transform_factory(ax.transData, ax.transAxes)
+    )
+    _bands(inset, window)
+    inset.set_xlim(float(window["t"].iloc[0]), float(window["t"].iloc[-1]))
+    inset.set_ylim(zoom_lo, zoom_hi)
+    zoom_scale, zoom_unit = length_unit(max(abs(zoom_lo), abs(zoom_hi)))
+    inset.yaxis.set_major_formatter(_unit_formatter(zoom_scale))
+    inset.yaxis.set_major_locator(MaxNLocator(4))
+    inset.xaxis.set_major_locator(MaxNLocator(3))
+    inset.tick_params(labelsize=8.5)
+    inset.set_facecolor("white")
+    inset.grid(True, color="0.92")
+    ratio = (2.2 * extent) / (zoom_hi - zoom_lo)
+    inset.set_title(f"static phase [{zoom_unit}], zoom ×{_ratio_text(ratio)}", fontsize=9, pad=3)
+    ax.indicate_inset_zoom(inset, edgecolor="0.35", alpha=0.8)
+
+
+def _ratio_text(ratio: float) -> str:
+    """A zoom ratio to two significant digits: ``29``, ``1.6·10⁵``."""
+    if ratio < 1000:
+        return f"{ratio:.2g}"
+    mantissa, exponent = f"{ratio:.1e}".split("e")
+    superscript = str(int(exponent)).translate(str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹"))
+    return f"{mantissa}·10{superscript}"
+
+
+def profile_figure(
+    profile: pd.DataFrame, controller: str, axes: list[str], force_s: float, forces_n: list[float], path: Path
+) -> None:
+    """The paper's Fig. 2 for one controller, a panel per force axis, both signs pooled.
+
+    Args:
+        profile: ``axis``, ``t`` [s from the onset], ``n`` and the quantiles ``p05``, ``q25``,
+            ``median``, ``q75``, ``p95`` [m] of the error, for this controller.
+        controller: its name, for the title.
+        axes: the force axes, one panel each, in order.
+        force_s: duration of the force phase [s].
+        forces_n: the signed force magnitudes pooled in each panel [N].
+        path: where to write the PNG.
+    """
+    magnitudes = ", ".join(f"{f:+g}".replace("-", "−") for f in forces_n)
+    with _styled():
+        fig, panels = plt.subplots(1, len(axes), figsize=(4.7 * len(axes), 4.3), squeeze=False)
+        for ax, axis in zip(panels[0], axes, strict=True):
+            frame = profile[profile["axis"] == axis].sort_values("t")
+            if frame.empty:
+                _empty(ax, f"force along {axis}")
+                continue
+            _profile_panel(ax, frame, force_s)
+            ax.set_title(f"force along {axis} ({magnitudes} N), n = {int(frame['n'].max())} episodes")
+        handles = [
+            plt.Line2D([], [], color=MEDIAN_COLOR, lw=1.6, label="median"),
+            plt.Rectangle((0, 0), 1, 1, color=IQR_COLOR, label="interquartile range"),
+            plt.Rectangle((0, 0), 1, 1, fc=P90_COLOR, ec="#a9c4e6", hatch="..", label="5 % – 95 %"),
+            plt.Line2D([], [], color=ONSET_COLOR, ls="--", lw=1.4, label="force onset"),
+            plt.Line2D([], [], color=RELEASE_COLOR, ls=":", lw=1.4, label="force release"),
+        ]
+        fig.suptitle(f"{controller}: error profile ‖ε̂(t)‖ − ‖ε_s(t)‖, online prediction", y=1.0)
+        fig.legend(handles=handles, loc="upper center", ncol=5, bbox_to_anchor=(0.5, 0.955), frameon=False)
+        fig.tight_layout(rect=(0, 0, 1, 0.9))
+        _save(fig, path)
+
+
+def _positive_range(values: list[np.ndarray]) -> tuple[float, float]:
+    positive = np.concatenate([v[v > 0] for v in values]) if values else np.zeros(0)
+    if positive.size == 0:
+        return 1e-15, 1e-12
+    return float(positive.min()), float(positive.max())
+
+
+def static_distribution_figure(static: pd.DataFrame, controllers: list[str], path: Path) -> None:
+    """Histograms of the static |error| [m], online and a priori, a panel per controller.
+
+    Args:
+        static: one row per kept episode: ``controller``, ``err_online``, ``err_apriori`` [m].
+        controllers: the panels, in order.
+        path: where to write the PNG.
+    """
+    magnitudes = [np.abs(static[c].to_numpy()) for c in ("err_online", "err_apriori")]
+    lo, hi = _positive_range(magnitudes)
+    bins = np.geomspace(lo / 1.2, hi * 1.2, 61)
+    with _styled():
+        fig, panels = plt.subplots(1, len(controllers), figsize=(4.7 * len(controllers), 3.8), squeeze=False)
+        for ax, controller in zip(panels[0], controllers, strict=True):
+            rows = static[static["controller"] == controller]
+            if rows.empty:
+                _empty(ax, controller)
+                continue
+            for column, color, ls, label in (
+                ("err_online", ONLINE_COLOR, "-", "online (H at q_final)"),
+                ("err_apriori", APRIORI_COLOR, "--", "a priori (H at q*)"),
+            ):
+                values = np.abs(rows[column].to_numpy())
+                zeros = int((values == 0).sum())
+                median = float(np.median(values)) if len(values) else math.nan
+                extra = f", {zeros} exactly 0" if zeros else ""
+                ax.hist(
+                    values[values > 0],
+                    bins=bins,
+                    histtype="step",
+                    color=color,
+                    ls=ls,
+                    lw=1.6,
+                    label=f"{label}: median {si_length(median)}{extra}",
+                )
+                if math.isfinite(median) and median > 0:
+                    ax.axvline(median, color=color, ls=ls, lw=0.9, alpha=0.7)
+            ax.set_xscale("log")
+            ax.set_xlim(bins[0], bins[-1])
+            _log_length_axis(ax.xaxis, bins[0], bins[-1])
+            ax.set_xlabel("|‖ε̂‖ − ‖ε_s‖| at the end of the force phase (log scale)")
+            ax.set_ylabel("episodes per bin")
+            ax.set_title(f"{controller} (n = {len(rows)})")
+            ax.legend(loc="upper left", frameon=False)
+            ax.set_ylim(0, ax.get_ylim()[1] * 1.3)
+        fig.tight_layout()
+        _save(fig, path)
+
+
+def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path: Path) -> None:
+    """The static |error| [m] against the simulated deviation's norm [m], a panel per controller.
+
+    Both axes are logarithmic: each panel shows every kept episode, online and a priori, their
+    medians in bins of the deviation, and the lines where the error is 10 % and 1 % of the
+    deviation. An error that grows with the deviation (slope 2 for a second-order term) and
+    climbs towards those lines is where the linear prediction ε̂ = H f stops describing the
+    robot.
+
+    Args:
+        static: one row per kept episode: ``controller``, ``deviation`` (‖ε_s‖ [m]),
+            ``err_online``, ``err_apriori`` [m].
+        controllers: the panels, in order.
+        path: where to write the PNG.
+    """
+    magnitudes = [np.abs(static[c].to_numpy()) for c in ("err_online", "err_apriori")]
+    lo, hi = _positive_range([*magnitudes, 0.1 * static["deviation"].to_numpy()])
+    ylim = (lo / 3, hi * 3)
+    with _styled():
+        fig, panels = plt.subplots(
+            1, len(controllers), figsize=(4.7 * len(controllers), 4.0), squeeze=False, sharey=True
+        )
+        for ax, controller in zip(panels[0], controllers, strict=True):
+            rows = static[static["controller"] == controller]
+            if rows.empty:
+                _empty(ax, controller)
+                continue
+            dev = rows["deviation"].to_numpy()
+            dev_lo, dev_hi = _positive_range([dev])
+            # At least a factor of 4 across, in 11 bins (odd: a constant deviation falls in the middle one).
+            widen = max(1.25, 2.0 / math.sqrt(dev_hi / dev_lo))
+            edges = np.geomspace(dev_lo / widen, dev_hi * widen, 12)
+            for column, color, marker in (
+                ("err_online", ONLINE_COLOR, "o"),
+                ("err_apriori", APRIORI_COLOR, "^"),
+            ):
+                err = np.abs(rows[column].to_numpy())
+                ax.scatter(dev, err, s=6, marker=marker, color=color, alpha=0.25, lw=0, rasterized=True)
+                which = np.digitize(dev, edges)
+                centres, medians = [], []
+                for b in range(1, len(edges)):
+                    in_bin = err[which == b]
+                    if len(in_bin) >= 3:
+                        centres.append(np.sqrt(edges[b - 1] * edges[b]))
+                        medians.append(np.median(in_bin))
+                ax.plot(centres, medians, color=color, lw=2, marker=marker, ms=4)
+            for fraction, text in ((1e-1, "10 %"), (1e-2, "1 %")):
+                ax.plot(edges[[0, -1]], fraction * edges[[0, -1]], color="0.5", ls=":", lw=1)
+                ax.annotate(
+                    f"{text} of ‖ε_s‖",
+                    (edges[0], fraction * edges[0]),
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                    fontsize=8.5,
+                    color="0.4",
+                )
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_ylim(*ylim)
+            ax.set_xlim(edges[0], edges[-1])
+            _log_length_axis(ax.yaxis, *ylim)
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v * 1e3:g}"))
+            ax.xaxis.set_minor_formatter(
+                FuncFormatter(lambda v, _: f"{v * 1e3:g}" if _leading(v) in (2, 5) else "")
+            )
+            ax.set_xlabel("simulated deviation ‖ε_s‖ [mm] (log scale)")
+            ax.set_title(f"{controller} (n = {len(rows)})")
+        panels[0][0].set_ylabel("|‖ε̂‖ − ‖ε_s‖| at the end of the force phase")
+        handles = [
+            plt.Line2D(
+                [], [], color=color, lw=2, marker=marker, ms=4, label=f"{label}: episodes and binned median"
+            )
+            for color, marker, label in ((ONLINE_COLOR, "o", "online"), (APRIORI_COLOR, "^", "a priori"))
+        ]
+        fig.legend(handles=handles, loc="upper center", ncol=2, bbox_to_anchor=(0.5, 1.0), frameon=False)
+        fig.tight_layout(rect=(0, 0, 1, 0.93))
+        _save(fig, path)
+
+
+def _leading(value: float) -> int:
+    """The leading digit of a positive number."""
+    return int(f"{value:e}"[0])

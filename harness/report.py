@@ -1,0 +1,586 @@
+"""``campaign-report DIR``: a page a researcher could put beside the paper.
+
+It writes ``DIR/report/index.html`` and its PNG figures next to it, a page that opens offline,
+with:
+
+- the scenario in brief (from ``manifest.json``);
+- the configurations sampled, kept and excluded by reason (from ``configs.parquet``);
+- the paper's Fig. 2 per controller and axis, both force signs pooled as in the paper: the
+  error profile ‖ε̂(t)‖ - ‖ε_s(t)‖ recomputed from ``traces/`` over the kept episodes with
+  :func:`harness.statistics.error_profile`, the function that wrote ``profile.parquet`` per sign;
+- the static-phase statistics (from ``summary.json``) beside the paper's section IV-B figures;
+- the distribution of the static errors and the static error against the deviation's size
+  (from ``episodes/``).
+
+Lengths are stored in metres and shown with an SI prefix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from harness import figures, statistics, store
+from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
+from harness.errors import HarnessError, OutputError
+
+REPORT_DIR = "report"
+INDEX = "index.html"
+# The paper's section IV-B: configurations kept of those sampled, Cartesian computed torque.
+PAPER_KEPT = (767, 1000)
+EXCLUSION_REASONS = ("self_collision", "joint_limit", "unstable", "not_settled")
+
+_MANIFEST_FIELDS = (
+    "scenario.name",
+    "scenario.sampling.n_configs",
+    "scenario.timing.dt",
+    "scenario.timing.hold",
+    "scenario.timing.force",
+    "scenario.timing.release",
+    "scenario.timing.record_rate_hz",
+    "scenario.forces.magnitudes_n",
+    "scenario.forces.axes",
+    "scenario.criteria",
+    "scenario.controllers",
+    "scenario_digest",
+    "seed",
+    "versions",
+    "complete",
+    "wall_time_s",
+)
+_CRITERIA_UNITS = {"settle_window": "s", "settle_tol": "m", "max_joint_speed": "rad/s"}
+_EPISODE_COLUMNS = {
+    "episode_id",
+    "config_id",
+    "controller",
+    "axis",
+    "force_n",
+    "status",
+    "dev_sim",
+    "err_online",
+    "err_apriori",
+}
+_Block = tuple[np.ndarray, np.ndarray]
+_STAT_FIELDS = tuple(
+    f"{kind}.{stat}"
+    for kind in ("online", "apriori", "deviation_norm")
+    for stat in ("n", "p05", "q25", "median", "q75", "p95", "iqr")
+)
+
+
+class ReportInputError(HarnessError):
+    """A campaign directory the report cannot use: missing or unreadable files, the file named."""
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """What the report reads from a campaign directory.
+
+    Attributes:
+        out_dir: the campaign directory.
+        manifest: ``manifest.json``.
+        summary: ``summary.json`` (statistics [m]).
+        configs: ``configs.parquet``, one row per sampled configuration.
+        static: one row per kept episode: ``controller``, ``axis``, ``force_n`` [N],
+            ``deviation`` (‖ε_s‖ [m]), ``err_online``, ``err_apriori`` [m].
+        profile: error profile pooled over the force signs: ``controller``, ``axis``, ``t``
+            [s from the onset], ``n`` and quantiles [m].
+    """
+
+    out_dir: Path
+    manifest: dict[str, Any]
+    summary: dict[str, Any]
+    configs: pd.DataFrame
+    static: pd.DataFrame
+    profile: pd.DataFrame
+
+    @property
+    def scenario(self) -> dict[str, Any]:
+        """The resolved scenario of the manifest."""
+        return self.manifest["scenario"]
+
+    @property
+    def controllers(self) -> list[str]:
+        """The controllers run, in the scenario's order."""
+        return list(self.scenario["controllers"])
+
+    @property
+    def axes(self) -> list[str]:
+        """The force axes, in the scenario's order."""
+        return list(self.scenario["forces"]["axes"])
+
+
+def _missing_field(doc: Any, dotted: str) -> bool:
+    for key in dotted.split("."):
+        if not isinstance(doc, dict) or key not in doc:
+            return True
+        doc = doc[key]
+    return False
+
+
+def _check_fields(doc: Any, path: Path, fields: tuple[str, ...], prefix: str = "") -> None:
+    for dotted in fields:
+        if _missing_field(doc, dotted):
+            raise ReportInputError(f"{path}: missing key '{prefix}{dotted}'; is it a campaign's file?")
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = store.read_json(path)
+    except FileNotFoundError:
+        raise ReportInputError(f"{path}: no such file; is {path.parent} a finished campaign?") from None
+    except (OSError, ValueError) as exc:
+        raise ReportInputError(f"{path}: cannot be read as JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ReportInputError(f"{path}: expected a JSON object, got {type(doc).__name__}")
+    return doc
+
+
+def _read_table(path: Path, read: Callable[[], pd.DataFrame]) -> pd.DataFrame:
+    if not path.exists():
+        raise ReportInputError(f"{path}: no such file or directory; is {path.parent} a finished campaign?")
+    try:
+        return read()
+    except (OSError, ValueError, KeyError, pa.ArrowException) as exc:
+        raise ReportInputError(f"{path}: cannot be read as the campaign's Parquet data ({exc})") from None
+
+
+def _guarded(path: Path, blocks: Iterator[_Block]) -> Iterator[_Block]:
+    """The blocks of traces read from ``path``, a read failure raised as ReportInputError."""
+    try:
+        yield from blocks
+    except (OSError, ValueError, KeyError, pa.ArrowException) as exc:
+        raise ReportInputError(f"{path}: cannot be read as the campaign's traces ({exc})") from None
+
+
+def load_campaign(out_dir: Path) -> Campaign:
+    """Read what the report needs from a campaign directory.
+
+    Raises:
+        ReportInputError: the directory, or one of its files, is missing or unreadable.
+    """
+    if not out_dir.is_dir():
+        raise ReportInputError(f"{out_dir}: no such campaign directory")
+    manifest = _read_json(out_dir / store.MANIFEST)
+    _check_fields(manifest, out_dir / store.MANIFEST, _MANIFEST_FIELDS)
+    summary = _read_json(out_dir / store.SUMMARY)
+    _check_fields(summary, out_dir / store.SUMMARY, ("configs.sampled", "controllers"))
+    for controller, entry in summary["controllers"].items():
+        _check_fields(entry, out_dir / store.SUMMARY, ("kept_configs", "axes"), f"controllers.{controller}.")
+        for axis, stats in entry["axes"].items():
+            _check_fields(
+                stats, out_dir / store.SUMMARY, _STAT_FIELDS, f"controllers.{controller}.axes.{axis}."
+            )
+    configs = _read_table(out_dir / store.CONFIGS, lambda: pd.read_parquet(out_dir / store.CONFIGS))
+    missing = [f"status_{c}" for c in manifest["scenario"]["controllers"] if f"status_{c}" not in configs]
+    if missing:
+        raise ReportInputError(f"{out_dir / store.CONFIGS}: missing columns {missing}")
+    episodes = _read_table(out_dir / store.EPISODES, lambda: store.read_episodes(out_dir))
+    missing = sorted(_EPISODE_COLUMNS - set(episodes.columns))
+    if missing:
+        raise ReportInputError(f"{out_dir / store.EPISODES}: missing columns {missing}")
+    kept = statistics.kept_episodes(episodes)
+    static = episodes.loc[kept, ["controller", "axis", "force_n", "err_online", "err_apriori"]]
+    static = static.assign(
+        deviation=np.linalg.norm(store.column_matrix(episodes.loc[kept], "dev_sim"), axis=1)
+    )
+    # The paper's Fig. 2 pools both force signs: fold them into one before the quantiles.
+    pooled = episodes.assign(force_n=episodes["force_n"].abs())
+    traces = out_dir / store.TRACES
+    if not traces.exists():
+        raise ReportInputError(f"{traces}: no such directory; is {out_dir} a finished campaign?")
+    blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(pooled))
+    profile = statistics.error_profile(pooled, _guarded(traces, blocks)).drop(columns="sign")
+    return Campaign(out_dir, manifest, summary, configs, static.reset_index(drop=True), profile)
+
+
+def _e(value: object) -> str:
+    return html.escape(str(value))
+
+
+def _table(
+    header: list[str] | None,
+    rows: list[list[str]],
+    numeric_from: int = 1,
+    groups: list[tuple[str, int]] | None = None,
+) -> str:
+    """An HTML table whose cells are HTML already.
+
+    Args:
+        header: the column titles, or None for a table without a header.
+        rows: the cells of each row.
+        numeric_from: columns from this one on are numbers, aligned right.
+        groups: (title, columns spanned) of a header row above ``header``.
+    """
+
+    def cells(tag: str, values: list[str]) -> str:
+        return "".join(
+            f'<{tag} class="num">{v}</{tag}>' if i >= numeric_from else f"<{tag}>{v}</{tag}>"
+            for i, v in enumerate(values)
+        )
+
+    head = ""
+    if groups:
+        head += "<tr>" + "".join(f'<th colspan="{n}" class="group">{t}</th>' for t, n in groups) + "</tr>"
+    if header is not None:
+        head += f"<tr>{cells('th', header)}</tr>"
+    body = "\n".join(f"<tr>{cells('td', row)}</tr>" for row in rows)
+    thead = f"<thead>{head}</thead>\n" if head else ""
+    return f'<div class="wide"><table>\n{thead}<tbody>\n{body}\n</tbody>\n</table></div>'
+
+
+def _gains(values: object) -> str:
+    """Gains as runs of equal values: ``2000 ×3, 200 ×3``."""
+    if not isinstance(values, list):
+        return _e(values)
+    runs: list[list[Any]] = []
+    for v in values:
+        if runs and runs[-1][0] == v:
+            runs[-1][1] += 1
+        else:
+            runs.append([v, 1])
+    return ", ".join(f"{v:g}" + (f" ×{n}" if n > 1 else "") for v, n in runs)
+
+
+def _scenario_section(campaign: Campaign) -> str:
+    m, s = campaign.manifest, campaign.scenario
+    timing, forces, criteria = s["timing"], s["forces"], s["criteria"]
+    wall = m["wall_time_s"]
+    rows = [
+        ["scenario", f"<b>{_e(s['name'])}</b>, digest <code>{_e(m['scenario_digest'][:16])}…</code>"],
+        ["configurations", f"{s['sampling']['n_configs']} random, uniform within the joint limits"],
+        ["seed", _e(m["seed"])],
+        [
+            "forces",
+            ", ".join(f"{f:+g} N".replace("-", "−") for f in forces["magnitudes_n"])
+            + f" along {', '.join(forces['axes'])} (world axes, applied at the tool point)",
+        ],
+        [
+            "timeline",
+            f"dt {timing['dt'] * 1e3:g} ms; hold {timing['hold']:g} s, force {timing['force']:g} s, "
+            f"release {timing['release']:g} s; traces at {timing['record_rate_hz']:g} Hz",
+        ],
+        [
+            "exclusion criteria",
+            ", ".join(f"{_e(k)} {v:g} {_CRITERIA_UNITS.get(k, '')}" for k, v in criteria.items()),
+        ],
+    ]
+    for controller, gains in s["controllers"].items():
+        text = "; ".join(f"{_e(k)} {_gains(v)}" for k, v in gains.items())
+        rows.append([f"controller <code>{_e(controller)}</code>", text])
+    versions = ", ".join(f"{_e(k)} {_e(v)}" for k, v in m["versions"].items())
+    rows += [
+        ["versions", versions],
+        ["git commit", f"<code>{_e(m.get('git_commit'))}</code>"],
+        [
+            "run",
+            f"started {_e(m.get('started', '?'))}, {_e(m.get('workers', '?'))} workers, "
+            f"{_e(m.get('shard_configs', '?'))} configurations per shard, wall time "
+            + (f"{wall:.0f} s" if isinstance(wall, int | float) else "unknown"),
+        ],
+    ]
+    warning = (
+        ""
+        if m["complete"]
+        else '<p class="warn">The manifest says this campaign is <b>not complete</b>: '
+        "the figures cover the shards written so far.</p>"
+    )
+    return (
+        '<section id="scenario"><h2>Scenario</h2>'
+        + warning
+        + _table(None, rows, numeric_from=2)
+        + '<p class="note">Gains in SI units as documented in <code>scenarios/README.md</code>: '
+        "joint_ct and cartesian_ct in 1/s² (kp) and 1/s (kd); jacobian_transpose kp in N/m ×3 then "
+        "N·m/rad ×3, posture gains in N·m/rad and N·m·s/rad.</p></section>"
+    )
+
+
+def _configurations_section(campaign: Campaign) -> str:
+    n_configs = len(campaign.configs)
+    reasons = list(EXCLUSION_REASONS)
+    for controller in campaign.controllers:
+        for status in campaign.configs[f"status_{controller}"].unique():
+            if status != "ok" and status not in reasons:
+                reasons.append(status)
+    rows = []
+    for controller in campaign.controllers:
+        counts = campaign.configs[f"status_{controller}"].value_counts()
+        kept = int(counts.get("ok", 0))
+        rows.append(
+            [
+                f"<code>{_e(controller)}</code>",
+                str(n_configs),
+                *(str(int(counts.get(r, 0))) for r in reasons),
+                f"<b>{kept}</b> ({100 * kept / n_configs:.1f} %)",
+            ]
+        )
+    kept_paper, sampled_paper = PAPER_KEPT
+    rows.append(
+        [
+            f"<i>paper, {_e(PAPER_CONTROLLER)}</i>",
+            str(sampled_paper),
+            *("" for _ in reasons),
+            f"<b>{kept_paper}</b> ({100 * kept_paper / sampled_paper:.1f} %)",
+        ]
+    )
+    return (
+        '<section id="configurations"><h2>Configurations sampled, kept and excluded</h2>'
+        + _table(["controller", "sampled", *(_e(r) for r in reasons), "kept"], rows)
+        + '<p class="note">A configuration is kept for a controller when every one of its '
+        f"{len(campaign.scenario['forces']['magnitudes_n']) * len(campaign.axes)} force episodes ended "
+        "<code>ok</code>; an excluded one is counted under the first reason its episodes met. "
+        "<code>self_collision</code> is checked at q* (before any simulation), <code>joint_limit</code>: a "
+        "joint left its range, <code>unstable</code>: the simulation diverged, <code>not_settled</code>: the "
+        "tool still moved at the end of the force phase. The paper does not break its "
+        f"{sampled_paper - kept_paper} exclusions down by reason.</p></section>"
+    )
+
+
+def _profile_caption(frame: pd.DataFrame, force_s: float) -> str:
+    """The numbers a reader looks for in one panel: the transient's peak and the plateau."""
+    during = frame[(frame["t"] >= 0) & (frame["t"] < force_s)]
+    if during.empty:
+        return ""
+    peak = during.loc[during["median"].abs().idxmax()]
+    last = during.iloc[-1]
+    return (
+        f"peak median {figures.si_length(float(peak['median']))} at t = {peak['t']:.2f} s; "
+        f"at t = {last['t']:.2f} s median {figures.si_length(float(last['median']))}, "
+        f"IQR {figures.si_length(float(last['q75'] - last['q25']))}, "
+        f"5–95 % [{figures.si_length(float(last['p05']))}, {figures.si_length(float(last['p95']))}]"
+    )
+
+
+def _profile_section(campaign: Campaign, report_dir: Path) -> str:
+    force_s = float(campaign.scenario["timing"]["force"])
+    forces_n = [float(f) for f in campaign.scenario["forces"]["magnitudes_n"]]
+    parts = [
+        '<section id="profile"><h2>Error profile around the force step (the paper’s Fig. 2)</h2>',
+        "<p>For every controller and force axis, the error ‖ε̂(t)‖ − ‖ε_s(t)‖ of the online prediction "
+        "ε̂(t) = H(q(t)) f(t) against the simulated deviation ε_s(t), over the kept episodes with both "
+        "force signs pooled as in the paper’s Fig. 2: median (line), interquartile range (blue band) and "
+        "5 %–95 % (dotted band). The dashed purple line is the force onset, the dotted grey one its "
+        "release. The prediction follows the force step at once while the robot takes time to move, "
+        "hence the millimetre transients at the onset and the release. The inset zooms on the static "
+        f"phase, t from {figures.INSET_WINDOW[0] * force_s:g} s to the release at {force_s:g} s, its height "
+        f"fitted to the bands from {figures.INSET_FIT[0] * force_s:g} s on, where the robot has settled, so "
+        "that the plateau can be read (the paper gives no numbers for its zoom windows; these are ours); "
+        "its unit and vertical zoom ratio are in its title, and the grey rectangle in the main panel "
+        "marks where it is taken from. Bands above the inset’s range are clipped.</p>",
+    ]
+    for controller in campaign.controllers:
+        rows = campaign.profile[campaign.profile["controller"] == controller]
+        name = f"fig2-{controller}.png"
+        figures.profile_figure(rows, controller, campaign.axes, force_s, forces_n, report_dir / name)
+        captions = [
+            f"<li>force along {_e(axis)}: {_profile_caption(rows[rows['axis'] == axis], force_s)}</li>"
+            for axis in campaign.axes
+            if not rows[rows["axis"] == axis].empty
+        ] or ["<li>no kept episode</li>"]
+        parts.append(
+            f'<figure><img src="{_e(name)}" alt="error profile of {_e(controller)}">'
+            f"<figcaption><code>{_e(controller)}</code>:<ul>{''.join(captions)}</ul></figcaption></figure>"
+        )
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
+def _static_section(campaign: Campaign) -> str:
+    def length(value: float) -> str:
+        return figures.si_length(value, trailing_zeros=True)
+
+    rows = []
+    for controller in campaign.controllers:
+        entry = campaign.summary["controllers"].get(controller)
+        if entry is None:
+            continue
+        for i, (axis, stats) in enumerate(entry["axes"].items()):
+            cells = [f"<code>{_e(controller)}</code>" if i == 0 else "", _e(axis), str(entry["kept_configs"])]
+            cells.append(str(stats["online"]["n"]))
+            for kind in ("online", "apriori"):
+                cells += [length(stats[kind][key]) for key in ("median", "iqr", "p05", "p95")]
+            cells.append(length(stats["deviation_norm"]["median"]))
+            paper = PAPER_STATIC.get(axis) if controller == PAPER_CONTROLLER else None
+            cells += [f"{paper[0]:.2f} µm", f"{paper[1]:.2f} µm"] if paper else ["", ""]
+            rows.append(cells)
+    quantiles = ["median", "IQR", "5 %", "95 %"]
+    header = [
+        "controller",
+        "axis",
+        "kept configs",
+        "episodes",
+        *quantiles,
+        *quantiles,
+        "median",
+        "median",
+        "IQR",
+    ]
+    groups = [
+        ("", 4),
+        ("online error (H at q_final)", 4),
+        ("a-priori error (H at q*)", 4),
+        ("‖ε_s‖", 1),
+        ("paper", 2),
+    ]
+    return (
+        '<section id="static"><h2>Static-phase statistics</h2>'
+        "<p>The error ‖ε̂‖ − ‖ε_s‖ at the last step of the force phase, over the kept episodes (both "
+        "signs), <b>online</b> (H at the configuration the robot settled in) and <b>a priori</b> (H at the "
+        "commanded q*, what one would predict before applying the force), the median simulated deviation "
+        "‖ε_s‖, and the paper’s section IV-B figures for "
+        f"<code>{_e(PAPER_CONTROLLER)}</code> ({PAPER_KEPT[0]} of {PAPER_KEPT[1]} configurations, "
+        "simulated with Pinocchio and Gazebo).</p>"
+        + _table(header, rows, numeric_from=2, groups=groups)
+        + "</section>"
+    )
+
+
+def _distribution_section(campaign: Campaign, report_dir: Path) -> str:
+    name = "static-distribution.png"
+    figures.static_distribution_figure(campaign.static, campaign.controllers, report_dir / name)
+    return (
+        '<section id="distribution"><h2>Distribution of the static errors</h2>'
+        f'<figure><img src="{name}" alt="histograms of the static errors">'
+        "<figcaption>|‖ε̂‖ − ‖ε_s‖| at the end of the force phase over the kept episodes, all axes and "
+        "signs, on a log axis (60 bins per panel, the same for all panels); the thin vertical lines are "
+        "the medians. An online error at round-off level (picometres) says the static law holds exactly "
+        "for the simulated robot; a millimetre-level one, that it is a linearisation. For "
+        "<code>jacobian_transpose</code> H = Kp⁻¹ does not depend on the configuration: its online and "
+        "a-priori errors are the same.</figcaption>"
+        "</figure></section>"
+    )
+
+
+def _deviation_section(campaign: Campaign, report_dir: Path) -> str:
+    name = "error-vs-deviation.png"
+    figures.error_vs_deviation_figure(campaign.static, campaign.controllers, report_dir / name)
+    return (
+        '<section id="deviation"><h2>Static error against the deviation’s size</h2>'
+        f'<figure><img src="{name}" alt="static error against the deviation norm">'
+        "<figcaption>Each point is a kept episode: the static |error| against the norm of its simulated "
+        "deviation ‖ε_s‖ (the norm of <code>dev_sim</code>); the lines join the medians of 11 bins "
+        "of ‖ε_s‖ (log-spaced). The dotted lines mark an error of 10 % and of 1 % of the deviation: "
+        "where the points grow with ‖ε_s‖ and climb towards them, the linear prediction ε̂ = H f no "
+        "longer describes the robot.</figcaption></figure></section>"
+    )
+
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1b1b;
+       max-width: 1420px; margin: 1.5em auto; padding: 0 1.5em; line-height: 1.45; }
+h1 { font-size: 1.6em; margin-bottom: 0.1em; }
+h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
+.sub { color: #555; margin-top: 0; }
+nav a { margin-right: 1.2em; }
+.wide { overflow-x: auto; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
+th, td { padding: 0.28em 0.6em; border-bottom: 1px solid #e3e3e3; text-align: left; vertical-align: top; }
+th { background: #f3f5f8; font-weight: 600; }
+td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+tbody tr:hover { background: #fafbfd; }
+figure { margin: 1.2em 0; }
+figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
+figcaption { color: #333; font-size: 0.93em; }
+figcaption ul { margin: 0.2em 0; }
+.note { color: #555; font-size: 0.9em; }
+.warn { background: #fff4d6; padding: 0.5em 0.8em; border-left: 4px solid #e0a800; }
+code { font-family: ui-monospace, "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 0.9em;
+       white-space: nowrap; }
+th.group { text-align: center; background: #e8edf4; border-left: 2px solid #fff; }
+"""
+
+
+def render_report(campaign: Campaign, report_dir: Path) -> Path:
+    """Write the page and its figures into ``report_dir``.
+
+    Returns:
+        The path of ``index.html``.
+
+    Raises:
+        OutputError: ``report_dir`` cannot be written.
+    """
+    try:
+        report_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot write the report to {report_dir}: {exc.strerror or exc}") from None
+    name = campaign.scenario["name"]
+    sections = [
+        _scenario_section(campaign),
+        _configurations_section(campaign),
+        _profile_section(campaign, report_dir),
+        _static_section(campaign),
+        _distribution_section(campaign, report_dir),
+        _deviation_section(campaign, report_dir),
+    ]
+    nav = " ".join(
+        f'<a href="#{anchor}">{title}</a>'
+        for anchor, title in (
+            ("scenario", "Scenario"),
+            ("configurations", "Configurations"),
+            ("profile", "Error profile"),
+            ("static", "Static statistics"),
+            ("distribution", "Distribution"),
+            ("deviation", "Error vs deviation"),
+        )
+    )
+    page = f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>Campaign {_e(name)}: static deviation predictions</title>
+<style>{_CSS}</style>
+</head>
+<body>
+<h1>Campaign <code>{_e(name)}</code>: predicted against simulated static deviations</h1>
+<p class="sub">Franka Panda in MuJoCo, predictions ε̂ = H(q) f with Pinocchio, after Fortineau, Padois and
+Daney (hal-04410256). Data in <code>{_e(campaign.out_dir.resolve())}</code>; report written
+{_e(time.strftime("%Y-%m-%d %H:%M"))}. Errors are ‖ε̂‖ − ‖ε_s‖, predicted minus simulated norm.</p>
+<nav>{nav}</nav>
+{"".join(sections)}
+</body>
+</html>
+"""
+    index = report_dir / INDEX
+    try:
+        index.write_text(page, encoding="utf-8")
+    except OSError as exc:
+        raise OutputError(f"cannot write {index}: {exc.strerror or exc}") from None
+    return index
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``campaign-report DIR``: write ``DIR/report/index.html`` and print its path.
+
+    Returns:
+        0 once written, 2 on unusable input (one line on stderr naming the file).
+    """
+    parser = argparse.ArgumentParser(
+        prog="campaign-report",
+        description="Write DIR/report/index.html: the campaign's scenario, exclusions, the paper's Fig. 2, "
+        "static statistics beside the paper's and the static error distributions.",
+    )
+    parser.add_argument("dir", type=Path, help="a campaign's output directory (run-campaign --out)")
+    args = parser.parse_args(argv)
+    try:
+        campaign = load_campaign(args.dir)
+        index = render_report(campaign, args.dir / REPORT_DIR)
+    except HarnessError as exc:
+        print(f"campaign-report: error: {exc}", file=sys.stderr)
+        return 2
+    print(index)
+    return 0
+
+
+def entry() -> None:
+    """The ``campaign-report`` console script."""
+    sys.exit(main())
