@@ -15,7 +15,7 @@ Prints one JSON object on stdout:
 Every figure is the median of ``--repeat`` runs measured in this one process, on the same
 model, batch size and thread count.
 
-    python3 benchmarks/step_cost.py [--nsim 768] [--nthread 1] [--steps 600] [--repeat 5]
+    python3 benchmarks/step_cost.py [--nsim 384] [--nthread 1] [--steps 600] [--repeat 5]
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="scenarios/paper-random.toml", help="gains from this scenario")
-    parser.add_argument("--nsim", type=int, default=768, help="episodes in the batch")
+    parser.add_argument("--nsim", type=int, default=384, help="episodes in the batch (default: one shard)")
     parser.add_argument("--nthread", type=int, default=1, help="MuJoCo threads of the batch")
     parser.add_argument("--steps", type=int, default=600, help="steps per episode")
     parser.add_argument("--repeat", type=int, default=5, help="repetitions; the median is kept")

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from harness.kinematics import BatchKinematics
+from harness.kinematics import BatchKinematics, pose_error
 
 
 class Controller(ABC):
@@ -56,6 +57,28 @@ class Controller(ABC):
             H such that the static deviation of the tool point is ``H f`` for a force ``f``
             [N] applied at the tool point (world frame, position only).
         """
+
+
+@dataclass(frozen=True)
+class ToolPoseTarget:
+    """The tool pose x* = fk(q*) a Cartesian controller holds, one per simulation.
+
+    Attributes:
+        p_world: target positions [m], (n, 3).
+        R_world: target orientations, (n, 3, 3).
+    """
+
+    p_world: np.ndarray
+    R_world: np.ndarray
+
+    @classmethod
+    def hold(cls, kin: BatchKinematics) -> ToolPoseTarget:
+        """The batch's current tool poses as targets."""
+        return cls(kin.p_world_tcp.copy(), kin.R_world_tcp.copy())
+
+    def error(self, kin: BatchKinematics) -> np.ndarray:
+        """x* ⊖ x [m; rad], (n, 6)."""
+        return pose_error(self.p_world, self.R_world, kin.p_world_tcp, kin.R_world_tcp)
 
 
 def critical_damping(kp: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import Controller, critical_damping
+from controllers.base import Controller, ToolPoseTarget, critical_damping
 from harness.batch_linalg import cholesky_solve, gram
 from harness.kinematics import (
     BIAS,
@@ -30,7 +30,6 @@ from harness.kinematics import (
     MASS_FACTOR,
     MASS_MATRIX,
     BatchKinematics,
-    pose_error,
 )
 
 
@@ -64,8 +63,7 @@ class CartesianComputedTorque(Controller):
             critical_damping(self.posture_kp) if posture_kd is None else np.asarray(posture_kd, dtype=float)
         )
         self._q_star = np.zeros((0, 7))
-        self._p_star = np.zeros((0, 3))
-        self._R_star = np.zeros((0, 3, 3))
+        self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
     def resolved_gains(self) -> dict[str, object]:
         return {
@@ -77,12 +75,11 @@ class CartesianComputedTorque(Controller):
 
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
         self._q_star = q_star.copy()
-        self._p_star = kin.p_world_tcp.copy()
-        self._R_star = kin.R_world_tcp.copy()
+        self._target = ToolPoseTarget.hold(kin)
 
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         J = kin.J_world_tcp
-        e = pose_error(self._p_star, self._R_star, kin.p_world_tcp, kin.R_world_tcp)
+        e = self._target.error(kin)
         xdd_task = self.kp * e - self.kd * np.matmul(J, qvel[:, :, None])[:, :, 0]
         qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
         rhs = xdd_task - kin.Jdot_qdot - np.matmul(J, qdd_posture[:, :, None])[:, :, 0]

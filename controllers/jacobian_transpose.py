@@ -21,9 +21,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import Controller
+from controllers.base import Controller, ToolPoseTarget
 from harness.batch_linalg import cholesky_solve, gram
-from harness.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, BatchKinematics, pose_error
+from harness.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, BatchKinematics
 
 
 class JacobianTranspose(Controller):
@@ -61,8 +61,7 @@ class JacobianTranspose(Controller):
         self.posture_kd = np.asarray(posture_kd, dtype=float)
         self._q_star = np.zeros((0, 7))
         self._D = np.zeros((0, 6, 6))
-        self._p_star = np.zeros((0, 3))
-        self._R_star = np.zeros((0, 3, 3))
+        self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
     def resolved_gains(self) -> dict[str, object]:
         kd = "critical: 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ at q*" if self.kd is None else self.kd.tolist()
@@ -75,8 +74,7 @@ class JacobianTranspose(Controller):
 
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
         self._q_star = q_star.copy()
-        self._p_star = kin.p_world_tcp.copy()
-        self._R_star = kin.R_world_tcp.copy()
+        self._target = ToolPoseTarget.hold(kin)
         if self.kd is None:
             J = kin.J_world_tcp
             A = np.matmul(J, np.linalg.solve(kin.M, J.transpose(0, 2, 1)))  # Λ⁻¹
@@ -86,7 +84,7 @@ class JacobianTranspose(Controller):
 
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         J = kin.J_world_tcp
-        e = pose_error(self._p_star, self._R_star, kin.p_world_tcp, kin.R_world_tcp)
+        e = self._target.error(kin)
         twist = np.matmul(J, qvel[:, :, None])
         f_d = self.kp * e - np.matmul(self._D, twist)[:, :, 0]
         tau_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel

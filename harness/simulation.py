@@ -13,6 +13,7 @@ for the rest of the batch; the others run on. No Python loop runs over episodes.
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass
 
 import mujoco
@@ -122,6 +123,16 @@ class EpisodeResults:
     settle_spread: np.ndarray
 
 
+@functools.lru_cache(maxsize=4)
+def _batch(model: mujoco.MjModel, n: int, nthread: int) -> mujoco.batch.Batch:
+    """One batch per model, size and thread count, reused (after a reset) by every call.
+
+    Reuse is not only faster: in mujoco 4.0.1 a Batch whose fields were bound is never freed,
+    so a new batch per shard would grow a worker's memory by tens of MB per shard.
+    """
+    return mujoco.batch.Batch(model, n, nthread, persistent=True)
+
+
 def simulate_episodes(
     model: mujoco.MjModel,
     controller: Controller,
@@ -148,7 +159,8 @@ def simulate_episodes(
         nthread: MuJoCo threads stepping the batch.
     """
     n = len(q_star)
-    batch = mujoco.batch.Batch(model, n, nthread, persistent=True)
+    batch = _batch(model, n, nthread)
+    batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     qfrc_applied = batch.bind("qfrc_applied")
     q_lower, q_upper = model.jnt_range[:, 0], model.jnt_range[:, 1]

@@ -12,29 +12,19 @@ from tests.conftest import write_scenario
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _run_benchmark(script: str, *args: str) -> dict:
+    """Run a benchmark script from the repository root; its JSON output."""
+    command = [sys.executable, f"benchmarks/{script}", *args]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True, timeout=120)
+    return json.loads(result.stdout)
+
+
 def test_step_cost_benchmark_runs_and_reports_every_figure():
     """step_cost.py prints one JSON object with the bare, controlled and naive costs per
     env-step, all positive, and their ratios."""
-    result = subprocess.run(
-        [
-            sys.executable,
-            "benchmarks/step_cost.py",
-            "--nsim",
-            "4",
-            "--steps",
-            "30",
-            "--repeat",
-            "1",
-            "--naive-episodes",
-            "1",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
+    figures = _run_benchmark(
+        "step_cost.py", "--nsim", "4", "--steps", "30", "--repeat", "1", "--naive-episodes", "1"
     )
-    figures = json.loads(result.stdout)
     assert figures["bare_us_per_env_step"] > 0 and figures["naive_us_per_env_step"] > 0
     assert set(figures["controlled_us_per_env_step"]) == {"joint_ct", "cartesian_ct", "jacobian_transpose"}
     assert all(v > 0 for v in figures["ratio_controlled_over_bare"].values())
@@ -44,24 +34,10 @@ def test_step_cost_benchmark_runs_and_reports_every_figure():
 
 def test_campaign_cost_benchmark_measures_a_real_run(tmp_path):
     """campaign_cost.py runs a campaign to completion and reports its wall time and the
-    peak resident memory of its process tree."""
-    scenario = write_scenario(tmp_path)
-    result = subprocess.run(
-        [
-            sys.executable,
-            "benchmarks/campaign_cost.py",
-            str(scenario),
-            "--out",
-            str(tmp_path / "out"),
-            "--workers",
-            "1",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
+    peak memory of its process tree."""
+    out = tmp_path / "out"
+    figures = _run_benchmark(
+        "campaign_cost.py", str(write_scenario(tmp_path)), "--out", str(out), "--workers", "1"
     )
-    figures = json.loads(result.stdout)
     assert figures["returncode"] == 0 and figures["wall_s"] > 0 and figures["peak_pss_mb"] > 10
-    assert (tmp_path / "out" / "summary.json").is_file()
+    assert (out / "summary.json").is_file()

@@ -117,3 +117,15 @@ def test_diverging_episode_is_recorded_and_the_others_run_on(mj_model):
     result = _simulate(mj_model, wild, CONFIGS[:1], np.array([[20.0, 0, 0]]), timeline, settle_tol=1e-3)
     assert result.status[0] == Status.unstable
     assert np.isnan(result.dev_sim[0]).all()
+
+
+def test_same_inputs_give_bit_identical_episodes(mj_model):
+    """Determinism: simulating the same episodes twice (the second time on the reused,
+    reset batch) gives bit-identical traces and static results."""
+    controller = CartesianComputedTorque([500.0] * 6, posture_kp=[100.0] * 7)
+    q, force = _axis_forces(20.0)
+    timeline = Timeline.from_seconds(0.001, 0.05, 0.3, 0.05, 50, 0.1)
+    first = _simulate(mj_model, controller, q, force, timeline, settle_tol=1.0)
+    second = _simulate(mj_model, controller, q, force, timeline, settle_tol=1.0)
+    for name in ("status", "q_final", "dev_sim", "trace_dev", "trace_q", "settle_spread"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(second, name), err_msg=name)
