@@ -12,10 +12,12 @@ Prints one JSON object on stdout:
 - ``ratio_controlled_over_bare`` per controller, ``ratio_naive_over_controlled`` for
   ``cartesian_ct``; ``nsim``, ``nthread``, ``mujoco_version``, ``repeats``.
 
-Every figure is the median of ``--repeat`` runs measured in this one process, on the same
-model, batch size and thread count.
+Every time is the median of ``--repeat`` runs measured in this one process, on the same
+model, batch size and thread count. Every ratio is the median over the repetitions of the
+ratio of two measurements made back to back (bare then controlled; controlled then naive for
+``cartesian_ct``), since this shared machine's speed drifts.
 
-    python3 benchmarks/step_cost.py [--nsim 384] [--nthread 1] [--steps 600] [--repeat 5]
+    python3 benchmarks/step_cost.py [--nsim 1536] [--nthread 1] [--steps 600] [--repeat 7]
 """
 
 from __future__ import annotations
@@ -127,10 +129,10 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="scenarios/paper-random.toml", help="gains from this scenario")
-    parser.add_argument("--nsim", type=int, default=384, help="episodes in the batch (default: one shard)")
+    parser.add_argument("--nsim", type=int, default=1536, help="episodes in the batch (default: one shard)")
     parser.add_argument("--nthread", type=int, default=1, help="MuJoCo threads of the batch")
     parser.add_argument("--steps", type=int, default=600, help="steps per episode")
-    parser.add_argument("--repeat", type=int, default=5, help="repetitions; the median is kept")
+    parser.add_argument("--repeat", type=int, default=7, help="repetitions; the median is kept")
     parser.add_argument("--naive-episodes", type=int, default=4, help="episodes of the naive loop")
     args = parser.parse_args(argv)
 
@@ -139,29 +141,36 @@ def main(argv: list[str] | None = None) -> int:
     q = _configurations(model, args.nsim)
     cartesian = next(c for c in scenario.controllers if c.name == "cartesian_ct").build()
     assert isinstance(cartesian, CartesianComputedTorque)
-    runs: dict[str, list[float]] = {"bare": [], "naive": []}
-    runs.update({c.name: [] for c in scenario.controllers})
-    for _ in range(args.repeat):
-        runs["bare"].append(bare(model, q, args.steps, args.nthread))
-        for spec in scenario.controllers:
-            runs[spec.name].append(controlled(model, spec.build(), q, args.steps, args.nthread, scenario))
-        runs["naive"].append(
-            naive(
-                model,
-                q[: args.naive_episodes],
-                args.steps,
-                float(cartesian.kp[0]),
-                float(cartesian.posture_kp[0]),
-            )
-        )
-    us = {name: statistics.median(values) * 1e6 for name, values in runs.items()}
     controllers = [c.name for c in scenario.controllers]
+    times: dict[str, list[float]] = {name: [] for name in ["bare", "naive", *controllers]}
+    ratios: dict[str, list[float]] = {name: [] for name in ["naive", *controllers]}
+    # This machine's speed drifts by tens of percent over minutes: each ratio is taken between
+    # two measurements made back to back, and its median over the repetitions is reported.
+    for _ in range(args.repeat):
+        for spec in scenario.controllers:
+            bare_s = bare(model, q, args.steps, args.nthread)
+            controlled_s = controlled(model, spec.build(), q, args.steps, args.nthread, scenario)
+            times["bare"].append(bare_s)
+            times[spec.name].append(controlled_s)
+            ratios[spec.name].append(controlled_s / bare_s)
+            if spec.name == "cartesian_ct":
+                naive_s = naive(
+                    model,
+                    q[: args.naive_episodes],
+                    args.steps,
+                    float(cartesian.kp[0]),
+                    float(cartesian.posture_kp[0]),
+                )
+                times["naive"].append(naive_s)
+                ratios["naive"].append(naive_s / controlled_s)
+    us = {name: statistics.median(values) * 1e6 for name, values in times.items()}
+    ratio = {name: statistics.median(values) for name, values in ratios.items()}
     result = {
         "bare_us_per_env_step": us["bare"],
         "controlled_us_per_env_step": {name: us[name] for name in controllers},
         "naive_us_per_env_step": us["naive"],
-        "ratio_controlled_over_bare": {name: us[name] / us["bare"] for name in controllers},
-        "ratio_naive_over_controlled": us["naive"] / us["cartesian_ct"],
+        "ratio_controlled_over_bare": {name: ratio[name] for name in controllers},
+        "ratio_naive_over_controlled": ratio["naive"],
         "nsim": args.nsim,
         "nthread": args.nthread,
         "steps": args.steps,

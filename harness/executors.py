@@ -41,8 +41,9 @@ def run_local(tasks: Iterable[ShardTask], workers: int) -> Iterator[ShardOutput]
         futures = {pool.submit(run_shard, task): name for name, task in pending.items()}
         try:
             for future in concurrent.futures.as_completed(futures):
-                output = future.result()
-                del pending[futures[future]]
+                output = future.result()  # raises BrokenProcessPool if its worker died
+                # Drop our references at once: a kept future keeps its shard's tables alive.
+                del pending[futures.pop(future)]
                 yield output
         except concurrent.futures.process.BrokenProcessPool:
             if attempt == _POOL_RESTARTS:
@@ -99,10 +100,13 @@ def run_dask(
                 raise HarnessError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         with client:
             # pure=False: a rerun after an interruption must really run again.
-            futures = [client.submit(run_shard, task, key=f"shard-{task.name}", pure=False) for task in tasks]
-            for future in distributed.as_completed(futures):
-                yield future.result()
-                future.release()
+            completed = distributed.as_completed(
+                [client.submit(run_shard, task, key=f"shard-{task.name}", pure=False) for task in tasks]
+            )
+            for future in completed:
+                output = future.result()
+                future.release()  # the cluster may forget the shard's tables now
+                yield output
     finally:
         if cluster is not None:
             cluster.close()

@@ -103,17 +103,7 @@ def _finite(value: Any) -> float | None:
 
 
 def _read_json(path: Path, what: str, hint: str = "") -> dict[str, Any]:
-    """The JSON object at ``path``, ``what`` naming it in messages, ``hint`` saying what to do
-    when it is missing."""
-    try:
-        doc = store.read_json(path)
-    except FileNotFoundError:
-        raise RegressionInputError(f"{path}: no such file ({what}{hint})") from None
-    except (OSError, ValueError) as exc:
-        raise RegressionInputError(f"{path}: cannot be read as JSON ({what}: {exc})") from None
-    if not isinstance(doc, dict):
-        raise RegressionInputError(f"{path}: expected a JSON object ({what}), got {type(doc).__name__}")
-    return doc
+    return store.read_json_object(path, RegressionInputError, what, hint)
 
 
 @dataclass(frozen=True)

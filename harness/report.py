@@ -135,15 +135,9 @@ def _check_fields(doc: Any, path: Path, fields: tuple[str, ...], prefix: str = "
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        doc = store.read_json(path)
-    except FileNotFoundError:
-        raise ReportInputError(f"{path}: no such file; is {path.parent} a finished campaign?") from None
-    except (OSError, ValueError) as exc:
-        raise ReportInputError(f"{path}: cannot be read as JSON ({exc})") from None
-    if not isinstance(doc, dict):
-        raise ReportInputError(f"{path}: expected a JSON object, got {type(doc).__name__}")
-    return doc
+    return store.read_json_object(
+        path, ReportInputError, "a campaign file", f"; is {path.parent} a finished campaign?"
+    )
 
 
 def _read_table(path: Path, read: Callable[[], pd.DataFrame]) -> pd.DataFrame:

@@ -134,6 +134,20 @@ def read_json(path: Path) -> Any:
     return json.loads(path.read_text())
 
 
+def read_json_object(path: Path, error: type[Exception], what: str, missing_hint: str = "") -> dict[str, Any]:
+    """The JSON object at ``path``; a missing, unreadable or non-object file raises ``error``
+    with a message naming the file and ``what`` it is, plus ``missing_hint`` when missing."""
+    try:
+        doc = read_json(path)
+    except FileNotFoundError:
+        raise error(f"{path}: no such file ({what}{missing_hint})") from None
+    except (OSError, ValueError) as exc:
+        raise error(f"{path}: cannot be read as JSON ({what}: {exc})") from None
+    if not isinstance(doc, dict):
+        raise error(f"{path}: expected a JSON object ({what}), got {type(doc).__name__}")
+    return doc
+
+
 def vectors(array: np.ndarray) -> pa.FixedSizeListArray:
     """A (n, k) float array as a Parquet column of k floats per row."""
     array = np.ascontiguousarray(array, dtype=np.float64)
