@@ -48,7 +48,8 @@ class CampaignPlan:
 
 
 def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS) -> CampaignPlan:
-    """Sample the configurations from the scenario's seed and cut the campaign into shards."""
+    """Sample the configurations from the scenario's seed and cut the campaign into shards of
+    at most ``shard_configs`` configurations."""
     panda = PinocchioPanda.load()
     rng = np.random.default_rng(scenario.seed)
     q_star = sample_configurations(rng, scenario.n_configs, panda.q_lower, panda.q_upper)

@@ -15,10 +15,11 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 
+from controllers import Controller
 from harness import robot, store
 from harness.predictions import PinocchioDynamics, predict_deviation
 from harness.scenario import AXES, Scenario
-from harness.simulation import EpisodeResults, Status, Timeline, simulate_episodes
+from harness.simulation import Status, Timeline, simulate_episodes
 
 
 @dataclass(frozen=True)
@@ -127,27 +128,23 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     simulated = ~task.self_collision[local]
 
     timeline = timeline_of(scenario)
+    # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
+    # size is then the shard's alone, so a worker reuses one batch for all its shards.
+    results = simulate_episodes(
+        _mujoco_model(scenario.timing.dt),
+        controller,
+        q_star,
+        force_world,
+        timeline,
+        settle_tol=scenario.criteria.settle_tol,
+        max_joint_speed=scenario.criteria.max_joint_speed,
+        nthread=nthread,
+    )
     n = len(local)
-    status = np.full(n, Status.self_collision, dtype=np.int8)
-    q_final = np.full((n, 7), np.nan)
-    dev_sim = np.full((n, 3), np.nan)
-    settle_spread = np.full(n, np.nan)
-    results: EpisodeResults | None = None
-    if simulated.any():
-        results = simulate_episodes(
-            _mujoco_model(scenario.timing.dt),
-            controller,
-            q_star[simulated],
-            force_world[simulated],
-            timeline,
-            settle_tol=scenario.criteria.settle_tol,
-            max_joint_speed=scenario.criteria.max_joint_speed,
-            nthread=nthread,
-        )
-        status[simulated] = results.status
-        q_final[simulated] = results.q_final
-        dev_sim[simulated] = results.dev_sim
-        settle_spread[simulated] = results.settle_spread
+    status = np.where(simulated, results.status, np.int8(Status.self_collision)).astype(np.int8)
+    q_final = np.where(simulated[:, None], results.q_final, np.nan)
+    dev_sim = np.where(simulated[:, None], results.dev_sim, np.nan)
+    settle_spread = np.where(simulated, results.settle_spread, np.nan)
 
     dynamics = _pinocchio_dynamics()
     pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
@@ -174,10 +171,15 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "settle_spread": pa.array(settle_spread, pa.float64()),
         }
     )
-    if results is not None:
-        traces = _trace_table(controller, dynamics, ids[simulated], force_world[simulated], timeline, results)
-    else:
-        traces = TRACE_SCHEMA.empty_table()
+    traces = _trace_table(
+        controller,
+        dynamics,
+        ids[simulated],
+        force_world[simulated],
+        timeline,
+        results.trace_dev[simulated],
+        results.trace_q[simulated],
+    )
     counts = {s.name: int((status == s).sum()) for s in Status}
     return ShardOutput(
         name=task.name,
@@ -197,27 +199,33 @@ TRACE_SCHEMA = pa.schema(
 
 
 def _trace_table(
-    controller, dynamics, ids, force_world, timeline: Timeline, results: EpisodeResults
+    controller: Controller,
+    dynamics: PinocchioDynamics,
+    ids: np.ndarray,
+    force_world: np.ndarray,
+    timeline: Timeline,
+    trace_dev: np.ndarray,
+    trace_q: np.ndarray,
 ) -> pa.Table:
     """Long table of the recorded samples: simulated and online-predicted deviations.
 
     The prediction at a sample is H(q(t)) f(t), with f(t) the force acting then (zero before
     the step and after the release); ``err`` is ‖ε̂(t)‖ - ‖ε_s(t)‖ [m].
     """
-    n, n_samples = results.trace_dev.shape[:2]
+    n, n_samples = trace_dev.shape[:2]
     on = timeline.sample_force_on
     pred = np.zeros((n, n_samples, 3))
-    q_on = results.trace_q[:, on].reshape(-1, 7)
+    q_on = trace_q[:, on].reshape(-1, 7)
     f_on = np.repeat(force_world, on.sum(), axis=0)
     pred[:, on] = predict_deviation(controller, dynamics, q_on, f_on).reshape(n, -1, 3)
-    pred[np.isnan(results.trace_dev[:, :, 0])] = np.nan
-    err = np.linalg.norm(pred, axis=2) - np.linalg.norm(results.trace_dev, axis=2)
+    pred[np.isnan(trace_dev[:, :, 0])] = np.nan
+    err = np.linalg.norm(pred, axis=2) - np.linalg.norm(trace_dev, axis=2)
     columns = {
         "episode_id": np.repeat(ids, n_samples),
         "t": np.tile(timeline.sample_times, n).astype(np.float32),
     }
     for k, a in enumerate(AXES):
-        columns[f"dev_sim_{a}"] = results.trace_dev[:, :, k].reshape(-1).astype(np.float32)
+        columns[f"dev_sim_{a}"] = trace_dev[:, :, k].reshape(-1).astype(np.float32)
     for k, a in enumerate(AXES):
         columns[f"dev_pred_{a}"] = pred[:, :, k].reshape(-1).astype(np.float32)
     columns["err"] = err.reshape(-1).astype(np.float32)

@@ -123,7 +123,7 @@ class EpisodeResults:
     settle_spread: np.ndarray
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=2)
 def _batch(model: mujoco.MjModel, n: int, nthread: int) -> mujoco.batch.Batch:
     """One batch per model, size and thread count, reused (after a reset) by every call.
 
