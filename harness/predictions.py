@@ -37,14 +37,21 @@ class PinocchioDynamics:
 
 
 def predict_deviation(
-    controller: Controller, dynamics: PinocchioDynamics, q: np.ndarray, force_world: np.ndarray
+    controller: Controller,
+    dynamics: PinocchioDynamics,
+    q: np.ndarray,
+    force_world: np.ndarray,
+    chunk: int = 4096,
 ) -> np.ndarray:
     """Predicted static tool deviation H(q) f [m], (k, 3), for configurations q [rad] (k, 7)
-    and tool forces f [N] (k, 3). Rows with a non-finite configuration give NaN."""
+    and tool forces f [N] (k, 3). Rows with a non-finite configuration give NaN.
+
+    Configurations are taken ``chunk`` at a time, so memory does not grow with ``k``.
+    """
     prediction = np.full((len(q), 3), np.nan)
-    valid = np.isfinite(q).all(axis=1)
-    if valid.any():
-        M, J = dynamics.mass_and_jacobian(q[valid])
-        H = controller.compliance(M, J)
-        prediction[valid] = np.matmul(H, force_world[valid][:, :, None])[:, :, 0]
+    rows = np.flatnonzero(np.isfinite(q).all(axis=1))
+    for start in range(0, len(rows), chunk):
+        part = rows[start : start + chunk]
+        H = controller.compliance(*dynamics.mass_and_jacobian(q[part]))
+        prediction[part] = np.matmul(H, force_world[part][:, :, None])[:, :, 0]
     return prediction

@@ -129,3 +129,16 @@ def test_same_inputs_give_bit_identical_episodes(mj_model):
     second = _simulate(mj_model, controller, q, force, timeline, settle_tol=1.0)
     for name in ("status", "q_final", "dev_sim", "trace_dev", "trace_q", "settle_spread"):
         np.testing.assert_array_equal(getattr(first, name), getattr(second, name), err_msg=name)
+
+
+def test_predictions_do_not_depend_on_the_chunk_size(mj_model, pin_dynamics, rng):
+    """Predictions are computed a chunk of configurations at a time to bound memory; the chunk
+    size changes nothing, and a non-finite configuration gives NaN in its row only."""
+    controller = CartesianComputedTorque([500.0] * 6)
+    q = random_configurations(mj_model, rng, 9)
+    q[4] = np.nan
+    force = rng.normal(size=(9, 3))
+    whole = predict_deviation(controller, pin_dynamics, q, force)
+    chunked = predict_deviation(controller, pin_dynamics, q, force, chunk=2)
+    np.testing.assert_array_equal(whole, chunked)
+    assert np.isnan(whole[4]).all() and np.isfinite(np.delete(whole, 4, axis=0)).all()
