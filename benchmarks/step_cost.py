@@ -17,7 +17,7 @@ model, batch size and thread count. Every ratio is the median over the repetitio
 ratio of two measurements made back to back (bare then controlled; controlled then naive for
 ``cartesian_ct``), since this shared machine's speed drifts.
 
-    python3 benchmarks/step_cost.py [--nsim 1536] [--nthread 1] [--steps 600] [--repeat 7]
+    python3 benchmarks/step_cost.py [--nsim 768] [--nthread 1] [--steps 600] [--repeat 7]
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="scenarios/paper-random.toml", help="gains from this scenario")
-    parser.add_argument("--nsim", type=int, default=1536, help="episodes in the batch (default: one shard)")
+    parser.add_argument("--nsim", type=int, default=768, help="episodes in the batch (default: one shard)")
     parser.add_argument("--nthread", type=int, default=1, help="MuJoCo threads of the batch")
     parser.add_argument("--steps", type=int, default=600, help="steps per episode")
     parser.add_argument("--repeat", type=int, default=7, help="repetitions; the median is kept")

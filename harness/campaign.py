@@ -28,7 +28,7 @@ from harness.sampling import SelfCollisionChecker, sample_configurations
 from harness.scenario import Scenario
 from harness.shard import Shard, ShardOutput, ShardTask
 
-DEFAULT_SHARD_CONFIGS = 256
+DEFAULT_SHARD_CONFIGS = 128
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
 
 

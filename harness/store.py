@@ -167,7 +167,7 @@ def read_traces(out_dir: Path, columns: list[str] | None = None) -> pd.DataFrame
 
 
 def trace_error_blocks(
-    out_dir: Path, episode_ids: np.ndarray, max_values: int = 20_000_000
+    out_dir: Path, episode_ids: np.ndarray, max_values: int = 4_000_000
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """The traces' ``err`` of the given episodes, a block of sample times at a time.
 
