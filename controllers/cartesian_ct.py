@@ -29,6 +29,7 @@ from harness.kinematics import (
     JDOT_QDOT,
     MASS_FACTOR,
     MASS_MATRIX,
+    TWIST,
     BatchKinematics,
 )
 
@@ -44,7 +45,7 @@ class CartesianComputedTorque(Controller):
     """
 
     name = "cartesian_ct"
-    needs = frozenset((JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, JACOBIAN_BATCH_LAST, BIAS))
+    needs = frozenset((TWIST, JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, JACOBIAN_BATCH_LAST, BIAS))
     gains: ClassVar[Mapping[str, int]] = MappingProxyType(
         {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
     )
@@ -80,7 +81,7 @@ class CartesianComputedTorque(Controller):
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         J = kin.J_world_tcp
         e = self._target.error(kin)
-        xdd_task = self.kp * e - self.kd * np.matmul(J, qvel[:, :, None])[:, :, 0]
+        xdd_task = self.kp * e - self.kd * kin.twist
         qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
         rhs = xdd_task - kin.Jdot_qdot - np.matmul(J, qdd_posture[:, :, None])[:, :, 0]
         # Λ⁻¹ = J M⁻¹ Jᵀ = Wᵀ W with W = D^-½ L⁻ᵀ Jᵀ, from MuJoCo's factor M = Lᵀ D L.

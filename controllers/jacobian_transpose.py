@@ -23,7 +23,7 @@ import numpy as np
 
 from controllers.base import Controller, ToolPoseTarget
 from harness.batch_linalg import cholesky_solve, gram
-from harness.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, BatchKinematics
+from harness.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, TWIST, BatchKinematics
 
 
 class JacobianTranspose(Controller):
@@ -43,7 +43,7 @@ class JacobianTranspose(Controller):
 
     name = "jacobian_transpose"
     # M only at reset, for the critical damping; the control law itself is model-free.
-    needs = frozenset((GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX))
+    needs = frozenset((TWIST, GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX))
     gains: ClassVar[Mapping[str, int]] = MappingProxyType(
         {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
     )
@@ -85,8 +85,7 @@ class JacobianTranspose(Controller):
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         J = kin.J_world_tcp
         e = self._target.error(kin)
-        twist = np.matmul(J, qvel[:, :, None])
-        f_d = self.kp * e - np.matmul(self._D, twist)[:, :, 0]
+        f_d = self.kp * e - np.matmul(self._D, kin.twist[:, :, None])[:, :, 0]
         tau_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
         # P τ_n = τ_n - Jᵀ (J Jᵀ)⁻¹ J τ_n, folded into one product with Jᵀ.
         J_tau = np.matmul(J, tau_posture[:, :, None])[:, :, 0]

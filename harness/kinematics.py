@@ -23,7 +23,8 @@ MASS_FACTOR = "mass_factor"
 GRAVITY = "gravity"
 BIAS = "bias"
 JACOBIAN_BATCH_LAST = "jacobian_batch_last"
-NEEDS = frozenset((JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, GRAVITY, BIAS, JACOBIAN_BATCH_LAST))
+TWIST = "twist"
+NEEDS = frozenset((JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, GRAVITY, BIAS, JACOBIAN_BATCH_LAST, TWIST))
 
 
 @dataclass
@@ -38,6 +39,7 @@ class BatchKinematics:
         J_world_tcp: world-aligned tool Jacobian, linear rows first [m/rad; 1], (n, 6, 7).
         Jt_batch_last: its transpose with the batch axis last, (7, 6, n), for
             :mod:`harness.batch_linalg`.
+        twist: tool twist J q̇ [m/s; rad/s], (n, 6).
         Jdot_qdot: classical tool acceleration at zero joint acceleration, J̇q̇ [m/s²; rad/s²],
             (n, 6).
         M: joint-space inertia [kg·m²], (n, 7, 7).
@@ -50,6 +52,7 @@ class BatchKinematics:
     R_world_tcp: np.ndarray
     J_world_tcp: np.ndarray
     Jt_batch_last: np.ndarray
+    twist: np.ndarray
     Jdot_qdot: np.ndarray
     M: np.ndarray
     mass_factor: MassFactor
@@ -115,6 +118,7 @@ class KinematicsReader:
             R_world_tcp=np.zeros((n, 3, 3)),
             J_world_tcp=np.zeros((n, 6, nv)),
             Jt_batch_last=np.zeros((nv, 6, n)),
+            twist=np.zeros((n, 6)),
             Jdot_qdot=np.zeros((n, 6)),
             M=np.zeros((n, nv, nv)),
             mass_factor=MassFactor(model, n),
@@ -134,12 +138,15 @@ class KinematicsReader:
         s.J_world_tcp[:, :3, :] = J_lin.transpose(0, 2, 1)
         s.J_world_tcp[:, 3:, :] = ang.transpose(0, 2, 1)
 
+        if TWIST in needs or JDOT_QDOT in needs:
+            s.twist[:] = np.matmul(s.J_world_tcp, self._qvel[:, :, None])[:, :, 0]
         if JDOT_QDOT in needs:
             # Spatial acceleration at O from cdof_dot, moved to the tool point, plus the
             # classical term ω × v of the tool point.
-            qvel = self._qvel[:, :, None]
-            a_spatial = np.matmul(self._fields["cdof_dot"].transpose(0, 2, 1), qvel)[:, :, 0]
-            twist = np.matmul(s.J_world_tcp, qvel)[:, :, 0]
+            a_spatial = np.matmul(self._fields["cdof_dot"].transpose(0, 2, 1), self._qvel[:, :, None])[
+                :, :, 0
+            ]
+            twist = s.twist
             s.Jdot_qdot[:, :3] = a_spatial[:, 3:] + _cross(a_spatial[:, :3], r[:, 0], self._tmp3)
             s.Jdot_qdot[:, :3] += _cross(twist[:, 3:], twist[:, :3], self._tmp3)
             s.Jdot_qdot[:, 3:] = a_spatial[:, :3]
