@@ -166,9 +166,9 @@ def test_local_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path
     out = tmp_path / "out"
     thread, errors = _run_in_thread(scenario=load_scenario(scenario), out_dir=out, workers=2, shard_configs=1)
     _wait_for_files(out, 2, thread)
-    victims = [p for p in multiprocessing.active_children() if "Process" in type(p).__name__]
+    victims = [p.pid for p in multiprocessing.active_children() if p.pid is not None]
     assert victims
-    os.kill(victims[0].pid, signal.SIGKILL)
+    os.kill(victims[0], signal.SIGKILL)
     thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
