@@ -37,23 +37,12 @@ class MassFactor:
         np.sqrt(qLDiagInv.T, out=self.d_inv_sqrt)
 
     def half_solve(self, X: np.ndarray) -> np.ndarray:
-        """D^-½ L⁻ᵀ X for X (nv, k, n); so that (half_solve X)ᵀ (half_solve Y) = Xᵀ M⁻¹ Y."""
+        """W = D^-½ L⁻ᵀ X for X (nv, k, n), so that Wᵀ W = Xᵀ M⁻¹ X (see :func:`gram`)."""
         X = X.copy()
         for i in range(self.nv - 1, 0, -1):
             X[:i] -= self.L[i, :i, None, :] * X[i][None]
         X *= self.d_inv_sqrt[:, None, :]
         return X
-
-    def half_solve_transposed(self, y: np.ndarray) -> np.ndarray:
-        """L⁻¹ D^-½ y for y (nv, n): M⁻¹ x = half_solve_transposed(half_solve(x))."""
-        y = y * self.d_inv_sqrt
-        for i in range(1, self.nv):
-            y[i] -= (self.L[i, :i] * y[:i]).sum(axis=0)
-        return y
-
-    def solve(self, x: np.ndarray) -> np.ndarray:
-        """M⁻¹ x for x (nv, n)."""
-        return self.half_solve_transposed(self.half_solve(x[:, None, :])[:, 0, :])
 
 
 def gram(W: np.ndarray) -> np.ndarray:
@@ -61,14 +50,6 @@ def gram(W: np.ndarray) -> np.ndarray:
     out = W[0, :, None, :] * W[0, None, :, :]
     for i in range(1, len(W)):
         out += W[i, :, None, :] * W[i, None, :, :]
-    return out
-
-
-def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A x for A (m, k, n) and x (k, n): (m, n)."""
-    out = A[:, 0, :] * x[0]
-    for j in range(1, A.shape[1]):
-        out += A[:, j, :] * x[j]
     return out
 
 

@@ -1,8 +1,9 @@
-"""One shard of a campaign: a lockstep batch of episodes, simulated, predicted and written.
+"""One shard of a campaign: a lockstep batch of episodes, simulated and predicted, its two
+tables returned for the campaign to write.
 
 A shard holds every force step of a contiguous range of configurations for one controller.
 It is a pure function of the scenario and of the configurations it is given: the same shard
-gives the same files on any worker.
+gives the same tables on any worker.
 """
 
 from __future__ import annotations
@@ -68,8 +69,8 @@ class ShardTask:
         """Rows of the shard's (episodes, traces) tables."""
         n_forces = len(self.scenario.forces.steps())
         n_samples = len(timeline_of(self.scenario).sample_steps)
-        simulated = int((~self.self_collision).sum()) * n_forces
-        return len(self.self_collision) * n_forces, simulated * n_samples
+        traced = int((~self.self_collision).sum()) * n_forces
+        return len(self.self_collision) * n_forces, traced * n_samples
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     force_world = np.zeros((len(local), 3))
     force_world[np.arange(len(local)), [AXES.index(a) for a in axis]] = force_n
     q_star = task.q_star[local]
-    simulated = ~task.self_collision[local]
+    collision_free = ~task.self_collision[local]
 
     timeline = timeline_of(scenario)
     # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
@@ -141,14 +142,14 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
         nthread=nthread,
     )
     n = len(local)
-    status = np.where(simulated, results.status, np.int8(Status.self_collision)).astype(np.int8)
-    q_final = np.where(simulated[:, None], results.q_final, np.nan)
-    dev_sim = np.where(simulated[:, None], results.dev_sim, np.nan)
-    settle_spread = np.where(simulated, results.settle_spread, np.nan)
+    status = np.where(collision_free, results.status, np.int8(Status.self_collision)).astype(np.int8)
+    q_final = np.where(collision_free[:, None], results.q_final, np.nan)
+    dev_sim = np.where(collision_free[:, None], results.dev_sim, np.nan)
+    settle_spread = np.where(collision_free, results.settle_spread, np.nan)
 
     dynamics = _pinocchio_dynamics()
     pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
-    pred_apriori[~simulated] = np.nan
+    pred_apriori[~collision_free] = np.nan
     pred_online = predict_deviation(controller, dynamics, q_final, force_world)
     norm_sim = np.linalg.norm(dev_sim, axis=1)
     ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
@@ -174,11 +175,11 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     traces = _trace_table(
         controller,
         dynamics,
-        ids[simulated],
-        force_world[simulated],
+        ids[collision_free],
+        force_world[collision_free],
         timeline,
-        results.trace_dev[simulated],
-        results.trace_q[simulated],
+        results.trace_dev[collision_free],
+        results.trace_q[collision_free],
     )
     counts = {s.name: int((status == s).sum()) for s in Status}
     return ShardOutput(

@@ -29,7 +29,7 @@ class Status(enum.IntEnum):
     """Outcome of an episode; every value but ``ok`` excludes it from the statistics."""
 
     ok = 0
-    self_collision = 1  # the commanded configuration collides with itself: not simulated
+    self_collision = 1  # q* collides with itself: whatever its simulation gave is discarded
     joint_limit = 2  # a joint left its range during the episode
     unstable = 3  # the simulation diverged
     not_settled = 4  # the tool had not come to rest by the end of the force phase

@@ -7,7 +7,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.batch_linalg import MassFactor, cholesky_solve, gram, matvec
+from harness.batch_linalg import MassFactor, cholesky_solve, gram
 from tests.conftest import random_configurations
 
 
@@ -26,23 +26,19 @@ def _factor_and_mass(model, q):
     return factor, M
 
 
-def test_mass_factor_solves_like_the_dense_mass_matrix(mj_model, rng):
-    """M⁻¹ x from MuJoCo's LᵀDL factor equals numpy.linalg.solve on mj_fullM, and the half
-    solve W = D^-½ L⁻ᵀ X gives Wᵀ W = Xᵀ M⁻¹ X."""
+def test_mass_factor_half_solve_gives_the_inverse_mass_matrix(mj_model, rng):
+    """With MuJoCo's LᵀDL factor, W = D^-½ L⁻ᵀ X gives Wᵀ W = Xᵀ M⁻¹ X, M from mj_fullM."""
     q = random_configurations(mj_model, rng, 6, margin=0.0)
     factor, M = _factor_and_mass(mj_model, q)
-    x = rng.normal(size=(len(q), 7))
-    expected = np.linalg.solve(M, x[:, :, None])[:, :, 0]
-    np.testing.assert_allclose(factor.solve(x.T).T, expected, rtol=1e-10, atol=1e-12)
     X = rng.normal(size=(len(q), 7, 6))
     W = factor.half_solve(X.transpose(1, 2, 0))
     XtMinvX = np.matmul(X.transpose(0, 2, 1), np.linalg.solve(M, X))
     np.testing.assert_allclose(gram(W).transpose(2, 0, 1), XtMinvX, rtol=1e-10, atol=1e-12)
 
 
-def test_cholesky_solve_and_matvec_match_numpy(rng):
-    """Solutions of SPD systems and matrix-vector products agree with NumPy to round-off; a
-    matrix that is not positive definite gives NaN instead of raising."""
+def test_cholesky_solve_matches_numpy(rng):
+    """Solutions of SPD systems agree with NumPy to round-off; a matrix that is not positive
+    definite gives NaN instead of raising."""
     n = 50
     B = rng.normal(size=(n, 6, 6))
     A = np.matmul(B, B.transpose(0, 2, 1)) + 0.1 * np.eye(6)
@@ -50,6 +46,5 @@ def test_cholesky_solve_and_matvec_match_numpy(rng):
     expected = np.linalg.solve(A, b[:, :, None])[:, :, 0]
     got = cholesky_solve(A.transpose(1, 2, 0), b.T).T
     np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(matvec(A.transpose(1, 2, 0), b.T).T, np.matmul(A, b[:, :, None])[:, :, 0])
     singular = -np.eye(6)[:, :, None]
     assert np.isnan(cholesky_solve(singular, np.ones((6, 1)))).all()
