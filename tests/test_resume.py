@@ -17,7 +17,7 @@ import pytest
 
 from harness import store
 from harness.campaign import run_campaign
-from harness.errors import OutputError
+from harness.errors import HarnessError, OutputError
 from harness.scenario import load_scenario
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
 
@@ -195,3 +195,12 @@ def test_dask_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path)
         thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
+
+
+def test_dask_without_the_extra_says_how_to_install_it(reference, tmp_path, monkeypatch):
+    """Without Dask distributed installed, asking for the dask executor fails with a message
+    giving the install command, before any shard runs; the local executor needs nothing."""
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    with pytest.raises(HarnessError, match=r'pip install -e "\.\[cluster\]"'):
+        run_campaign(load_scenario(reference[0]), tmp_path / "out", executor="dask", shard_configs=1)
+    assert not list((tmp_path / "out" / store.EPISODES).glob("*.parquet"))
