@@ -130,7 +130,8 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
 
     timeline = timeline_of(scenario)
     # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
-    # size is then the shard's alone, so a worker reuses one batch for all its shards.
+    # size is then the shard's alone, so a worker steps batches of at most two sizes (full
+    # shards and the campaign's last, shorter one), each built once.
     results = simulate_episodes(
         _mujoco_model(scenario.timing.dt),
         controller,

@@ -81,8 +81,9 @@ def write_json(data: Any, path: Path) -> None:
 def write_shard(out_dir: Path, name: str, episodes: pa.Table, traces: pa.Table) -> None:
     """Write a finished shard's two tables. Traces first: a shard counts as done once its
     episodes file exists (and both read back whole, see :func:`shard_damage`)."""
-    write_parquet(traces, out_dir / TRACES / f"{name}.parquet")
-    write_parquet(episodes, out_dir / EPISODES / f"{name}.parquet")
+    episodes_path, traces_path = shard_files(out_dir, name)
+    write_parquet(traces, traces_path)
+    write_parquet(episodes, episodes_path)
 
 
 def shard_files(out_dir: Path, name: str) -> tuple[Path, Path]:
