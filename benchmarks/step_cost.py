@@ -33,10 +33,10 @@ import mujoco.batch
 import numpy as np
 
 from controllers import CartesianComputedTorque
-from harness import robot
-from harness.kinematics import pose_error
-from harness.scenario import load_scenario
-from harness.simulation import Timeline, simulate_episodes
+from harness.campaign.scenario import load_scenario
+from harness.robot import model as robot
+from harness.robot.kinematics import pose_error
+from harness.simulation.episodes import Timeline, simulate_episodes
 
 _READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 

@@ -9,7 +9,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from harness.kinematics import BatchKinematics, pose_error
+from harness.robot.kinematics import BatchKinematics, pose_error
 
 
 class Controller(ABC):
@@ -19,8 +19,8 @@ class Controller(ABC):
         name: the controller's name in scenarios and in the data.
         gains: the gains a scenario may set, each with its length (a scalar is repeated);
             ``kp`` is required, the others have defaults.
-        needs: the fields of :class:`~harness.kinematics.BatchKinematics` the control law
-            reads beyond the tool pose and Jacobian (see :data:`harness.kinematics.NEEDS`).
+        needs: the fields of :class:`~harness.robot.kinematics.BatchKinematics` the control law
+            reads beyond the tool pose and Jacobian (see :data:`harness.robot.kinematics.NEEDS`).
     """
 
     name: ClassVar[str]

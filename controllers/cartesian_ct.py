@@ -22,8 +22,7 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import Controller, ToolPoseTarget, critical_damping
-from harness.batch_linalg import cholesky_solve, gram
-from harness.kinematics import (
+from harness.robot.kinematics import (
     BIAS,
     JACOBIAN_BATCH_LAST,
     JDOT_QDOT,
@@ -32,6 +31,7 @@ from harness.kinematics import (
     TWIST,
     BatchKinematics,
 )
+from harness.simulation.batch_linalg import cholesky_solve, gram
 
 
 class CartesianComputedTorque(Controller):

@@ -22,8 +22,8 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import Controller, ToolPoseTarget
-from harness.batch_linalg import cholesky_solve, gram
-from harness.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, TWIST, BatchKinematics
+from harness.robot.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, TWIST, BatchKinematics
+from harness.simulation.batch_linalg import cholesky_solve, gram
 
 
 class JacobianTranspose(Controller):

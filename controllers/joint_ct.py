@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import Controller, critical_damping
-from harness.kinematics import BIAS, MASS_MATRIX, BatchKinematics
+from harness.robot.kinematics import BIAS, MASS_MATRIX, BatchKinematics
 
 
 class JointComputedTorque(Controller):

@@ -66,9 +66,9 @@ def _progress(start: float):
 
 def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
-    from harness.campaign import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
-    from harness.executors import EXECUTORS
-    from harness.scenario import load_scenario
+    from harness.campaign.executors import EXECUTORS
+    from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
+    from harness.campaign.scenario import load_scenario
 
     parser = argparse.ArgumentParser(
         prog="run-campaign",

@@ -10,8 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import robot, store
-from harness.predictions import PinocchioDynamics
+from harness.campaign import store
+from harness.prediction.linear import PinocchioDynamics
+from harness.robot import model as robot
 
 SMALL_SCENARIO = """
 name = "tiny"

@@ -7,7 +7,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.batch_linalg import MassFactor, cholesky_solve, gram
+from harness.simulation.batch_linalg import MassFactor, cholesky_solve, gram
 from tests.conftest import random_configurations
 
 

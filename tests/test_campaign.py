@@ -10,10 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import statistics, store
-from harness.campaign import run_campaign
+from harness.analysis import statistics
+from harness.campaign import store
+from harness.campaign.runner import run_campaign
+from harness.campaign.scenario import load_scenario
 from harness.cli import run_campaign_main
-from harness.scenario import load_scenario
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, read_dataset, write_scenario
 
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque, JacobianTranspose, JointComputedTorque
-from harness.predictions import predict_deviation
-from harness.simulation import Status, Timeline, simulate_episodes
+from harness.prediction.linear import predict_deviation
+from harness.simulation.episodes import Status, Timeline, simulate_episodes
 from tests.conftest import random_configurations
 
 # Well-conditioned configurations: the usual "ready" pose and two others inside the limits.

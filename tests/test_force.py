@@ -7,8 +7,8 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness import robot
-from harness.kinematics import KinematicsReader
+from harness.robot import model as robot
+from harness.robot.kinematics import KinematicsReader
 from tests.conftest import random_configurations
 
 

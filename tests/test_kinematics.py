@@ -6,8 +6,8 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness import robot
-from harness.kinematics import KinematicsReader, rotation_log
+from harness.robot import model as robot
+from harness.robot.kinematics import KinematicsReader, rotation_log
 from tests.conftest import random_configurations
 
 

@@ -10,10 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from harness import regression, statistics, store
-from harness.campaign import run_campaign
+from harness.analysis import regression, statistics
+from harness.campaign import store
+from harness.campaign.runner import run_campaign
+from harness.campaign.scenario import load_scenario
 from harness.cli import SCENARIOS_DIR
-from harness.scenario import load_scenario
 from tests.conftest import write_scenario
 
 

@@ -11,11 +11,12 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from harness import report, store
-from harness.campaign import run_campaign
+from harness.analysis import report
+from harness.analysis.figures import si_length
+from harness.campaign import store
+from harness.campaign.runner import run_campaign
+from harness.campaign.scenario import load_scenario
 from harness.cli import PAPER_STATIC
-from harness.figures import si_length
-from harness.scenario import load_scenario
 from tests.conftest import write_scenario
 
 SECTIONS = ("scenario", "configurations", "profile", "static", "distribution", "deviation")

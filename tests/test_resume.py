@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from harness import store
-from harness.campaign import run_campaign
+from harness.campaign import store
+from harness.campaign.runner import run_campaign
+from harness.campaign.scenario import load_scenario
 from harness.errors import HarnessError, OutputError
-from harness.scenario import load_scenario
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
 
 # The tiny scenario on 6 configurations, one per shard: 12 shards of 4 episodes.

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pinocchio
 
-from harness import robot
+from harness.robot import model as robot
 from tests.conftest import random_configurations
 
 

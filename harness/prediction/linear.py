@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio
 
 from controllers import Controller
-from harness.robot import PinocchioPanda
+from harness.robot.model import PinocchioPanda
 
 
 class PinocchioDynamics:

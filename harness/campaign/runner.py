@@ -20,13 +20,14 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness import statistics, store
+from harness.analysis import statistics
+from harness.campaign import store
+from harness.campaign.executors import run_dask, run_local
+from harness.campaign.scenario import Scenario
+from harness.campaign.shard import Shard, ShardOutput, ShardTask
 from harness.errors import CampaignInterruptedError, OutputError
-from harness.executors import run_dask, run_local
-from harness.robot import PinocchioPanda
-from harness.sampling import SelfCollisionChecker, sample_configurations
-from harness.scenario import Scenario
-from harness.shard import Shard, ShardOutput, ShardTask
+from harness.robot.model import PinocchioPanda
+from harness.robot.sampling import SelfCollisionChecker, sample_configurations
 
 DEFAULT_SHARD_CONFIGS = 128
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")

@@ -68,7 +68,7 @@ def error_profile(episodes: pd.DataFrame, blocks: Iterable[tuple[np.ndarray, np.
         episodes: the episodes table.
         blocks: (times (k,) [s], err (n_kept, k) [m]) blocks of the kept episodes' traces,
             rows in ``profile_episode_ids(episodes)`` order (see
-            :func:`harness.store.trace_error_blocks`).
+            :func:`harness.campaign.store.trace_error_blocks`).
 
     Returns:
         One row per controller x axis x force sign x time: ``n`` and the quantiles of

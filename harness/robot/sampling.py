@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from harness import robot
+from harness.robot import model as robot
 
 
 def sample_configurations(

@@ -21,8 +21,8 @@ import mujoco.batch
 import numpy as np
 
 from controllers import Controller
-from harness.kinematics import KinematicsReader
-from harness.robot import TCP_SITE
+from harness.robot.kinematics import KinematicsReader
+from harness.robot.model import TCP_SITE
 
 
 class Status(enum.IntEnum):

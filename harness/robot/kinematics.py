@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from harness.batch_linalg import MassFactor
+from harness.simulation.batch_linalg import MassFactor
 
 # What a controller may ask the reader for, beyond the tool pose and Jacobian.
 JDOT_QDOT = "jdot_qdot"
@@ -38,7 +38,7 @@ class BatchKinematics:
         R_world_tcp: tool orientation, (n, 3, 3).
         J_world_tcp: world-aligned tool Jacobian, linear rows first [m/rad; 1], (n, 6, 7).
         Jt_batch_last: its transpose with the batch axis last, (7, 6, n), for
-            :mod:`harness.batch_linalg`.
+            :mod:`harness.simulation.batch_linalg`.
         twist: tool twist J q̇ [m/s; rad/s], (n, 6).
         Jdot_qdot: classical tool acceleration at zero joint acceleration, J̇q̇ [m/s²; rad/s²],
             (n, 6).

@@ -17,10 +17,11 @@ import numpy as np
 import pyarrow as pa
 
 from controllers import Controller
-from harness import robot, store
-from harness.predictions import PinocchioDynamics, predict_deviation
-from harness.scenario import AXES, Scenario
-from harness.simulation import Status, Timeline, simulate_episodes
+from harness.campaign import store
+from harness.campaign.scenario import AXES, Scenario
+from harness.prediction.linear import PinocchioDynamics, predict_deviation
+from harness.robot import model as robot
+from harness.simulation.episodes import Status, Timeline, simulate_episodes
 
 
 @dataclass(frozen=True)

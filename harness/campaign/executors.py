@@ -12,8 +12,8 @@ import multiprocessing
 import signal
 from collections.abc import Iterable, Iterator
 
+from harness.campaign.shard import ShardOutput, ShardTask, run_shard
 from harness.errors import HarnessError
-from harness.shard import ShardOutput, ShardTask, run_shard
 
 EXECUTORS = ("local", "dask")
 _POOL_RESTARTS = 3

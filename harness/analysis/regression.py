@@ -30,10 +30,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness import store
+from harness.campaign import store
 from harness.errors import HarnessError, RegressionInputError
 
-BASELINE_DIR = Path(__file__).resolve().parent.parent / "results" / "baseline"
+BASELINE_DIR = Path(__file__).resolve().parents[2] / "results" / "baseline"
 BASELINE_FORMAT = 1
 
 KEPT_TOLERANCE = 1  # [configurations]

@@ -7,7 +7,7 @@ with:
 - the configurations sampled, kept and excluded by reason (from ``configs.parquet``);
 - the paper's Fig. 2 per controller and axis, both force signs pooled as in the paper: the
   error profile ‖ε̂(t)‖ - ‖ε_s(t)‖ recomputed from ``traces/`` over the kept episodes with
-  :func:`harness.statistics.error_profile`, the function that wrote ``profile.parquet`` per sign;
+  :func:`harness.analysis.statistics.error_profile`, the function that wrote ``profile.parquet`` per sign;
 - the static-phase statistics (from ``summary.json``) beside the paper's section IV-B figures;
 - the distribution of the static errors and the static error against the deviation's size
   (from ``episodes/``).
@@ -30,7 +30,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness import figures, statistics, store
+from harness.analysis import figures, statistics
+from harness.campaign import store
 from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
 from harness.errors import HarnessError, OutputError
 

@@ -1,0 +1,1 @@
+"""What a finished campaign's files turn into: statistics, figures, the report and the regression gate."""

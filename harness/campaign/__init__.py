@@ -1,0 +1,1 @@
+"""The campaign machinery: scenarios, shards, executors, the run and its files."""

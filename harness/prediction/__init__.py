@@ -1,0 +1,1 @@
+"""Predictions of the static deviation, computed with Pinocchio, never with the simulator."""

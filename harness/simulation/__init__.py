@@ -1,0 +1,1 @@
+"""The simulated plant: force-step episodes stepped in lockstep in ``mujoco.batch``."""
