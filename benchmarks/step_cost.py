@@ -34,8 +34,8 @@ import numpy as np
 
 from controllers import CartesianComputedTorque
 from harness.campaign.scenario import load_scenario
-from harness.robot import model as robot
 from harness.robot.kinematics import pose_error
+from harness.robot.model import TCP_SITE, load_robot
 from harness.simulation.episodes import Timeline, simulate_episodes
 
 _READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
@@ -95,7 +95,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
     """Seconds per env-step of one MjData stepped in a Python loop, episode after episode,
     with the Cartesian computed-torque controller written per step as users usually do."""
     data = mujoco.MjData(model)
-    site = model.site(robot.TCP_SITE).id
+    site = model.site(TCP_SITE).id
     kd, posture_kd = 2 * np.sqrt(kp), 2 * np.sqrt(posture_kp)
     M = np.zeros((model.nv, model.nv))
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     scenario = load_scenario(args.scenario)
-    model = robot.mujoco_model(scenario.timing.dt)
+    model = load_robot(scenario.robot).mujoco_model(scenario.timing.dt)
     q = _configurations(model, args.nsim)
     cartesian = next(c for c in scenario.controllers if c.name == "cartesian_ct").build()
     assert isinstance(cartesian, CartesianComputedTorque)

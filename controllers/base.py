@@ -3,13 +3,38 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from harness.robot.kinematics import BatchKinematics, pose_error
+
+# The two lengths a gain can have: one per task coordinate (x, y, z, then rotation), or one per
+# joint of the robot.
+TASK = "task"
+JOINT = "joint"
+TASK_DIM = 6
+
+
+def gain_length(kind: str, n_joints: int) -> int:
+    """Number of values of a gain of ``kind`` (:data:`TASK` or :data:`JOINT`)."""
+    return TASK_DIM if kind == TASK else n_joints
+
+
+def gain_vector(values: float | Sequence[float], length: int, name: str) -> np.ndarray:
+    """A gain as a vector of ``length`` values, a scalar repeated.
+
+    Raises:
+        ValueError: the gain has another number of values.
+    """
+    array = np.asarray(values, dtype=float)
+    if array.ndim == 0:
+        return np.full(length, float(array))
+    if array.shape != (length,):
+        raise ValueError(f"gain {name} needs {length} values, got {array.size}")
+    return array.copy()
 
 
 class Controller(ABC):
@@ -17,15 +42,20 @@ class Controller(ABC):
 
     Attributes:
         name: the controller's name in scenarios and in the data.
-        gains: the gains a scenario may set, each with its length (a scalar is repeated);
-            ``kp`` is required, the others have defaults.
+        gains: the gains a scenario may set, each with its kind, :data:`TASK` (6 values) or
+            :data:`JOINT` (one per joint); a scalar is repeated. ``kp`` is required, the others
+            have defaults.
         needs: the fields of :class:`~harness.robot.kinematics.BatchKinematics` the control law
             reads beyond the tool pose and Jacobian (see :data:`harness.robot.kinematics.NEEDS`).
     """
 
     name: ClassVar[str]
-    gains: ClassVar[Mapping[str, int]]
+    gains: ClassVar[Mapping[str, str]]
     needs: ClassVar[frozenset[str]]
+
+    def __init__(self, n_joints: int, **gains: Any) -> None:
+        """Args: n_joints: the robot's joints; gains: as :attr:`gains` names them."""
+        self.n_joints = n_joints
 
     @abstractmethod
     def resolved_gains(self) -> dict[str, object]:
@@ -36,22 +66,22 @@ class Controller(ABC):
         """Start a batch of episodes holding the commanded configurations.
 
         Args:
-            q_star: commanded joint configurations [rad], (n, 7).
+            q_star: commanded joint configurations [rad], (n, nv).
             kin: the batch's kinematics at those configurations (tool pose targets are read
                 from it).
         """
 
     @abstractmethod
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        """Joint torques [N·m], (n, 7), from the current state of the batch."""
+        """Joint torques [N·m], (n, nv), from the current state of the batch."""
 
     @abstractmethod
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         """Static compliance H of the tool point [m/N], (k, 3, 3).
 
         Args:
-            M: joint-space inertia [kg·m²], (k, 7, 7).
-            J_world_tcp: world-aligned tool Jacobian, linear rows first, (k, 6, 7).
+            M: joint-space inertia [kg·m²], (k, nv, nv).
+            J_world_tcp: world-aligned tool Jacobian, linear rows first, (k, 6, nv).
 
         Returns:
             H such that the static deviation of the tool point is ``H f`` for a force ``f``

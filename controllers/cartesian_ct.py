@@ -11,6 +11,10 @@ The posture acceleration is projected into the dynamically consistent null space
 so that the task sees ë = J M⁻¹ Jᵀ f - K_Dx ė - K_Px e (eq. 12) and the static deviation is
 eq. 13, ε̂ = K_Px⁻¹ J M⁻¹ Jᵀ f, exactly at the configuration where the robot settles. Without
 the posture task the null space drifts under the force and most episodes end on a joint limit.
+
+An arm of six joints or fewer has no null space left by the 6-D task: M⁻¹Jᵀ Λ J = I, the
+posture term cancels exactly, and the law is plain task-space inverse dynamics. The posture is
+then not computed at all (it would only add round-off), and its gains are ignored.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import Controller, ToolPoseTarget, critical_damping
+from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, critical_damping, gain_vector
 from harness.robot.kinematics import (
     BIAS,
     JACOBIAN_BATCH_LAST,
@@ -38,32 +42,38 @@ class CartesianComputedTorque(Controller):
     """Task-space inverse-dynamics controller with a null-space posture task.
 
     Args:
-        kp: pose stiffness K_Px [1/s²], (6,): translation x, y, z, then rotation.
-        kd: pose damping K_Dx [1/s], (6,); critical when None.
-        posture_kp: posture stiffness [1/s²], (7,).
-        posture_kd: posture damping [1/s], (7,); critical when None.
+        n_joints: the robot's joints.
+        kp: pose stiffness K_Px [1/s²], (6,) or a scalar: translation x, y, z, then rotation.
+        kd: pose damping K_Dx [1/s], (6,) or a scalar; critical when None.
+        posture_kp: posture stiffness [1/s²], (n_joints,) or a scalar.
+        posture_kd: posture damping [1/s], (n_joints,) or a scalar; critical when None.
     """
 
     name = "cartesian_ct"
     needs = frozenset((TWIST, JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, JACOBIAN_BATCH_LAST, BIAS))
-    gains: ClassVar[Mapping[str, int]] = MappingProxyType(
-        {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+    gains: ClassVar[Mapping[str, str]] = MappingProxyType(
+        {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
     )
 
     def __init__(
         self,
-        kp: Sequence[float],
-        kd: Sequence[float] | None = None,
-        posture_kp: Sequence[float] = (100.0,) * 7,
-        posture_kd: Sequence[float] | None = None,
+        n_joints: int,
+        kp: float | Sequence[float],
+        kd: float | Sequence[float] | None = None,
+        posture_kp: float | Sequence[float] = 100.0,
+        posture_kd: float | Sequence[float] | None = None,
     ) -> None:
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = critical_damping(self.kp) if kd is None else np.asarray(kd, dtype=float)
-        self.posture_kp = np.asarray(posture_kp, dtype=float)
+        super().__init__(n_joints)
+        self.kp = gain_vector(kp, TASK_DIM, "kp")
+        self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, TASK_DIM, "kd")
+        self.posture_kp = gain_vector(posture_kp, n_joints, "posture_kp")
         self.posture_kd = (
-            critical_damping(self.posture_kp) if posture_kd is None else np.asarray(posture_kd, dtype=float)
+            critical_damping(self.posture_kp)
+            if posture_kd is None
+            else gain_vector(posture_kd, n_joints, "posture_kd")
         )
-        self._q_star = np.zeros((0, 7))
+        self.has_null_space = n_joints > TASK_DIM
+        self._q_star = np.zeros((0, n_joints))
         self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
     def resolved_gains(self) -> dict[str, object]:
@@ -81,15 +91,18 @@ class CartesianComputedTorque(Controller):
     def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         J = kin.J_world_tcp
         e = self._target.error(kin)
-        xdd_task = self.kp * e - self.kd * kin.twist
-        qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
-        rhs = xdd_task - kin.Jdot_qdot - np.matmul(J, qdd_posture[:, :, None])[:, :, 0]
+        rhs = self.kp * e - self.kd * kin.twist - kin.Jdot_qdot  # ẍ_d - J̇q̇
+        if self.has_null_space:
+            qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
+            rhs -= np.matmul(J, qdd_posture[:, :, None])[:, :, 0]
         # Λ⁻¹ = J M⁻¹ Jᵀ = Wᵀ W with W = D^-½ L⁻ᵀ Jᵀ, from MuJoCo's factor M = Lᵀ D L.
         W = kin.mass_factor.half_solve(kin.Jt_batch_last)
         y = cholesky_solve(gram(W), rhs.T).T  # Λ (ẍ_d - J̇q̇ - J q̈_p)
         # τ = M q̈_d + h + g with q̈_d = q̈_p + M⁻¹ Jᵀ y, so M q̈_d = M q̈_p + Jᵀ y.
-        tau = np.matmul(kin.M, qdd_posture[:, :, None]) + np.matmul(J.transpose(0, 2, 1), y[:, :, None])
-        return tau[:, :, 0] + kin.bias
+        tau = np.matmul(J.transpose(0, 2, 1), y[:, :, None])[:, :, 0]
+        if self.has_null_space:
+            tau = np.matmul(kin.M, qdd_posture[:, :, None])[:, :, 0] + tau
+        return tau + kin.bias
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         J = J_world_tcp[:, :3, :]

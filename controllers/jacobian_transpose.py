@@ -10,7 +10,8 @@ P is the orthogonal projector onto the null space of J, whose range is orthogona
 Jᵀ: at rest both parts of Jᵀ (K_Px e + f) + P K_n (q* - q) = 0 vanish on their own, hence
 e = -K_Px⁻¹ f and the tool deviation is ε̂ = K_Px⁻¹ f (eq. 18) whatever the posture gains.
 Without the posture the redundant degree of freedom has no stiffness: the force sets it
-drifting, and the apparent mass, hence the task dynamics, drift with it.
+drifting, and the apparent mass, hence the task dynamics, drift with it. An arm of six joints
+or fewer has no null space (P = 0): the posture is not computed and its gains are ignored.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import Controller, ToolPoseTarget
+from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, gain_vector
 from harness.robot.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, TWIST, BatchKinematics
 from harness.simulation.batch_linalg import cholesky_solve, gram
 
@@ -37,29 +38,34 @@ class JacobianTranspose(Controller):
             D = 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½, so that every task-space mode of Λ ẍ + D ẋ + K x
             is critically damped (a diagonal D tuned on Λ_ii over-damps the light directions
             until explicit integration diverges).
-        posture_kp: joint stiffness K_n of the posture in the null space [N·m/rad], (7,).
-        posture_kd: joint damping D_n of the posture in the null space [N·m·s/rad], (7,).
+        posture_kp: joint stiffness K_n of the posture in the null space [N·m/rad],
+            (n_joints,) or a scalar.
+        posture_kd: joint damping D_n of the posture in the null space [N·m·s/rad],
+            (n_joints,) or a scalar.
     """
 
     name = "jacobian_transpose"
     # M only at reset, for the critical damping; the control law itself is model-free.
     needs = frozenset((TWIST, GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX))
-    gains: ClassVar[Mapping[str, int]] = MappingProxyType(
-        {"kp": 6, "kd": 6, "posture_kp": 7, "posture_kd": 7}
+    gains: ClassVar[Mapping[str, str]] = MappingProxyType(
+        {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
     )
 
     def __init__(
         self,
-        kp: Sequence[float],
-        kd: Sequence[float] | None = None,
-        posture_kp: Sequence[float] = (10.0,) * 7,
-        posture_kd: Sequence[float] = (10.0,) * 7,
+        n_joints: int,
+        kp: float | Sequence[float],
+        kd: float | Sequence[float] | None = None,
+        posture_kp: float | Sequence[float] = 10.0,
+        posture_kd: float | Sequence[float] = 10.0,
     ) -> None:
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = None if kd is None else np.asarray(kd, dtype=float)
-        self.posture_kp = np.asarray(posture_kp, dtype=float)
-        self.posture_kd = np.asarray(posture_kd, dtype=float)
-        self._q_star = np.zeros((0, 7))
+        super().__init__(n_joints)
+        self.kp = gain_vector(kp, TASK_DIM, "kp")
+        self.kd = None if kd is None else gain_vector(kd, TASK_DIM, "kd")
+        self.posture_kp = gain_vector(posture_kp, n_joints, "posture_kp")
+        self.posture_kd = gain_vector(posture_kd, n_joints, "posture_kd")
+        self.has_null_space = n_joints > TASK_DIM
+        self._q_star = np.zeros((0, n_joints))
         self._D = np.zeros((0, 6, 6))
         self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
@@ -86,6 +92,8 @@ class JacobianTranspose(Controller):
         J = kin.J_world_tcp
         e = self._target.error(kin)
         f_d = self.kp * e - np.matmul(self._D, kin.twist[:, :, None])[:, :, 0]
+        if not self.has_null_space:
+            return np.matmul(J.transpose(0, 2, 1), f_d[:, :, None])[:, :, 0] + kin.gravity
         tau_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
         # P τ_n = τ_n - Jᵀ (J Jᵀ)⁻¹ J τ_n, folded into one product with Jᵀ.
         J_tau = np.matmul(J, tau_posture[:, :, None])[:, :, 0]

@@ -17,7 +17,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import Controller, critical_damping
+from controllers.base import JOINT, Controller, critical_damping, gain_vector
 from harness.robot.kinematics import BIAS, MASS_MATRIX, BatchKinematics
 
 
@@ -25,18 +25,22 @@ class JointComputedTorque(Controller):
     """Joint-space computed-torque controller.
 
     Args:
-        kp: joint stiffness K_Pq [1/s²], (7,).
-        kd: joint damping K_Dq [1/s], (7,); critical (2√kp) when None.
+        n_joints: the robot's joints.
+        kp: joint stiffness K_Pq [1/s²], (n_joints,) or a scalar.
+        kd: joint damping K_Dq [1/s], (n_joints,) or a scalar; critical (2√kp) when None.
     """
 
     name = "joint_ct"
     needs = frozenset((MASS_MATRIX, BIAS))
-    gains: ClassVar[Mapping[str, int]] = MappingProxyType({"kp": 7, "kd": 7})
+    gains: ClassVar[Mapping[str, str]] = MappingProxyType({"kp": JOINT, "kd": JOINT})
 
-    def __init__(self, kp: Sequence[float], kd: Sequence[float] | None = None) -> None:
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = critical_damping(self.kp) if kd is None else np.asarray(kd, dtype=float)
-        self._q_star = np.zeros((0, 7))
+    def __init__(
+        self, n_joints: int, kp: float | Sequence[float], kd: float | Sequence[float] | None = None
+    ) -> None:
+        super().__init__(n_joints)
+        self.kp = gain_vector(kp, n_joints, "kp")
+        self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, n_joints, "kd")
+        self._q_star = np.zeros((0, n_joints))
 
     def resolved_gains(self) -> dict[str, object]:
         return {"kp": self.kp.tolist(), "kd": self.kd.tolist()}

@@ -26,7 +26,16 @@ class OutputError(HarnessError):
 
 
 class RobotModelError(HarnessError):
-    """The robot description cannot be found or loaded."""
+    """The robot description cannot be found or loaded.
+
+    Attributes:
+        key: the ``[robot]`` scenario key the problem belongs to (``model``, ``urdf``,
+            ``tcp_frame``, ``locked_joints``...), or None.
+    """
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
 
 
 class RegressionInputError(HarnessError):

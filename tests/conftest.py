@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from harness.campaign import store
-from harness.prediction.linear import PinocchioDynamics
-from harness.robot import model as robot
+from harness.prediction.dynamics import PinocchioDynamics
+from harness.robot.model import Robot, load_robot
 
 SMALL_SCENARIO = """
 name = "tiny"
@@ -45,18 +45,18 @@ kp = [2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0]
 
 
 @pytest.fixture(scope="session")
-def mj_model() -> mujoco.MjModel:
-    return robot.mujoco_model(0.001)
+def panda() -> Robot:
+    return load_robot()
 
 
 @pytest.fixture(scope="session")
-def pin_panda() -> robot.PinocchioPanda:
-    return robot.PinocchioPanda.load()
+def mj_model(panda: Robot) -> mujoco.MjModel:
+    return panda.mujoco_model(0.001)
 
 
 @pytest.fixture(scope="session")
-def pin_dynamics(pin_panda: robot.PinocchioPanda) -> PinocchioDynamics:
-    return PinocchioDynamics(pin_panda)
+def pin_dynamics(panda: Robot) -> PinocchioDynamics:
+    return PinocchioDynamics(panda)
 
 
 @pytest.fixture

@@ -25,9 +25,9 @@ TIMELINE = Timeline.from_seconds(
 
 def _controllers():
     return [
-        JointComputedTorque([500.0] * 7),
-        CartesianComputedTorque([500.0] * 6, posture_kp=[100.0] * 7),
-        JacobianTranspose([2000.0] * 3 + [200.0] * 3),
+        JointComputedTorque(7, [500.0] * 7),
+        CartesianComputedTorque(7, [500.0] * 6, posture_kp=[100.0] * 7),
+        JacobianTranspose(7, [2000.0] * 3 + [200.0] * 3),
     ]
 
 
@@ -58,7 +58,7 @@ def test_no_force_means_no_deviation(mj_model, controller):
 
 def test_jacobian_transpose_static_deviation_is_inverse_stiffness_times_force(mj_model):
     """Eq. 18: once settled, the tool deviation is K_Px⁻¹ f, whatever the configuration."""
-    controller = JacobianTranspose([2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0])
+    controller = JacobianTranspose(7, [2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0])
     q, force = _axis_forces(20.0)
     result = _simulate(mj_model, controller, q, force)
     ok = result.status == Status.ok
@@ -69,7 +69,7 @@ def test_jacobian_transpose_static_deviation_is_inverse_stiffness_times_force(mj
 def test_cartesian_deviation_matches_eq13_at_the_final_configuration(mj_model, pin_dynamics):
     """Eq. 13 evaluated with Pinocchio at the configuration where the robot settled gives the
     simulated deviation to well under a micrometre; at q* (a priori) it does not."""
-    controller = CartesianComputedTorque([500.0] * 6, posture_kp=[100.0] * 7)
+    controller = CartesianComputedTorque(7, [500.0] * 6, posture_kp=[100.0] * 7)
     q, force = _axis_forces(-20.0)
     result = _simulate(mj_model, controller, q, force)
     ok = result.status == Status.ok
@@ -85,7 +85,7 @@ def test_joint_ct_joint_deviation_is_eq7_and_eq8_error_is_second_order(mj_model,
     """Eq. 7 holds exactly in joint space at the final configuration: q - q* = K⁻¹M⁻¹Jᵀf.
     Eq. 8 maps it to the tool linearly; its error comes from the curvature of the forward
     kinematics, so halving the force divides it by about four."""
-    controller = JointComputedTorque([500.0] * 7)
+    controller = JointComputedTorque(7, [500.0] * 7)
     errors = []
     for magnitude in (20.0, 10.0):
         q, force = _axis_forces(magnitude)
@@ -113,7 +113,7 @@ def test_diverging_episode_is_recorded_and_the_others_run_on(mj_model):
     """An episode whose gains make explicit integration blow up is marked unstable, with no
     static data, and the simulation returns normally instead of raising."""
     timeline = Timeline.from_seconds(0.001, 0.05, 0.3, 0.05, 50, 0.1)
-    wild = JointComputedTorque([4e7] * 7)  # kd = 2√kp ≈ 1.3e4 1/s: kd·dt ≫ 2
+    wild = JointComputedTorque(7, [4e7] * 7)  # kd = 2√kp ≈ 1.3e4 1/s: kd·dt ≫ 2
     result = _simulate(mj_model, wild, CONFIGS[:1], np.array([[20.0, 0, 0]]), timeline, settle_tol=1e-3)
     assert result.status[0] == Status.unstable
     assert np.isnan(result.dev_sim[0]).all()
@@ -122,7 +122,7 @@ def test_diverging_episode_is_recorded_and_the_others_run_on(mj_model):
 def test_same_inputs_give_bit_identical_episodes(mj_model):
     """Determinism: simulating the same episodes twice (the second time on the reused,
     reset batch) gives bit-identical traces and static results."""
-    controller = CartesianComputedTorque([500.0] * 6, posture_kp=[100.0] * 7)
+    controller = CartesianComputedTorque(7, [500.0] * 6, posture_kp=[100.0] * 7)
     q, force = _axis_forces(20.0)
     timeline = Timeline.from_seconds(0.001, 0.05, 0.3, 0.05, 50, 0.1)
     first = _simulate(mj_model, controller, q, force, timeline, settle_tol=1.0)
@@ -134,7 +134,7 @@ def test_same_inputs_give_bit_identical_episodes(mj_model):
 def test_predictions_do_not_depend_on_the_chunk_size(mj_model, pin_dynamics, rng):
     """Predictions are computed a chunk of configurations at a time to bound memory; the chunk
     size changes nothing, and a non-finite configuration gives NaN in its row only."""
-    controller = CartesianComputedTorque([500.0] * 6)
+    controller = CartesianComputedTorque(7, [500.0] * 6)
     q = random_configurations(mj_model, rng, 9)
     q[4] = np.nan
     force = rng.normal(size=(9, 3))

@@ -7,19 +7,19 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.robot import model as robot
 from harness.robot.kinematics import KinematicsReader
+from harness.robot.model import TCP_SITE
 from tests.conftest import random_configurations
 
 
 def test_tool_force_maps_to_jacobian_transpose(mj_model, rng):
     q = random_configurations(mj_model, rng, 4, margin=0.0)
     batch = mujoco.batch.Batch(mj_model, len(q), 1, persistent=True)
-    reader = KinematicsReader(mj_model, batch, robot.TCP_SITE)
+    reader = KinematicsReader(mj_model, batch, TCP_SITE)
     batch.bind("qpos")[:] = q
     batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
     kin = reader.update()
-    site = mj_model.site(robot.TCP_SITE)
+    site = mj_model.site(TCP_SITE)
     data = mujoco.MjData(mj_model)
     for i in range(len(q)):
         f = rng.normal(size=3) * 20.0

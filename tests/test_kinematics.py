@@ -6,14 +6,14 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.robot import model as robot
 from harness.robot.kinematics import KinematicsReader, rotation_log
+from harness.robot.model import TCP_SITE
 from tests.conftest import random_configurations
 
 
 def _batch_at(model, q, v):
     batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
-    reader = KinematicsReader(model, batch, robot.TCP_SITE)
+    reader = KinematicsReader(model, batch, TCP_SITE)
     batch.bind("qpos")[:] = q
     batch.bind("qvel")[:] = v
     batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
@@ -24,8 +24,8 @@ def _site_jacobian(model, q):
     data = mujoco.MjData(model)
     data.qpos[:] = q
     mujoco.mj_forward(model, data)
-    jacp, jacr = np.zeros((3, 7)), np.zeros((3, 7))
-    mujoco.mj_jacSite(model, data, jacp, jacr, model.site(robot.TCP_SITE).id)
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jacp, jacr, model.site(TCP_SITE).id)
     return np.vstack((jacp, jacr)), data
 
 
@@ -35,7 +35,7 @@ def test_jacobian_mass_matrix_and_gravity_match_mujoco(mj_model, rng):
     kin = _batch_at(mj_model, q, np.zeros_like(q))
     for i in range(len(q)):
         J, data = _site_jacobian(mj_model, q[i])
-        M = np.zeros((7, 7))
+        M = np.zeros((mj_model.nv, mj_model.nv))
         mujoco.mj_fullM(mj_model, data, M)
         np.testing.assert_allclose(kin.J_world_tcp[i], J, atol=1e-14)
         np.testing.assert_allclose(kin.M[i], M, atol=1e-14)

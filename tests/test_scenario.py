@@ -90,3 +90,58 @@ def test_unreadable_and_invalid_files_are_refused(tmp_path):
         with pytest.raises(ScenarioError, match=problem) as info:
             load_scenario(path)
         assert str(path) in str(info.value)
+
+
+def _with_robot(robot_table: str, controllers: str = "[controllers.joint_ct]\nkp = 500.0\n") -> str:
+    head = SMALL_SCENARIO.split("[controllers.")[0]
+    return f"{head}\n[robot]\n{robot_table}\n{controllers}"
+
+
+BAD_ROBOTS = {
+    "unknown robot name": ('model = "ur10e"', "robot.model", "shipped: panda, ur5, xarm7, kinova"),
+    "missing URDF": ('urdf = "no/such.urdf"\ntcp_frame = "tool0"', "robot.urdf", "no such file"),
+    "tcp frame not in the model": ('model = "ur5"\ntcp_frame = "flange"', "robot.tcp_frame", "frames: "),
+    "locked joint that does not exist": (
+        'model = "ur5"\nlocked_joints = { wrist_4_joint = 0.0 }',
+        "robot.locked_joints",
+        "joints: shoulder_pan_joint",
+    ),
+    "model and urdf both": ('model = "ur5"\nurdf = "x.urdf"', "robot", "not both"),
+    "base pose of 3 numbers": ("base_pose = [0.0, 0.0, 1.0]", "robot.base_pose", "6 numbers"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_ROBOTS, ids=list(BAD_ROBOTS))
+def test_bad_robot_sections_are_refused_with_file_and_key(tmp_path, case):
+    table, key, allowed = BAD_ROBOTS[case]
+    path = write_scenario(tmp_path, _with_robot(table))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert str(path) in message and f"'{key}'" in message and allowed in message
+
+
+def test_joint_gains_take_the_robots_length(tmp_path):
+    """A 6-joint UR5 takes 6 joint gains: 7 are refused, naming the robot; 6 and a scalar load."""
+    seven = "[controllers.joint_ct]\nkp = [500.0, 500.0, 500.0, 500.0, 500.0, 500.0, 500.0]\n"
+    with pytest.raises(ScenarioError, match=r"list of 6 numbers.*ur5 has 6") as info:
+        load_scenario(write_scenario(tmp_path, _with_robot('model = "ur5"', seven)))
+    assert "'controllers.joint_ct.kp'" in str(info.value)
+    six = load_scenario(
+        write_scenario(tmp_path, _with_robot('model = "ur5"', seven.replace("500.0, ", "", 1)))
+    )
+    scalar = load_scenario(write_scenario(tmp_path, _with_robot('model = "ur5"')))
+    assert six.controllers[0].build().resolved_gains()["kp"] == [500.0] * 6
+    assert scalar.resolved()["controllers"] == six.resolved()["controllers"]
+    assert scalar.resolved()["robot"]["model"] == "ur5"
+
+
+def test_the_default_robot_leaves_the_digest_unchanged(tmp_path):
+    """Naming the default Panda explicitly is the same scenario as saying nothing."""
+    implicit = load_scenario(write_scenario(tmp_path, name="a.toml"))
+    explicit = load_scenario(
+        write_scenario(
+            tmp_path, SMALL_SCENARIO.replace("[sampling]", '[robot]\nmodel = "panda"\n\n[sampling]'), "b.toml"
+        )
+    )
+    assert "robot" not in implicit.resolved() and implicit.digest() == explicit.digest()

@@ -116,6 +116,13 @@ class Campaign:
         return list(self.scenario["controllers"])
 
     @property
+    def robot_title(self) -> str:
+        """The robot's name for the page's subtitle."""
+        robot = self.manifest.get("robot") or {"model": "panda"}
+        names = {"panda": "Franka Panda", "ur5": "UR5", "xarm7": "xArm7", "kinova": "Kinova Jaco 2"}
+        return names.get(robot["model"], robot["model"] or "Robot")
+
+    @property
     def axes(self) -> list[str]:
         """The force axes, in the scenario's order."""
         return list(self.scenario["forces"]["axes"])
@@ -247,6 +254,22 @@ def _gains(values: object) -> str:
     return ", ".join(f"{v:g}" + (f" ×{n}" if n > 1 else "") for v, n in runs)
 
 
+def _robot_text(manifest: dict[str, Any]) -> str:
+    """The robot of a manifest; campaigns written before the [robot] section ran the Panda."""
+    robot = manifest.get("robot")
+    if robot is None:
+        return "panda (example-robot-data), tool point <code>panda_hand_tcp</code>"
+    name = robot["model"] or _e(robot.get("urdf"))
+    text = f"{_e(name)}, tool point <code>{_e(robot['tcp_frame'])}</code>"
+    if "joints" in robot:
+        text += f", {len(robot['joints'])} joints"
+    if robot.get("locked_joints"):
+        text += ", locked: " + ", ".join(f"{_e(k)} = {v:g}" for k, v in robot["locked_joints"].items())
+    if any(robot.get("base_pose", [])):
+        text += f", base pose {_e(robot['base_pose'])}"
+    return text
+
+
 def _scenario_section(campaign: Campaign) -> str:
     m, s = campaign.manifest, campaign.scenario
     timing, forces, criteria = s["timing"], s["forces"], s["criteria"]
@@ -254,6 +277,7 @@ def _scenario_section(campaign: Campaign) -> str:
     rows = [
         ["scenario", f"<b>{_e(s['name'])}</b>, digest <code>{_e(m['scenario_digest'][:16])}…</code>"],
         ["configurations", f"{s['sampling']['n_configs']} random, uniform within the joint limits"],
+        ["robot", _robot_text(m)],
         ["seed", _e(m["seed"])],
         [
             "forces",
@@ -537,8 +561,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
 </head>
 <body>
 <h1>Campaign <code>{_e(name)}</code>: predicted against simulated static deviations</h1>
-<p class="sub">Franka Panda in MuJoCo, predictions ε̂ = H(q) f with Pinocchio, after Fortineau, Padois and
-Daney (hal-04410256). Data in <code>{_e(campaign.out_dir.resolve())}</code>; report written
+<p class="sub">{_e(campaign.robot_title)} in MuJoCo, predictions ε̂ = H(q) f with Pinocchio, after Fortineau,
+Padois and Daney (hal-04410256). Data in <code>{_e(campaign.out_dir.resolve())}</code>; report written
 {_e(time.strftime("%Y-%m-%d %H:%M"))}. Errors are ‖ε̂‖ − ‖ε_s‖, predicted minus simulated norm.</p>
 <nav>{nav}</nav>
 {"".join(sections)}

@@ -26,8 +26,8 @@ from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import Shard, ShardOutput, ShardTask
 from harness.errors import CampaignInterruptedError, OutputError
-from harness.robot.model import PinocchioPanda
-from harness.robot.sampling import SelfCollisionChecker, sample_configurations
+from harness.robot.collision import SelfCollisionChecker
+from harness.robot.model import load_robot
 
 DEFAULT_SHARD_CONFIGS = 128
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
@@ -38,7 +38,7 @@ class CampaignPlan:
     """The sampled configurations and the shards that cover every episode.
 
     Attributes:
-        q_star: commanded configurations [rad], (n_configs, 7).
+        q_star: commanded configurations [rad], (n_configs, nv).
         self_collision: whether each collides with itself, (n_configs,).
         shards: the shards, controller-major.
     """
@@ -51,10 +51,10 @@ class CampaignPlan:
 def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS) -> CampaignPlan:
     """Sample the configurations from the scenario's seed and cut the campaign into shards of
     at most ``shard_configs`` configurations."""
-    panda = PinocchioPanda.load()
+    robot = load_robot(scenario.robot)
     rng = np.random.default_rng(scenario.seed)
-    q_star = sample_configurations(rng, scenario.n_configs, panda.q_lower, panda.q_upper)
-    self_collision = SelfCollisionChecker().collides(q_star)
+    q_star = robot.sample_configurations(rng, scenario.n_configs)
+    self_collision = SelfCollisionChecker(robot).collides(q_star)
     shards = tuple(
         Shard(
             controller_index=c, first_config=first, stop_config=min(first + shard_configs, scenario.n_configs)
@@ -240,6 +240,7 @@ def _new_manifest(scenario: Scenario, shard_configs: int) -> dict[str, Any]:
     return {
         "scenario": scenario.resolved(),
         "scenario_digest": scenario.digest(),
+        "robot": scenario.robot.resolved() | {"joints": list(load_robot(scenario.robot).joint_names)},
         "seed": scenario.seed,
         "versions": versions,
         "git_commit": _git_commit(),

@@ -1,10 +1,13 @@
 """Scenarios: typed, frozen descriptions of a campaign, read from TOML with every key checked.
 
-A scenario file names the campaign, its seed, how many random configurations to sample, the
-episode timeline, the force steps and the controllers to run with their gains. Unknown keys,
-wrong types, out-of-range values and unknown controllers are refused with a
+A scenario file names the campaign, its seed, the robot, how many random configurations to
+sample, the episode timeline, the force steps and the controllers to run with their gains.
+Unknown keys, wrong types, out-of-range values and unknown controllers are refused with a
 :class:`~harness.errors.ScenarioError` naming the file, the key and what is allowed.
 ``scenarios/README.md`` documents every key.
+
+A section left at its defaults stays out of the resolved scenario, so that a capability added
+later leaves the digest of an older scenario, hence its campaigns and baselines, unchanged.
 """
 
 from __future__ import annotations
@@ -19,9 +22,13 @@ from pathlib import Path
 from typing import Any
 
 from controllers import CONTROLLERS, Controller
-from harness.errors import ScenarioError
+from controllers.base import JOINT, TASK, gain_length
+from harness.errors import RobotModelError, ScenarioError
+from harness.robot import catalog
+from harness.robot.model import DEFAULT_ROBOT, RobotDescription, load_robot
 
 AXES = ("x", "y", "z")
+_ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
@@ -84,14 +91,16 @@ class ControllerSpec:
     Attributes:
         name: one of :data:`controllers.CONTROLLERS`.
         gains: (gain name, values) pairs, each of the controller's declared length.
+        n_joints: the robot's joints.
     """
 
     name: str
     gains: tuple[tuple[str, tuple[float, ...]], ...]
+    n_joints: int = 7
 
     def build(self) -> Controller:
         """A fresh controller with these gains."""
-        return CONTROLLERS[self.name](**dict(self.gains))  # type: ignore[arg-type]
+        return CONTROLLERS[self.name](self.n_joints, **dict(self.gains))
 
 
 @dataclass(frozen=True)
@@ -107,6 +116,7 @@ class Scenario:
         criteria: the exclusion criteria.
         controllers: the controllers to run, in the file's order.
         description: free text.
+        robot: the arm.
     """
 
     name: str
@@ -117,10 +127,12 @@ class Scenario:
     criteria: Criteria = field(default_factory=Criteria)
     controllers: tuple[ControllerSpec, ...] = ()
     description: str = ""
+    robot: RobotDescription = DEFAULT_ROBOT
 
     def resolved(self) -> dict[str, Any]:
-        """Every setting in force, defaults and controller gains included (JSON-ready)."""
-        return {
+        """Every setting in force, defaults and controller gains included (JSON-ready); the
+        robot only when it is not the default Panda."""
+        resolved: dict[str, Any] = {
             "name": self.name,
             "seed": self.seed,
             "sampling": {"n_configs": self.n_configs},
@@ -129,6 +141,9 @@ class Scenario:
             "criteria": vars(self.criteria),
             "controllers": {c.name: c.build().resolved_gains() for c in self.controllers},
         }
+        if self.robot != DEFAULT_ROBOT:
+            resolved["robot"] = self.robot.resolved()
+        return resolved
 
     def digest(self) -> str:
         """SHA-256 of the resolved scenario: two campaigns with the same digest are the same."""
@@ -202,7 +217,17 @@ class _Parser:
         self.only(
             data,
             "",
-            ("name", "seed", "description", "sampling", "timing", "forces", "criteria", "controllers"),
+            (
+                "name",
+                "seed",
+                "description",
+                "robot",
+                "sampling",
+                "timing",
+                "forces",
+                "criteria",
+                "controllers",
+            ),
         )
         name = data.get("name")
         if not isinstance(name, str) or not _NAME.match(name):
@@ -213,15 +238,77 @@ class _Parser:
         seed = self.integer(data, "seed", "seed", minimum=0)
         sampling = self.table(data, "sampling", ("n_configs",))
         n_configs = self.integer(sampling, "n_configs", "sampling.n_configs", minimum=1)
+        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
+        robot = self.robot(self.table(data, "robot", _ROBOT_KEYS))
+        try:
+            arm = load_robot(robot)
+            arm.mujoco_model(timing.dt)  # a URDF MuJoCo cannot build fails here, not in a worker
+        except RobotModelError as exc:
+            raise self.error(f"robot.{exc.key}" if exc.key else "robot", str(exc)) from None
         return Scenario(
             name=name,
             seed=seed,
             n_configs=n_configs,
-            timing=self.timing(self.table(data, "timing", tuple(vars(Timing())))),
+            timing=timing,
             forces=self.forces(self.table(data, "forces", ("magnitudes_n", "axes"))),
             criteria=self.criteria(self.table(data, "criteria", tuple(vars(Criteria())))),
-            controllers=self.controllers(data),
+            controllers=self.controllers(data, robot.name, arm.nv),
             description=description,
+            robot=robot,
+        )
+
+    def robot(self, data: dict[str, Any]) -> RobotDescription:
+        if "model" in data and "urdf" in data:
+            raise self.error("robot", "give either 'model' (a shipped robot) or 'urdf' (your own), not both")
+        for key in ("model", "urdf", "srdf", "tcp_frame"):
+            if key in data and not isinstance(data[key], str):
+                raise self.error(f"robot.{key}", f"must be a string, got {data[key]!r}")
+        if "srdf" in data and "urdf" not in data:
+            raise self.error("robot.srdf", "goes with 'urdf': a shipped robot has its own SRDF")
+        locked = data.get("locked_joints", {})
+        if not isinstance(locked, dict):
+            raise self.error("robot.locked_joints", "must be a table of joint = value [rad or m]")
+        for joint, value in locked.items():
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise self.error(
+                    f"robot.locked_joints.{joint}", f"must be a number [rad or m], got {value!r}"
+                )
+        pose = data.get("base_pose", [0.0] * 6)
+        if (
+            not isinstance(pose, list)
+            or len(pose) != 6
+            or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in pose
+            )
+        ):
+            raise self.error("robot.base_pose", "must be 6 numbers: x, y, z [m], roll, pitch, yaw [rad]")
+        locked_values = {str(k): float(v) for k, v in locked.items()}
+        if "urdf" not in data:
+            model = data.get("model", catalog.DEFAULT_MODEL)
+            if model not in catalog.SHIPPED:
+                raise self.error(
+                    "robot.model", f"unknown robot {model!r}; shipped: {', '.join(catalog.SHIPPED)}"
+                )
+            return RobotDescription.shipped(
+                model, tcp_frame=data.get("tcp_frame"), locked_joints=locked_values, base_pose=tuple(pose)
+            )
+        if "tcp_frame" not in data:
+            raise self.error("robot.tcp_frame", "is required with 'urdf'")
+        urdf = (self.path.parent / data["urdf"]).resolve()
+        if not urdf.is_file():
+            raise self.error("robot.urdf", f"no such file: {urdf}")
+        srdf = None
+        if "srdf" in data:
+            srdf = (self.path.parent / data["srdf"]).resolve()
+            if not srdf.is_file():
+                raise self.error("robot.srdf", f"no such file: {srdf}")
+        return RobotDescription(
+            model=None,
+            urdf=urdf,
+            srdf=srdf,
+            tcp_frame=data["tcp_frame"],
+            locked_joints=tuple(locked_values.items()),
+            base_pose=tuple(float(v) for v in pose),
         )
 
     def timing(self, data: dict[str, Any]) -> Timing:
@@ -270,7 +357,8 @@ class _Parser:
             }
         )
 
-    def controllers(self, data: dict[str, Any]) -> tuple[ControllerSpec, ...]:
+    def controllers(self, data: dict[str, Any], robot: str, n_joints: int) -> tuple[ControllerSpec, ...]:
+        notes = {TASK: "x, y, z, then rotation", JOINT: f"one per joint: {robot} has {n_joints}"}
         tables = data.get("controllers")
         if not isinstance(tables, dict) or not tables:
             raise self.error(
@@ -284,21 +372,28 @@ class _Parser:
                 raise self.error(full, f"unknown controller; available: {', '.join(CONTROLLERS)}")
             if not isinstance(table, dict):
                 raise self.error(full, "must be a table of gains")
-            lengths = CONTROLLERS[name].gains
-            self.only(table, full, tuple(lengths))
+            kinds = CONTROLLERS[name].gains
+            self.only(table, full, tuple(kinds))
             if "kp" not in table:
                 raise self.error(f"{full}.kp", "is required")
             gains = tuple(
-                (key, self.gain(table[key], f"{full}.{key}", lengths[key])) for key in lengths if key in table
+                (
+                    key,
+                    self.gain(
+                        table[key], f"{full}.{key}", gain_length(kinds[key], n_joints), notes[kinds[key]]
+                    ),
+                )
+                for key in kinds
+                if key in table
             )
-            specs.append(ControllerSpec(name=name, gains=gains))
+            specs.append(ControllerSpec(name=name, gains=gains, n_joints=n_joints))
         return tuple(specs)
 
-    def gain(self, value: Any, full: str, length: int) -> tuple[float, ...]:
+    def gain(self, value: Any, full: str, length: int, note: str) -> tuple[float, ...]:
         values = value if isinstance(value, list) else [value]
         if len(values) not in (1, length):
             raise self.error(
-                full, f"must be a number or a list of {length} numbers, got {len(values)} values"
+                full, f"must be a number or a list of {length} numbers ({note}), got {len(values)} values"
             )
         for v in values:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):

@@ -19,8 +19,9 @@ import pyarrow as pa
 from controllers import Controller
 from harness.campaign import store
 from harness.campaign.scenario import AXES, Scenario
-from harness.prediction.linear import PinocchioDynamics, predict_deviation
-from harness.robot import model as robot
+from harness.prediction.dynamics import PinocchioDynamics
+from harness.prediction.linear import predict_deviation
+from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
 
 
@@ -51,7 +52,7 @@ class ShardTask:
     Attributes:
         scenario: the campaign.
         shard: which episodes.
-        q_star: commanded configurations of the shard's configurations [rad], (k, 7).
+        q_star: commanded configurations of the shard's configurations [rad], (k, nv).
         self_collision: whether each of them collides with itself, (k,).
     """
 
@@ -93,14 +94,13 @@ def timeline_of(scenario: Scenario) -> Timeline:
     )
 
 
-@functools.cache
-def _mujoco_model(dt: float) -> mujoco.MjModel:
-    return robot.mujoco_model(dt)
+def _mujoco_model(robot: RobotDescription, dt: float) -> mujoco.MjModel:
+    return load_robot(robot).mujoco_model(dt)
 
 
 @functools.cache
-def _pinocchio_dynamics() -> PinocchioDynamics:
-    return PinocchioDynamics(robot.PinocchioPanda.load())
+def _pinocchio_dynamics(robot: RobotDescription) -> PinocchioDynamics:
+    return PinocchioDynamics(load_robot(robot))
 
 
 def episode_ids(
@@ -134,7 +134,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     # size is then the shard's alone, so a worker steps batches of at most two sizes (full
     # shards and the campaign's last, shorter one), each built once.
     results = simulate_episodes(
-        _mujoco_model(scenario.timing.dt),
+        _mujoco_model(scenario.robot, scenario.timing.dt),
         controller,
         q_star,
         force_world,
@@ -149,7 +149,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     dev_sim = np.where(collision_free[:, None], results.dev_sim, np.nan)
     settle_spread = np.where(collision_free, results.settle_spread, np.nan)
 
-    dynamics = _pinocchio_dynamics()
+    dynamics = _pinocchio_dynamics(scenario.robot)
     pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
     pred_apriori[~collision_free] = np.nan
     pred_online = predict_deviation(controller, dynamics, q_final, force_world)
@@ -218,7 +218,7 @@ def _trace_table(
     n, n_samples = trace_dev.shape[:2]
     on = timeline.sample_force_on
     pred = np.zeros((n, n_samples, 3))
-    q_on = trace_q[:, on].reshape(-1, 7)
+    q_on = trace_q[:, on].reshape(-1, trace_q.shape[2])
     f_on = np.repeat(force_world, on.sum(), axis=0)
     pred[:, on] = predict_deviation(controller, dynamics, q_on, f_on).reshape(n, -1, 3)
     pred[np.isnan(trace_dev[:, :, 0])] = np.nan

@@ -1,7 +1,7 @@
 """Tool-point kinematics and dynamics terms of a whole batch, read from MuJoCo's derived fields.
 
 Everything here is vectorised over the simulations of a ``mujoco.batch.Batch`` (leading axis
-``n``) and assumes the Panda's serial chain: dof ``j`` moves body ``j + 1`` and every dof is an
+``n``) and assumes a serial chain: dof ``j`` moves body ``j + 1`` and every dof is an
 ancestor of the tool site. MuJoCo expresses the motion axes ``cdof`` (angular; linear) at the
 subtree centre of mass of the chain's root body, ``O`` below; the Jacobian of a world point
 ``p`` is then ``[cdof_lin + cdof_ang x (p - O); cdof_ang]``.
@@ -36,16 +36,16 @@ class BatchKinematics:
     Attributes:
         p_world_tcp: tool-point position [m], (n, 3).
         R_world_tcp: tool orientation, (n, 3, 3).
-        J_world_tcp: world-aligned tool Jacobian, linear rows first [m/rad; 1], (n, 6, 7).
-        Jt_batch_last: its transpose with the batch axis last, (7, 6, n), for
+        J_world_tcp: world-aligned tool Jacobian, linear rows first [m/rad; 1], (n, 6, nv).
+        Jt_batch_last: its transpose with the batch axis last, (nv, 6, n), for
             :mod:`harness.simulation.batch_linalg`.
         twist: tool twist J q̇ [m/s; rad/s], (n, 6).
         Jdot_qdot: classical tool acceleration at zero joint acceleration, J̇q̇ [m/s²; rad/s²],
             (n, 6).
-        M: joint-space inertia [kg·m²], (n, 7, 7).
+        M: joint-space inertia [kg·m²], (n, nv, nv).
         mass_factor: MuJoCo's factor M = Lᵀ D L, batch-last.
-        bias: Coriolis, centrifugal and gravity torques h + g [N·m], (n, 7).
-        gravity: gravity torques g [N·m], (n, 7).
+        bias: Coriolis, centrifugal and gravity torques h + g [N·m], (n, nv).
+        gravity: gravity torques g [N·m], (n, nv).
     """
 
     p_world_tcp: np.ndarray
@@ -162,7 +162,7 @@ class KinematicsReader:
             s.bias[:] = self._fields["qfrc_bias"]
         if GRAVITY in needs:
             # z-component of column j of the Jacobian at subtree j's centre of mass.
-            r_com = self._subtree_com[:, 1:, :] - origin  # (n, 7, 3)
+            r_com = self._subtree_com[:, 1:, :] - origin  # (n, nv, 3)
             jz = lin[:, :, 2] + ang[:, :, 0] * r_com[:, :, 1] - ang[:, :, 1] * r_com[:, :, 0]
             np.multiply(jz, self._subtree_weight, out=s.gravity)
         return s

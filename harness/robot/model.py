@@ -1,140 +1,407 @@
-"""The Franka Panda, one URDF for both the simulator (MuJoCo) and the predictions (Pinocchio).
+"""A serial arm, one URDF for both the simulator (MuJoCo) and the predictions (Pinocchio).
 
-The URDF is example-robot-data's ``panda_description/urdf/panda.urdf``, located through the
-installed distribution. The two finger joints are locked at 0 in both models, so the arm has
-7 degrees of freedom and carries the hand and fingers as a rigid payload. The tool point is
-the URDF's ``panda_hand_tcp`` frame: in MuJoCo, whose compiler fuses fixed links into their
-parent, it is a site on ``panda_link7``.
+A :class:`RobotDescription` says which arm a scenario uses: a robot shipped by
+example-robot-data (``panda``, ``ur5``, ``xarm7``, ``kinova``) or the user's own URDF and SRDF;
+its tool frame; the joints held fixed, with their values; and the pose of its base in the
+world. :class:`Robot` builds both models from that one file:
+
+- Pinocchio's model, with the locked joints removed by ``buildReducedModel``;
+- MuJoCo's, through ``MjSpec``: the locked joints deleted and their bodies set at the locked
+  value, and the tool point a site on the body that carries the tool frame's parent joint,
+  at the frame's placement read from Pinocchio (MuJoCo fuses fixed links into their parents,
+  so a fixed tool frame has no body of its own). Geoms are named ``<URDF link>/<index>`` so
+  that contacts map back to the links the SRDF names, even after fusion. The URDF's joint
+  friction (the xArm7's 1 N·m) is left out: it is an imperfection of the plant, not part of
+  the model the controllers and the predictions share.
+
+Both models have the same joints in the same order; a test checks that they agree on the mass
+matrix, the tool Jacobian, gravity and the tool pose for every shipped robot. Continuous joints
+(no limits) are angles in the harness; Pinocchio stores them as (cos, sin), which
+:meth:`Robot.pin_configuration` converts to.
 """
 
 from __future__ import annotations
 
 import functools
-import importlib.metadata
+import hashlib
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 import pinocchio
 
 from harness.errors import RobotModelError
+from harness.robot import catalog
 
-ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
-FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
-TCP_FRAME = "panda_hand_tcp"
 TCP_SITE = "tcp"
-FLANGE_BODY = "panda_link7"
-NV = 7
-
-# panda_link7 -> panda_hand_tcp, composed from the URDF's fixed joints:
-# flange +0.107 m along z, hand rotated -45 deg about z, TCP +0.1034 m along z.
-_P_LINK7_TCP = np.array([0.0, 0.0, 0.107 + 0.1034])  # [m]
-_QUAT_LINK7_TCP = np.array([np.cos(-np.pi / 8), 0.0, 0.0, np.sin(-np.pi / 8)])  # (w, x, y, z)
-
-_ROBOTS_DIR = "cmeel.prefix/share/example-robot-data/robots"
-_URDF = "panda_description/urdf/panda.urdf"
-_SRDF = "panda_description/srdf/panda.srdf"
-
-
-def robots_dir() -> Path:
-    """The example-robot-data ``robots`` folder inside the installed distribution."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError as exc:
-        raise RobotModelError(
-            "example-robot-data is not installed: run `pip install example-robot-data`"
-        ) from exc
-    path = Path(str(dist.locate_file(_ROBOTS_DIR)))
-    if not (path / _URDF).is_file():
-        raise RobotModelError(f"the Panda URDF is missing from example-robot-data: {path / _URDF}")
-    return path
-
-
-def urdf_path() -> Path:
-    """Path of ``panda.urdf``."""
-    return robots_dir() / _URDF
-
-
-def srdf_disabled_pairs() -> frozenset[frozenset[str]]:
-    """Link pairs whose collisions ``panda.srdf`` disables (adjacent or never in contact)."""
-    root = ET.parse(robots_dir() / _SRDF).getroot()
-    return frozenset(
-        frozenset((e.attrib["link1"], e.attrib["link2"])) for e in root.iter("disable_collisions")
-    )
-
-
-@functools.cache
-def _urdf_for_mujoco() -> str:
-    """The URDF text with mesh paths made absolute and MuJoCo's compiler told to keep them."""
-    robots = robots_dir()
-    text = (robots / _URDF).read_text()
-    text = text.replace("package://example-robot-data/robots/", f"{robots}/")
-    compiler = (
-        '<mujoco><compiler strippath="false" discardvisual="true" fusestatic="true" '
-        'balanceinertia="false"/></mujoco>'
-    )
-    return re.sub(r"(<robot[^>]*>)", r"\1" + compiler, text, count=1)
-
-
-def mujoco_model(dt: float, *, contacts: bool = False) -> mujoco.MjModel:
-    """The MuJoCo model of the arm, built from the URDF through ``MjSpec``.
-
-    Args:
-        dt: time step [s].
-        contacts: keep collision detection on (for the self-collision check). The campaign's
-            simulations run without contacts or joint-limit constraints: the robot moves by its
-            rigid-body dynamics alone, and reaching a joint limit is detected, not simulated.
-
-    Geoms are named ``<URDF link>/<index>`` so that contacts can be mapped back to the links
-    that ``panda.srdf`` refers to, even after the compiler fuses the hand into ``panda_link7``.
-    """
-    spec = mujoco.MjSpec.from_string(_urdf_for_mujoco())
-    # The finger mimic tag became an equality naming both finger joints: it goes first.
-    for equality in list(spec.equalities):
-        spec.delete(equality)
-    for joint in list(spec.joints):
-        if joint.name in FINGER_JOINTS:
-            spec.delete(joint)
-    for body in spec.bodies:
-        for i, geom in enumerate(body.geoms):
-            geom.name = f"{body.name}/{i}"
-    spec.body(FLANGE_BODY).add_site(name=TCP_SITE, pos=_P_LINK7_TCP, quat=_QUAT_LINK7_TCP)
-    spec.option.timestep = dt
-    disabled = mujoco.mjtDisableBit
-    if not contacts:
-        spec.option.disableflags |= disabled.mjDSBL_CONTACT | disabled.mjDSBL_LIMIT
-    model = spec.compile()
-    joint_names = tuple(model.joint(i).name for i in range(model.njnt))
-    if joint_names != ARM_JOINTS:
-        raise RobotModelError(f"unexpected joints in the MuJoCo Panda: {joint_names}")
-    return model
+_IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
-class PinocchioPanda:
-    """The Pinocchio model of the arm (fingers locked at 0) and its tool frame id."""
+class RobotDescription:
+    """Which arm, and how it is set up.
 
-    model: pinocchio.Model
-    tcp_frame_id: int
+    Attributes:
+        model: a shipped robot's name (see :data:`harness.robot.catalog.SHIPPED`), or None
+            for the user's own URDF.
+        urdf: the user's URDF (absolute path), None for a shipped robot.
+        srdf: the user's SRDF (absolute path), or None.
+        tcp_frame: the URDF frame whose origin is the tool point.
+        locked_joints: (joint, value [rad or m]) pairs of the joints held fixed.
+        base_pose: the base's pose in the world, (x, y, z [m], roll, pitch, yaw [rad]) in the
+            URDF convention R = Rz(yaw) Ry(pitch) Rx(roll).
+    """
+
+    model: str | None
+    urdf: Path | None
+    srdf: Path | None
+    tcp_frame: str
+    locked_joints: tuple[tuple[str, float], ...]
+    base_pose: tuple[float, ...] = _IDENTITY_POSE
 
     @classmethod
-    def load(cls) -> PinocchioPanda:
-        full = pinocchio.buildModelFromUrdf(str(urdf_path()))
-        locked = [full.getJointId(name) for name in FINGER_JOINTS]
-        model = pinocchio.buildReducedModel(full, locked, pinocchio.neutral(full))
-        if tuple(model.names[1:]) != ARM_JOINTS:
-            raise RobotModelError(f"unexpected joints in the Pinocchio Panda: {model.names[1:]}")
-        return cls(model=model, tcp_frame_id=model.getFrameId(TCP_FRAME))
+    def shipped(
+        cls,
+        name: str = catalog.DEFAULT_MODEL,
+        *,
+        tcp_frame: str | None = None,
+        locked_joints: dict[str, float] | None = None,
+        base_pose: tuple[float, ...] = _IDENTITY_POSE,
+    ) -> RobotDescription:
+        """A shipped robot, its defaults overridden where given; ``locked_joints`` are added
+        to the robot's default locks (and may change their values).
+
+        Raises:
+            RobotModelError: the name is unknown.
+        """
+        if name not in catalog.SHIPPED:
+            raise RobotModelError(
+                f"unknown robot {name!r}; shipped: {', '.join(catalog.SHIPPED)}", key="model"
+            )
+        defaults = catalog.SHIPPED[name]
+        locked = dict(defaults.locked_joints) | dict(locked_joints or {})
+        return cls(
+            model=name,
+            urdf=None,
+            srdf=None,
+            tcp_frame=tcp_frame or defaults.tcp_frame,
+            locked_joints=tuple(locked.items()),
+            base_pose=tuple(float(v) for v in base_pose),
+        )
 
     @property
-    def q_lower(self) -> np.ndarray:
-        """Lower joint limits [rad], (7,)."""
-        return np.array(self.model.lowerPositionLimit)
+    def name(self) -> str:
+        """The shipped robot's name, or the user URDF's file stem."""
+        return self.model if self.model is not None else Path(str(self.urdf)).stem
+
+    def files(self) -> tuple[Path, Path | None]:
+        """(URDF, SRDF or None) on this machine."""
+        if self.model is not None:
+            urdf, srdf = catalog.shipped_files(self.model)
+            return urdf, srdf if srdf.is_file() else None
+        assert self.urdf is not None
+        return self.urdf, self.srdf
+
+    def resolved(self) -> dict[str, Any]:
+        """JSON-ready, for the manifest; a user URDF is identified by its content's SHA-256."""
+        out: dict[str, Any] = {"model": self.model}
+        if self.model is None:
+            urdf, srdf = self.files()
+            out["urdf"] = str(urdf)
+            out["urdf_sha256"] = hashlib.sha256(urdf.read_bytes()).hexdigest()
+            out["srdf"] = None if srdf is None else str(srdf)
+        out["tcp_frame"] = self.tcp_frame
+        out["locked_joints"] = dict(self.locked_joints)
+        out["base_pose"] = list(self.base_pose)
+        return out
+
+
+DEFAULT_ROBOT = RobotDescription.shipped()
+
+
+def _rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), the URDF's fixed-axis convention."""
+    return pinocchio.rpy.rpyToMatrix(roll, pitch, yaw)
+
+
+def _quat_of(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).reshape(-1))
+    return quat
+
+
+class Robot:
+    """Both models of one arm, built from its description.
+
+    Attributes:
+        description: what it was built from.
+        pin_model: Pinocchio's model, locked joints removed.
+        tcp_frame_id: the tool frame's id in ``pin_model``.
+        joint_names: the moving joints, in the models' order.
+        nv: their number.
+        limited: whether each joint has a range (False for continuous joints), (nv,).
+        q_lower, q_upper: the joint range [rad or m], (nv,); ±inf where unlimited.
+
+    Raises:
+        RobotModelError: a file is missing or unreadable, the tool frame or a locked joint is
+            not in the model (the message lists what is), or the arm has a joint the harness
+            cannot handle. Its ``key`` names the ``[robot]`` scenario key at fault.
+    """
+
+    def __init__(self, description: RobotDescription) -> None:
+        self.description = description
+        urdf, srdf = description.files()
+        if not urdf.is_file():
+            raise RobotModelError(f"no URDF at {urdf}", key="urdf")
+        if srdf is not None and not srdf.is_file():
+            raise RobotModelError(f"no SRDF at {srdf}", key="srdf")
+        self._urdf, self._srdf = urdf, srdf
+        try:
+            full = pinocchio.buildModelFromUrdf(str(urdf))
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(f"{urdf} cannot be read as a URDF ({exc})", key="urdf") from None
+        all_joints = list(full.names)[1:]
+        locked = dict(description.locked_joints)
+        unknown = [name for name in locked if name not in all_joints]
+        if unknown:
+            raise RobotModelError(
+                f"no joint {', '.join(map(repr, unknown))} in {urdf.name}; joints: {', '.join(all_joints)}",
+                key="locked_joints",
+            )
+        q_ref = pinocchio.neutral(full)
+        for name, value in locked.items():
+            joint = full.joints[full.getJointId(name)]
+            if joint.nq != 1:
+                raise RobotModelError(
+                    f"joint {name!r} cannot be locked: only 1-dof joints can", "locked_joints"
+                )
+            q_ref[joint.idx_q] = value
+        model = pinocchio.buildReducedModel(full, [full.getJointId(n) for n in locked], q_ref)
+        if not model.existFrame(description.tcp_frame):
+            frames = sorted({f.name for f in model.frames} - {"universe"})
+            raise RobotModelError(
+                f"no frame {description.tcp_frame!r} in {urdf.name}; frames: {', '.join(frames)}",
+                key="tcp_frame",
+            )
+        self.tcp_frame_id = model.getFrameId(description.tcp_frame)
+        if model.frames[self.tcp_frame_id].parentJoint == 0:
+            raise RobotModelError(
+                f"frame {description.tcp_frame!r} is not moved by any joint of {urdf.name}", key="tcp_frame"
+            )
+        self.joint_names = tuple(model.names[1:])
+        self.nv = model.nv
+        self._continuous = np.zeros(self.nv, dtype=bool)
+        self.q_lower = np.full(self.nv, -np.inf)
+        self.q_upper = np.full(self.nv, np.inf)
+        for joint_id in range(1, model.njoints):
+            joint = model.joints[joint_id]
+            name = model.names[joint_id]
+            if joint.nv != 1 or joint.nq not in (1, 2):
+                raise RobotModelError(
+                    f"joint {name!r} ({joint.shortname()}) is not revolute, continuous or prismatic", "urdf"
+                )
+            if joint.nq == 2:
+                self._continuous[joint.idx_v] = True
+            else:
+                self.q_lower[joint.idx_v] = model.lowerPositionLimit[joint.idx_q]
+                self.q_upper[joint.idx_v] = model.upperPositionLimit[joint.idx_q]
+        self.limited = ~self._continuous
+        self._idx_q = np.array([model.joints[j].idx_q for j in range(1, model.njoints)])
+        _place_base(model, description.base_pose)
+        self.pin_model = model
+        self._mujoco_models: dict[tuple[float, bool], mujoco.MjModel] = {}
 
     @property
-    def q_upper(self) -> np.ndarray:
-        """Upper joint limits [rad], (7,)."""
-        return np.array(self.model.upperPositionLimit)
+    def name(self) -> str:
+        """The robot's name."""
+        return self.description.name
+
+    def pin_configuration(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration vectors of joint configurations q [rad or m], (..., nv)
+        -> (..., nq): a continuous joint's angle becomes its (cos, sin)."""
+        if not self._continuous.any():
+            return q
+        out = np.empty((*q.shape[:-1], self.pin_model.nq))
+        revolute = ~self._continuous
+        out[..., self._idx_q[revolute]] = q[..., revolute]
+        angles = q[..., self._continuous]
+        out[..., self._idx_q[self._continuous]] = np.cos(angles)
+        out[..., self._idx_q[self._continuous] + 1] = np.sin(angles)
+        return out
+
+    def sample_configurations(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` configurations uniform within the joint ranges, a continuous joint over one
+        turn [-π, π) [rad or m], (n, nv)."""
+        lower = np.where(self.limited, self.q_lower, -np.pi)
+        upper = np.where(self.limited, self.q_upper, np.pi)
+        return rng.uniform(lower, upper, size=(n, self.nv))
+
+    def disabled_collision_pairs(self) -> frozenset[frozenset[str]]:
+        """Link pairs whose collisions the SRDF disables (adjacent or never in contact)."""
+        if self._srdf is None:
+            return frozenset()
+        try:
+            root = ET.parse(self._srdf).getroot()
+        except (OSError, ET.ParseError) as exc:
+            raise RobotModelError(f"{self._srdf} cannot be read as an SRDF ({exc})", key="srdf") from None
+        return frozenset(
+            frozenset((e.attrib["link1"], e.attrib["link2"])) for e in root.iter("disable_collisions")
+        )
+
+    def mujoco_model(self, dt: float, *, contacts: bool = False) -> mujoco.MjModel:
+        """The MuJoCo model of the arm, built once per time step and contact setting.
+
+        Args:
+            dt: time step [s].
+            contacts: keep collision detection on (for the self-collision check). The campaign's
+                simulations run without contacts or joint-limit constraints: the robot moves by
+                its rigid-body dynamics alone, and reaching a joint limit is detected, not
+                simulated.
+        """
+        key = (dt, contacts)
+        if key not in self._mujoco_models:
+            self._mujoco_models[key] = self._build_mujoco(dt, contacts)
+        return self._mujoco_models[key]
+
+    def _build_mujoco(self, dt: float, contacts: bool) -> mujoco.MjModel:
+        spec = mujoco.MjSpec.from_string(self._urdf_for_mujoco())
+        locked = dict(self.description.locked_joints)
+        # A URDF's equalities are its mimic tags: those of locked joints go first.
+        for equality in list(spec.equalities):
+            if {equality.name1, equality.name2} - set(locked):
+                raise RobotModelError(
+                    f"mimic joints {equality.name1!r}, {equality.name2!r} are not supported: lock them",
+                    key="locked_joints",
+                )
+            spec.delete(equality)
+        joint_body = {joint.name: body for body in spec.bodies for joint in body.joints}
+        for name, value in locked.items():
+            _lock(joint_body[name], value)
+        for joint in list(spec.joints):
+            if joint.name in locked:
+                spec.delete(joint)
+            else:
+                # A URDF's joint friction would be dry friction the controllers and the
+                # predictions know nothing of: the ideal plant leaves it out (viscous damping
+                # stays: it shapes the transients, not the static deviation).
+                joint.frictionloss = 0.0
+                joint.damping = np.zeros_like(joint.damping)
+        _load_undecodable_meshes(spec)
+        for body in spec.bodies:
+            for i, geom in enumerate(body.geoms):
+                geom.name = f"{body.name}/{i}"
+        _place_world_children(spec, self.description.base_pose)
+        frame = self.pin_model.frames[self.tcp_frame_id]
+        parent = joint_body[self.pin_model.names[frame.parentJoint]]
+        parent.add_site(
+            name=TCP_SITE, pos=frame.placement.translation, quat=_quat_of(frame.placement.rotation)
+        )
+        spec.option.timestep = dt
+        disabled = mujoco.mjtDisableBit
+        if not contacts:
+            spec.option.disableflags |= disabled.mjDSBL_CONTACT | disabled.mjDSBL_LIMIT
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise RobotModelError(f"MuJoCo cannot build {self._urdf.name}: {exc}", key="urdf") from None
+        names = tuple(model.joint(i).name for i in range(model.njnt))
+        if names != self.joint_names:
+            raise RobotModelError(f"MuJoCo's joints {names} differ from Pinocchio's {self.joint_names}")
+        return model
+
+    def _urdf_for_mujoco(self) -> str:
+        """The URDF text with mesh paths made absolute and MuJoCo's compiler told to keep them."""
+        text = self._urdf.read_text()
+        text = text.replace(catalog.PACKAGE_PREFIX, f"{catalog.robots_dir()}/")
+        compiler = (
+            f'<mujoco><compiler strippath="false" discardvisual="true" fusestatic="true" '
+            f'balanceinertia="false" meshdir="{self._urdf.parent}"/></mujoco>'
+        )
+        return re.sub(r"(<robot[^>]*>)", r"\1" + compiler, text, count=1)
+
+
+def _pose_matrix(pose: tuple[float, ...]) -> pinocchio.SE3:
+    x, y, z, roll, pitch, yaw = pose
+    return pinocchio.SE3(_rotation_rpy(roll, pitch, yaw), np.array([x, y, z]))
+
+
+def _place_base(model: pinocchio.Model, pose: tuple[float, ...]) -> None:
+    """Move the whole arm by the base pose: the joints and frames hung on the universe."""
+    if pose == _IDENTITY_POSE:
+        return
+    base = _pose_matrix(pose)
+    for joint_id in range(1, model.njoints):
+        if model.parents[joint_id] == 0:
+            model.jointPlacements[joint_id] = base * model.jointPlacements[joint_id]
+    for frame_id, frame in enumerate(model.frames):
+        if frame.parentJoint == 0 and frame.name != "universe":
+            frame.placement = base * frame.placement
+            model.frames[frame_id] = frame
+
+
+def _place_world_children(spec: mujoco.MjSpec, pose: tuple[float, ...]) -> None:
+    """Move the bodies and geoms hung on MuJoCo's world body by the base pose."""
+    if pose == _IDENTITY_POSE:
+        return
+    base = _pose_matrix(pose)
+    quat_base = _quat_of(base.rotation)
+    for element in [*spec.worldbody.bodies, *spec.worldbody.geoms]:
+        quat = np.zeros(4)
+        mujoco.mju_mulQuat(quat, quat_base, np.asarray(element.quat, dtype=float))
+        element.pos = base.rotation @ np.asarray(element.pos) + base.translation
+        element.quat = quat
+
+
+def _lock(body: Any, value: float) -> None:
+    """Set a body at its joint's locked value, before the joint is deleted."""
+    joint = next(iter(body.joints))
+    if np.any(joint.pos):
+        raise RobotModelError(f"joint {joint.name!r} is not at its body's origin", key="locked_joints")
+    axis = np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis)
+    quat = np.asarray(body.quat, dtype=float)
+    if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+        turn = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(turn, axis, value)
+        out = np.zeros(4)
+        mujoco.mju_mulQuat(out, quat, turn)
+        body.quat = out
+    elif joint.type == mujoco.mjtJoint.mjJNT_SLIDE:
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, quat / np.linalg.norm(quat))
+        body.pos = np.asarray(body.pos) + R.reshape(3, 3) @ axis * value
+    else:
+        raise RobotModelError(
+            f"joint {joint.name!r} cannot be locked: only 1-dof joints can", "locked_joints"
+        )
+
+
+def _load_undecodable_meshes(spec: mujoco.MjSpec) -> None:
+    """Give MuJoCo the vertices of meshes it cannot decode (COLLADA), read by Coal's loader.
+
+    MuJoCo collides a mesh as its convex hull, which the vertices alone define.
+    """
+    meshes = [mesh for mesh in spec.meshes if mesh.file.lower().endswith(".dae")]
+    if not meshes:
+        return
+    import coal  # installed with Pinocchio
+
+    loader = coal.MeshLoader()
+    for mesh in meshes:
+        path = Path(mesh.file) if Path(mesh.file).is_absolute() else Path(spec.meshdir) / mesh.file
+        try:
+            vertices = loader.load(str(path)).vertices()
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(f"cannot read the mesh {path} ({exc})", key="urdf") from None
+        mesh.file = ""
+        mesh.uservert = np.asarray(vertices, dtype=np.float32).reshape(-1)
+
+
+@functools.cache
+def load_robot(description: RobotDescription = DEFAULT_ROBOT) -> Robot:
+    """The robot of a description, built once per process."""
+    return Robot(description)

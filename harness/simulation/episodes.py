@@ -105,12 +105,12 @@ class EpisodeResults:
 
     Attributes:
         status: :class:`Status` value of each episode, int8.
-        q_final: configuration at the end of the force phase [rad], (n, 7).
+        q_final: configuration at the end of the force phase [rad], (n, nv).
         dev_sim: tool-point displacement at the end of the force phase, from the pose just
             before the force step, world frame [m], (n, 3).
         trace_dev: tool-point displacement from that same pose at each sample [m],
             (n, n_samples, 3); NaN after an episode failed.
-        trace_q: configuration at each sample [rad], (n, n_samples, 7); NaN after failure.
+        trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
             (norm of the per-axis range) [m], (n,).
     """
@@ -149,7 +149,7 @@ def simulate_episodes(
     Args:
         model: the arm, whose time step is ``timeline.dt``.
         controller: the control law, for every episode.
-        q_star: commanded configurations [rad], (n, 7).
+        q_star: commanded configurations [rad], (n, nv).
         force_world: force applied at the tool point during the force phase, world frame [N],
             (n, 3).
         timeline: the episode timeline.
@@ -158,12 +158,15 @@ def simulate_episodes(
         max_joint_speed: joint speed above which an episode counts as diverged [rad/s].
         nthread: MuJoCo threads stepping the batch.
     """
-    n = len(q_star)
+    n, nv = q_star.shape
     batch = _batch(model, n, nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     qfrc_applied = batch.bind("qfrc_applied")
-    q_lower, q_upper = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    # A joint without limits (continuous) never leaves its range.
+    limited = model.jnt_limited.astype(bool)
+    q_lower = np.where(limited, model.jnt_range[:, 0], -np.inf)
+    q_upper = np.where(limited, model.jnt_range[:, 1], np.inf)
     reader = KinematicsReader(model, batch, TCP_SITE, controller.needs)
     vel_stage = mujoco.mjtStage.mjSTAGE_VEL
 
@@ -176,9 +179,9 @@ def simulate_episodes(
     status = np.zeros(n, dtype=np.int8)
     n_samples = len(timeline.sample_steps)
     trace_p = np.full((n, n_samples, 3), np.nan)
-    trace_q = np.full((n, n_samples, 7), np.nan)
+    trace_q = np.full((n, n_samples, nv), np.nan)
     p_before = kin.p_world_tcp.copy()
-    q_final = np.full((n, 7), np.nan)
+    q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
     settle_start = timeline.static_step - timeline.settle_steps
     p_min = np.full((n, 3), np.inf)
