@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from harness.robot.kinematics import BatchKinematics, pose_error
+from harness.robot.kinematics import BatchKinematics
 
 # The two lengths a gain can have: one per task coordinate (x, y, z, then rotation), or one per
 # joint of the robot.
@@ -56,6 +56,19 @@ class Controller(ABC):
     def __init__(self, n_joints: int, **gains: Any) -> None:
         """Args: n_joints: the robot's joints; gains: as :attr:`gains` names them."""
         self.n_joints = n_joints
+        self._q_star = np.zeros((0, n_joints))
+        self._tau = np.zeros((0, n_joints))
+        self._all = np.zeros(0, dtype=np.int64)
+
+    def _start(self, q_star: np.ndarray) -> None:
+        """Hold ``q_star`` (n, nv): the commanded configurations and the torque buffer."""
+        self._q_star = np.ascontiguousarray(q_star, dtype=float).copy()
+        self._tau = np.zeros_like(self._q_star)
+        self._all = np.arange(len(q_star))
+
+    def _rows(self, ids: np.ndarray | None) -> np.ndarray:
+        """The simulations a torque call computes: ``ids``, or all of them."""
+        return self._all if ids is None else ids
 
     @abstractmethod
     def resolved_gains(self) -> dict[str, object]:
@@ -72,8 +85,20 @@ class Controller(ABC):
         """
 
     @abstractmethod
-    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        """Joint torques [N·m], (n, nv), from the current state of the batch."""
+    def torque(
+        self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Joint torques [N·m], (n, nv), from the current state of the batch.
+
+        Args:
+            kin: the batch's kinematics.
+            qpos, qvel: joint positions [rad] and velocities [rad/s], (n, nv).
+            ids: the simulations to compute (int64 indices); all when None. The rows of the
+                others are left as they were.
+
+        Returns:
+            The controller's torque buffer, overwritten by the next call.
+        """
 
     @abstractmethod
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
@@ -105,10 +130,6 @@ class ToolPoseTarget:
     def hold(cls, kin: BatchKinematics) -> ToolPoseTarget:
         """The batch's current tool poses as targets."""
         return cls(kin.p_world_tcp.copy(), kin.R_world_tcp.copy())
-
-    def error(self, kin: BatchKinematics) -> np.ndarray:
-        """x* ⊖ x [m; rad], (n, 6)."""
-        return pose_error(self.p_world, self.R_world, kin.p_world_tcp, kin.R_world_tcp)
 
 
 def critical_damping(kp: np.ndarray) -> np.ndarray:

@@ -26,16 +26,15 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, critical_damping, gain_vector
-from harness.robot.kinematics import (
-    BIAS,
-    JACOBIAN_BATCH_LAST,
-    JDOT_QDOT,
-    MASS_FACTOR,
-    MASS_MATRIX,
-    TWIST,
-    BatchKinematics,
+from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
+from harness.simulation.small_linalg import (
+    cholesky,
+    cholesky_solve,
+    cholesky_solve_columns,
+    jit,
+    kernel_cache,
+    pose_error,
 )
-from harness.simulation.batch_linalg import cholesky_solve, gram
 
 
 class CartesianComputedTorque(Controller):
@@ -50,7 +49,7 @@ class CartesianComputedTorque(Controller):
     """
 
     name = "cartesian_ct"
-    needs = frozenset((TWIST, JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, JACOBIAN_BATCH_LAST, BIAS))
+    needs = frozenset((TWIST, JDOT_QDOT, MASS_MATRIX, BIAS))
     gains: ClassVar[Mapping[str, str]] = MappingProxyType(
         {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
     )
@@ -73,7 +72,6 @@ class CartesianComputedTorque(Controller):
             else gain_vector(posture_kd, n_joints, "posture_kd")
         )
         self.has_null_space = n_joints > TASK_DIM
-        self._q_star = np.zeros((0, n_joints))
         self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
     def resolved_gains(self) -> dict[str, object]:
@@ -85,26 +83,93 @@ class CartesianComputedTorque(Controller):
         }
 
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        self._q_star = q_star.copy()
+        self._start(q_star)
         self._target = ToolPoseTarget.hold(kin)
 
-    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        J = kin.J_world_tcp
-        e = self._target.error(kin)
-        rhs = self.kp * e - self.kd * kin.twist - kin.Jdot_qdot  # ẍ_d - J̇q̇
-        if self.has_null_space:
-            qdd_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
-            rhs -= np.matmul(J, qdd_posture[:, :, None])[:, :, 0]
-        # Λ⁻¹ = J M⁻¹ Jᵀ = Wᵀ W with W = D^-½ L⁻ᵀ Jᵀ, from MuJoCo's factor M = Lᵀ D L.
-        W = kin.mass_factor.half_solve(kin.Jt_batch_last)
-        y = cholesky_solve(gram(W), rhs.T).T  # Λ (ẍ_d - J̇q̇ - J q̈_p)
-        # τ = M q̈_d + h + g with q̈_d = q̈_p + M⁻¹ Jᵀ y, so M q̈_d = M q̈_p + Jᵀ y.
-        tau = np.matmul(J.transpose(0, 2, 1), y[:, :, None])[:, :, 0]
-        if self.has_null_space:
-            tau = np.matmul(kin.M, qdd_posture[:, :, None])[:, :, 0] + tau
-        return tau + kin.bias
+    def torque(
+        self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
+        _cartesian_kernel(self.n_joints)(
+            self._rows(ids),
+            kin.J_world_tcp,
+            kin.twist,
+            kin.Jdot_qdot,
+            kin.M,
+            kin.bias,
+            kin.p_world_tcp,
+            kin.R_world_tcp,
+            self._target.p_world,
+            self._target.R_world,
+            qpos,
+            qvel,
+            self._q_star,
+            self.kp,
+            self.kd,
+            self.posture_kp,
+            self.posture_kd,
+            self._tau,
+        )
+        return self._tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         J = J_world_tcp[:, :3, :]
         A = np.matmul(J, np.linalg.solve(M, J.transpose(0, 2, 1)))  # J M⁻¹ Jᵀ, position block
         return A / self.kp[:3, None]
+
+
+@kernel_cache
+def _cartesian_kernel(nv: int):
+    """The control law of :class:`CartesianComputedTorque` for an arm of ``nv`` joints.
+
+    Per simulation: q̈_p = k_p (q* − q) − k_d q̇ (kept only with a null space); the task
+    acceleration right-hand side b = ẍ_d − J̇q̇ − J q̈_p with ẍ_d = K_Px (x* ⊖ x) − K_Dx J q̇;
+    X = M⁻¹ Jᵀ and Λ⁻¹ = J X by Cholesky; y = Λ b; τ = M q̈_p + Jᵀ y + h + g (since
+    M q̈_d = M q̈_p + M M⁻¹ Jᵀ y).
+    """
+    null_space = nv > TASK_DIM
+
+    @jit
+    def kernel(ids, J, twist, jdq, M, bias, p, R, p_target, R_target, q, v, q_star, kp, kd, pkp, pkd, tau):
+        L = np.empty((nv, nv))
+        L_inv_diag = np.empty(nv)
+        X = np.empty((nv, 6))
+        A = np.empty((6, 6))
+        A_inv_diag = np.empty(6)
+        e = np.empty(6)
+        y = np.empty(6)
+        R_err = np.empty((3, 3))
+        qdd = np.zeros(nv)
+        for s in ids:
+            pose_error(p_target[s], R_target[s], p[s], R[s], e, R_err)
+            if null_space:
+                for j in range(nv):
+                    qdd[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
+            for i in range(6):
+                acc = kp[i] * e[i] - kd[i] * twist[s, i] - jdq[s, i]
+                if null_space:
+                    for j in range(nv):
+                        acc -= J[s, i, j] * qdd[j]
+                y[i] = acc
+            cholesky(M[s], L, L_inv_diag, nv)
+            for i in range(nv):
+                for c in range(6):
+                    X[i, c] = J[s, c, i]
+            cholesky_solve_columns(L, L_inv_diag, X, nv, 6)
+            for a in range(6):
+                for b in range(a + 1):
+                    acc = 0.0
+                    for k in range(nv):
+                        acc += J[s, a, k] * X[k, b]
+                    A[a, b] = acc
+            cholesky(A, A, A_inv_diag, 6)  # in place: Λ⁻¹ = A Aᵀ
+            cholesky_solve(A, A_inv_diag, y, 6)
+            for j in range(nv):
+                acc = bias[s, j]
+                for i in range(6):
+                    acc += J[s, i, j] * y[i]
+                if null_space:
+                    for k in range(nv):
+                        acc += M[s, j, k] * qdd[k]
+                tau[s, j] = acc
+
+    return kernel

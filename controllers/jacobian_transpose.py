@@ -23,8 +23,8 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, gain_vector
-from harness.robot.kinematics import GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX, TWIST, BatchKinematics
-from harness.simulation.batch_linalg import cholesky_solve, gram
+from harness.robot.kinematics import GRAVITY, MASS_MATRIX, TWIST, BatchKinematics
+from harness.simulation.small_linalg import cholesky, cholesky_solve, jit, kernel_cache, pose_error
 
 
 class JacobianTranspose(Controller):
@@ -46,7 +46,7 @@ class JacobianTranspose(Controller):
 
     name = "jacobian_transpose"
     # M only at reset, for the critical damping; the control law itself is model-free.
-    needs = frozenset((TWIST, GRAVITY, JACOBIAN_BATCH_LAST, MASS_MATRIX))
+    needs = frozenset((TWIST, GRAVITY, MASS_MATRIX))
     gains: ClassVar[Mapping[str, str]] = MappingProxyType(
         {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
     )
@@ -65,7 +65,6 @@ class JacobianTranspose(Controller):
         self.posture_kp = gain_vector(posture_kp, n_joints, "posture_kp")
         self.posture_kd = gain_vector(posture_kd, n_joints, "posture_kd")
         self.has_null_space = n_joints > TASK_DIM
-        self._q_star = np.zeros((0, n_joints))
         self._D = np.zeros((0, 6, 6))
         self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
@@ -79,7 +78,7 @@ class JacobianTranspose(Controller):
         }
 
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        self._q_star = q_star.copy()
+        self._start(q_star)
         self._target = ToolPoseTarget.hold(kin)
         if self.kd is None:
             J = kin.J_world_tcp
@@ -88,18 +87,28 @@ class JacobianTranspose(Controller):
         else:
             self._D = np.broadcast_to(np.diag(self.kd), (len(q_star), 6, 6)).copy()
 
-    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        J = kin.J_world_tcp
-        e = self._target.error(kin)
-        f_d = self.kp * e - np.matmul(self._D, kin.twist[:, :, None])[:, :, 0]
-        if not self.has_null_space:
-            return np.matmul(J.transpose(0, 2, 1), f_d[:, :, None])[:, :, 0] + kin.gravity
-        tau_posture = self.posture_kp * (self._q_star - qpos) - self.posture_kd * qvel
-        # P τ_n = τ_n - Jᵀ (J Jᵀ)⁻¹ J τ_n, folded into one product with Jᵀ.
-        J_tau = np.matmul(J, tau_posture[:, :, None])[:, :, 0]
-        in_range = cholesky_solve(gram(kin.Jt_batch_last), J_tau.T).T
-        tau = np.matmul(J.transpose(0, 2, 1), (f_d - in_range)[:, :, None])[:, :, 0]
-        return tau + kin.gravity + tau_posture
+    def torque(
+        self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
+        _jacobian_transpose_kernel(self.n_joints)(
+            self._rows(ids),
+            kin.J_world_tcp,
+            kin.twist,
+            kin.gravity,
+            kin.p_world_tcp,
+            kin.R_world_tcp,
+            self._target.p_world,
+            self._target.R_world,
+            qpos,
+            qvel,
+            self._q_star,
+            self.kp,
+            self._D,
+            self.posture_kp,
+            self.posture_kd,
+            self._tau,
+        )
+        return self._tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         H = np.diag(1.0 / self.kp[:3])
@@ -118,3 +127,54 @@ def critical_damping_matrix(apparent_mass: np.ndarray, kp: np.ndarray) -> np.nda
     L_minus_half = np.linalg.inv(L_half)
     S = np.matmul(L_minus_half * kp[None, None, :], L_minus_half)  # Λ^-½ K Λ^-½
     return 2.0 * np.matmul(np.matmul(L_half, _sqrtm_spd(S)), L_half)
+
+
+@kernel_cache
+def _jacobian_transpose_kernel(nv: int):
+    """The control law of :class:`JacobianTranspose` for an arm of ``nv`` joints.
+
+    Per simulation: f_d = K_Px (x* ⊖ x) − D J q̇; with a null space, τ_n = K_n (q* − q) − D_n q̇
+    and y = (J Jᵀ)⁻¹ J τ_n by Cholesky, so that P τ_n = τ_n − Jᵀ y; τ = Jᵀ (f_d − y) + g + τ_n.
+    """
+    null_space = nv > TASK_DIM
+
+    @jit
+    def kernel(ids, J, twist, gravity, p, R, p_target, R_target, q, v, q_star, kp, D, pkp, pkd, tau):
+        G = np.empty((6, 6))
+        G_inv_diag = np.empty(6)
+        e = np.empty(6)
+        f = np.empty(6)
+        y = np.empty(6)
+        R_err = np.empty((3, 3))
+        tau_n = np.zeros(nv)
+        for s in ids:
+            pose_error(p_target[s], R_target[s], p[s], R[s], e, R_err)
+            for i in range(6):
+                acc = kp[i] * e[i]
+                for k in range(6):
+                    acc -= D[s, i, k] * twist[s, k]
+                f[i] = acc
+            if null_space:
+                for j in range(nv):
+                    tau_n[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
+                for i in range(6):
+                    acc = 0.0
+                    for j in range(nv):
+                        acc += J[s, i, j] * tau_n[j]
+                    y[i] = acc
+                    for b in range(i + 1):
+                        acc = 0.0
+                        for k in range(nv):
+                            acc += J[s, i, k] * J[s, b, k]
+                        G[i, b] = acc
+                cholesky(G, G, G_inv_diag, 6)  # in place: J Jᵀ = G Gᵀ
+                cholesky_solve(G, G_inv_diag, y, 6)
+                for i in range(6):
+                    f[i] -= y[i]
+            for j in range(nv):
+                acc = gravity[s, j] + tau_n[j]
+                for i in range(6):
+                    acc += J[s, i, j] * f[i]
+                tau[s, j] = acc
+
+    return kernel

@@ -19,6 +19,7 @@ import numpy as np
 
 from controllers.base import JOINT, Controller, critical_damping, gain_vector
 from harness.robot.kinematics import BIAS, MASS_MATRIX, BatchKinematics
+from harness.simulation.small_linalg import jit, kernel_cache
 
 
 class JointComputedTorque(Controller):
@@ -40,19 +41,41 @@ class JointComputedTorque(Controller):
         super().__init__(n_joints)
         self.kp = gain_vector(kp, n_joints, "kp")
         self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, n_joints, "kd")
-        self._q_star = np.zeros((0, n_joints))
 
     def resolved_gains(self) -> dict[str, object]:
         return {"kp": self.kp.tolist(), "kd": self.kd.tolist()}
 
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        self._q_star = q_star.copy()
+        self._start(q_star)
 
-    def torque(self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        qdd = self.kp * (self._q_star - qpos) - self.kd * qvel
-        return np.matmul(kin.M, qdd[:, :, None])[:, :, 0] + kin.bias
+    def torque(
+        self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
+        _joint_kernel(self.n_joints)(
+            self._rows(ids), kin.M, kin.bias, qpos, qvel, self._q_star, self.kp, self.kd, self._tau
+        )
+        return self._tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         J = J_world_tcp[:, :3, :]
         dq_per_f = np.linalg.solve(M, J.transpose(0, 2, 1)) / self.kp[:, None]  # K⁻¹ M⁻¹ Jᵀ
         return np.matmul(J, dq_per_f)
+
+
+@kernel_cache
+def _joint_kernel(nv: int):
+    """τ = M (K_Pq (q* − q) − K_Dq q̇) + h + g for each simulation of ``ids``."""
+
+    @jit
+    def kernel(ids, M, bias, q, v, q_star, kp, kd, tau):
+        qdd = np.empty(nv)
+        for s in ids:
+            for j in range(nv):
+                qdd[j] = kp[j] * (q_star[s, j] - q[s, j]) - kd[j] * v[s, j]
+            for i in range(nv):
+                acc = bias[s, i]
+                for j in range(nv):
+                    acc += M[s, i, j] * qdd[j]
+                tau[s, i] = acc
+
+    return kernel

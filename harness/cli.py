@@ -6,9 +6,12 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from harness.errors import CampaignInterruptedError, HarnessError
+
+if TYPE_CHECKING:
+    from harness.campaign.runner import Progress
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "paper-random.toml"
@@ -49,14 +52,14 @@ def summary_table(summary: dict[str, Any]) -> str:
 
 
 def _progress(start: float):
-    def report(done: int, total: int, shard) -> None:
+    def report(progress: Progress) -> None:
         elapsed = time.perf_counter() - start
-        eta = elapsed / done * (total - done)
+        shard = progress.shard
         ok = shard.status_counts.get("ok", 0)
         total_episodes = sum(shard.status_counts.values())
         print(
-            f"[{done}/{total}] {shard.name}: {ok}/{total_episodes} ok, "
-            f"{shard.wall_s:.1f} s; elapsed {elapsed:.0f} s, about {eta:.0f} s left",
+            f"[{progress.done}/{progress.total}] {shard.name}: {ok}/{total_episodes} ok, "
+            f"{shard.wall_s:.1f} s; elapsed {elapsed:.0f} s, about {progress.eta_s(elapsed):.0f} s left",
             file=sys.stderr,
             flush=True,
         )

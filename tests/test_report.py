@@ -19,7 +19,7 @@ from harness.campaign.scenario import load_scenario
 from harness.cli import PAPER_STATIC
 from tests.conftest import write_scenario
 
-SECTIONS = ("scenario", "configurations", "profile", "static", "distribution", "deviation")
+SECTIONS = ("scenario", "configurations", "exclusions", "profile", "static", "distribution", "deviation")
 
 
 class _Page(HTMLParser):

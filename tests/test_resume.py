@@ -4,8 +4,8 @@ same data as the local one."""
 
 from __future__ import annotations
 
-import multiprocessing
 import os
+import queue
 import signal
 import subprocess
 import sys
@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 from harness.campaign import store
@@ -65,17 +66,31 @@ def _wait_for_shards(out: Path, count: int, process: subprocess.Popen, timeout: 
     raise AssertionError(f"no {count} shards in {out} in time (exit {process.poll()})")
 
 
+def _pool_workers(pid: int) -> list[psutil.Process]:
+    """The worker processes of a local pool started by ``pid`` (its children that run
+    multiprocessing's spawned main, not its resource tracker)."""
+    return [
+        child
+        for child in psutil.Process(pid).children()
+        if any("spawn_main" in part for part in child.cmdline())
+    ]
+
+
 def test_killed_campaign_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
     """SIGKILL part-way through, then the same command again: finished shards are kept, the
-    rest run, and every table equals an uninterrupted run's."""
+    rest run, and every table equals an uninterrupted run's.
+
+    The campaign is stopped (SIGSTOP) before it is killed, so the shards on disk are counted
+    while it cannot write another: none finishes between the count and the kill."""
     scenario, expected = reference
     out = tmp_path / "out"
     process = _start(_command(scenario, out, "--workers", "1"))
     _wait_for_shards(out, 3, process)
+    os.kill(process.pid, signal.SIGSTOP)
+    kept = len(list((out / store.EPISODES).glob("*.parquet")))
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
     assert process.returncode == -signal.SIGKILL
-    kept = len(list((out / store.EPISODES).glob("*.parquet")))
     assert 3 <= kept < 12
     resumed = subprocess.run(
         _command(scenario, out, "--workers", "1"), cwd=ROOT, capture_output=True, text=True
@@ -87,15 +102,41 @@ def test_killed_campaign_resumes_to_the_uninterrupted_dataset(reference, tmp_pat
 
 def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
     """SIGINT (Ctrl-C) to a two-worker run: exit 130 with a message on how to resume; the
-    finished shards stay whole, and resuming completes the dataset."""
+    finished shards stay whole, and resuming completes the dataset.
+
+    The campaign is still running when the signal arrives, by construction rather than by
+    luck: once two shards are on disk the workers are stopped (SIGSTOP), so that besides the
+    at most two shards already on their way (four of twelve in all) nothing can finish, and
+    they only go on (SIGCONT) once the campaign has said it is stopping."""
     scenario, expected = reference
     out = tmp_path / "out"
     process = _start(_command(scenario, out, "--workers", "2"))
+    lines: queue.Queue[str] = queue.Queue()
+
+    def read_stderr() -> None:
+        assert process.stderr is not None
+        for line in process.stderr:
+            lines.put(line)
+
+    reader = threading.Thread(target=read_stderr, daemon=True)
+    reader.start()
     _wait_for_shards(out, 2, process)
+    workers = _pool_workers(process.pid)
+    assert len(workers) == 2
+    for worker in workers:
+        worker.suspend()
     os.killpg(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
+    seen: list[str] = []
+    while not any("interrupted: stopping the workers" in line for line in seen):
+        seen.append(lines.get(timeout=60))
+    for worker in workers:
+        worker.resume()
+    process.wait(timeout=60)
+    reader.join(timeout=10)
+    stderr = "".join(seen) + "".join(lines.queue)
     assert process.returncode == 130, stderr
     assert "run the same command again to resume" in stderr and "Traceback" not in stderr
+    assert len(list((out / store.EPISODES).glob("*.parquet"))) <= 4
     run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1)
     assert_same_dataset(out, expected)
 
@@ -160,23 +201,27 @@ def _wait_for_files(out: Path, count: int, thread: threading.Thread) -> None:
 
 
 def test_local_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path):
-    """SIGKILL one of the local worker processes while it runs a shard: the pool is started
+    """SIGKILL one of the local worker processes while the campaign runs: the pool is started
     again, the lost shards rerun, and the dataset equals the uninterrupted one."""
     scenario, expected = reference
     out = tmp_path / "out"
     thread, errors = _run_in_thread(scenario=load_scenario(scenario), out_dir=out, workers=2, shard_configs=1)
     _wait_for_files(out, 2, thread)
-    victims = [p.pid for p in multiprocessing.active_children() if p.pid is not None]
-    assert victims
-    os.kill(victims[0], signal.SIGKILL)
+    # Both workers stopped first: the campaign cannot end before the kill.
+    workers = _pool_workers(os.getpid())
+    assert len(workers) == 2
+    for worker in workers:
+        worker.suspend()
+    workers[0].kill()
+    workers[1].resume()
     thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
 
 
 def test_dask_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path):
-    """SIGKILL a Dask worker of an existing cluster while it runs a shard: the scheduler
-    reruns that shard elsewhere, and the dataset equals the uninterrupted one."""
+    """SIGKILL a Dask worker of an existing cluster while the campaign runs: the scheduler
+    reruns its shard elsewhere, and the dataset equals the uninterrupted one."""
     distributed = pytest.importorskip("distributed")
     scenario, expected = reference
     out = tmp_path / "out"
@@ -191,7 +236,12 @@ def test_dask_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path)
             shard_configs=1,
         )
         _wait_for_files(out, 2, thread)
-        os.kill(pids[0], signal.SIGKILL)
+        # Both workers stopped first: the campaign cannot end before the kill.
+        workers = [psutil.Process(pid) for pid in pids]
+        for worker in workers:
+            worker.suspend()
+        workers[0].kill()
+        workers[1].resume()
         thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)

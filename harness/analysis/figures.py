@@ -12,6 +12,8 @@ Figures:
   on a log axis, one panel per controller.
 - :func:`error_vs_deviation_figure`: the static |error| against the size of the simulated
   deviation ‖ε_s‖, one panel per controller.
+- :func:`exclusion_figure`: each controller's kept and excluded configurations against how
+  close q* is to a singularity and to the joint limits.
 """
 
 from __future__ import annotations
@@ -369,3 +371,76 @@ def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path
 def _leading(value: float) -> int:
     """The leading digit of a positive number."""
     return int(f"{value:e}"[0])
+
+
+# The statuses of a configuration, in the order they are drawn, and their colours.
+STATUS_COLORS = {
+    "ok": "#4c956c",
+    "not_settled": "#e09f3e",
+    "unstable": "#c0392b",
+    "joint_limit": "#5d6d7e",
+}
+# What configs.parquet measures at q*: (column, axis label, logarithmic).
+CONDITIONING = (
+    ("jacobian_sigma_min", "smallest singular value of J_p at q* [m/rad]", True),
+    ("jacobian_sigma_min_6d", "smallest singular value of J (6-D) at q*", True),
+    ("lambda_condition", "condition number of Λ at q*", True),
+    ("limit_distance", "distance to the nearest joint limit at q* [rad]", False),
+)
+
+
+def exclusion_figure(configs: pd.DataFrame, controllers: list[str], path: Path) -> None:
+    """Where each controller fails: its configurations' outcomes against how close q* is to a
+    singularity (smallest singular values of the position and of the whole Jacobian, condition
+    number of the apparent mass) and to the joint limits, a row per controller.
+
+    Each panel stacks, in bins of the measure, the configurations kept (``ok``) and those
+    excluded by reason; self-colliding configurations, never simulated, are left out.
+
+    Args:
+        configs: ``configs.parquet``: ``status_<controller>`` and the columns of
+            :data:`CONDITIONING`.
+        controllers: the rows, in order.
+        path: where to write the PNG.
+    """
+    simulated = configs[configs["exclusion"].isna()]
+    with _styled():
+        fig, panels = plt.subplots(
+            len(controllers), len(CONDITIONING), figsize=(4.6 * len(CONDITIONING), 2.9 * len(controllers)),
+            squeeze=False, sharex="col",
+        )  # fmt: skip
+        for row, controller in enumerate(controllers):
+            status = simulated[f"status_{controller}"]
+            for col, (column, label, log) in enumerate(CONDITIONING):
+                ax = panels[row][col]
+                values = simulated[column].to_numpy(dtype=float)
+                finite = np.isfinite(values) & ((values > 0) if log else True)
+                if not finite.any():
+                    _empty(ax, controller)
+                    continue
+                lo, hi = values[finite].min(), values[finite].max()
+                edges = (
+                    np.geomspace(lo, hi * 1.0001, 21) if log and hi > lo else np.linspace(lo, hi + 1e-12, 21)
+                )
+                stacks = [values[finite & (status == name).to_numpy()] for name in STATUS_COLORS]
+                ax.hist(
+                    stacks,
+                    bins=edges,
+                    stacked=True,
+                    color=list(STATUS_COLORS.values()),
+                    label=list(STATUS_COLORS),
+                )
+                if log:
+                    ax.set_xscale("log")
+                    ax.xaxis.set_minor_formatter(NullFormatter())
+                ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+                if row == len(controllers) - 1:
+                    ax.set_xlabel(label)
+                if col == 0:
+                    ax.set_ylabel(f"{controller}\nconfigurations")
+        handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in STATUS_COLORS.values()]
+        fig.legend(
+            handles, list(STATUS_COLORS), loc="upper center", ncol=4, bbox_to_anchor=(0.5, 1.0), frameon=False
+        )
+        fig.tight_layout(rect=(0, 0, 1, 0.96))
+        _save(fig, path)

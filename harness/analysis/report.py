@@ -286,8 +286,13 @@ def _scenario_section(campaign: Campaign) -> str:
         ],
         [
             "timeline",
-            f"dt {timing['dt'] * 1e3:g} ms; hold {timing['hold']:g} s, force {timing['force']:g} s, "
-            f"release {timing['release']:g} s; traces at {timing['record_rate_hz']:g} Hz",
+            f"dt {timing['dt'] * 1e3:g} ms; hold {timing['hold']:g} s, force {timing['force']:g} s"
+            + (
+                f" and on until the tool is still, {timing['force_max']:g} s at most"
+                if timing.get("force_max") is not None
+                else ""
+            )
+            + f", release {timing['release']:g} s; traces at {timing['record_rate_hz']:g} Hz",
         ],
         [
             "exclusion criteria",
@@ -362,6 +367,51 @@ def _configurations_section(campaign: Campaign) -> str:
         "joint left its range, <code>unstable</code>: the simulation diverged, <code>not_settled</code>: the "
         "tool still moved at the end of the force phase. The paper does not break its "
         f"{sampled_paper - kept_paper} exclusions down by reason.</p></section>"
+    )
+
+
+def _exclusion_section(campaign: Campaign, report_dir: Path) -> str:
+    """Where the controllers fail: outcomes against singularity and joint-limit measures."""
+    columns = [column for column, _, _ in figures.CONDITIONING]
+    if any(column not in campaign.configs for column in columns):
+        return ""  # a campaign written before configs.parquet had these columns
+    name = "exclusions.png"
+    figures.exclusion_figure(campaign.configs, campaign.controllers, report_dir / name)
+    simulated = campaign.configs[campaign.configs["exclusion"].isna()]
+    rows = []
+    for controller in campaign.controllers:
+        status = simulated[f"status_{controller}"]
+        for reason in figures.STATUS_COLORS:
+            chosen = simulated[status == reason]
+            if chosen.empty:
+                continue
+            rows.append(
+                [
+                    f"<code>{_e(controller)}</code>",
+                    _e(reason),
+                    str(len(chosen)),
+                    *(f"{chosen[column].median():.3g}" for column, _, _ in figures.CONDITIONING),
+                ]
+            )
+    header = [
+        "controller",
+        "outcome",
+        "configurations",
+        "median σ_min(J_p) [m/rad]",
+        "median σ_min(J)",
+        "median cond(Λ)",
+        "median limit distance [rad]",
+    ]
+    return (
+        '<section id="exclusions"><h2>Where the controllers fail</h2>'
+        f'<figure><img src="{name}" alt="outcomes against singularity and joint-limit measures">'
+        "<figcaption>Each simulated configuration (self-colliding ones left out) by its outcome for each "
+        "controller, against four measures of q*: the smallest singular value of the tool Jacobian’s "
+        "position block J_p (zero at a singularity of the tool position) and of the whole 6-D Jacobian J "
+        "(zero at any singularity, the wrist’s included; rows in m/rad and rad/rad), the condition number "
+        "of the apparent mass Λ = (J M⁻¹ Jᵀ)⁻¹ in SI units, and the distance of the nearest joint to its "
+        "limit. Excluded configurations that gather at small σ_min and large cond(Λ) fail near "
+        "singularities.</figcaption></figure>" + _table(header, rows, numeric_from=2) + "</section>"
     )
 
 
@@ -536,6 +586,7 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
     sections = [
         _scenario_section(campaign),
         _configurations_section(campaign),
+        _exclusion_section(campaign, report_dir),
         _profile_section(campaign, report_dir),
         _static_section(campaign),
         _distribution_section(campaign, report_dir),
@@ -546,6 +597,7 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
         for anchor, title in (
             ("scenario", "Scenario"),
             ("configurations", "Configurations"),
+            ("exclusions", "Where they fail"),
             ("profile", "Error profile"),
             ("static", "Static statistics"),
             ("distribution", "Distribution"),

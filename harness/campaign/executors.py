@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import signal
+import threading
 from collections.abc import Iterable, Iterator
 
 from harness.campaign.shard import ShardOutput, ShardTask, run_shard
@@ -17,6 +18,13 @@ from harness.errors import HarnessError
 
 EXECUTORS = ("local", "dask")
 _POOL_RESTARTS = 3
+POLL_S = 0.2  # [s] between two looks at the interrupt flag while shards run
+
+
+def _check(interrupted: threading.Event | None) -> None:
+    """Raise KeyboardInterrupt once the campaign was interrupted."""
+    if interrupted is not None and interrupted.is_set():
+        raise KeyboardInterrupt
 
 
 def _ignore_sigint() -> None:
@@ -24,15 +32,19 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def run_local(tasks: Iterable[ShardTask], workers: int) -> Iterator[ShardOutput]:
+def run_local(
+    tasks: Iterable[ShardTask], workers: int, interrupted: threading.Event | None = None
+) -> Iterator[ShardOutput]:
     """Run the tasks on ``workers`` processes of this machine (in this process for 1).
 
     A worker process that dies (killed, out of memory) loses only the shard it was running,
-    which runs again in a fresh pool, up to a few times.
+    which runs again in a fresh pool, up to a few times. Once ``interrupted`` is set, the
+    pool is stopped and KeyboardInterrupt raised, within :data:`POLL_S` of it.
     """
     pending = {task.name: task for task in tasks}
     if workers <= 1:
         for task in pending.values():
+            _check(interrupted)
             yield run_shard(task)
         return
     context = multiprocessing.get_context("spawn")
@@ -40,11 +52,14 @@ def run_local(tasks: Iterable[ShardTask], workers: int) -> Iterator[ShardOutput]
         pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
         futures = {pool.submit(run_shard, task): name for name, task in pending.items()}
         try:
-            for future in concurrent.futures.as_completed(futures):
-                output = future.result()  # raises BrokenProcessPool if its worker died
-                # Drop our references at once: a kept future keeps its shard's tables alive.
-                del pending[futures.pop(future)]
-                yield output
+            while futures:
+                _check(interrupted)
+                finished, _ = concurrent.futures.wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED")
+                for future in finished:
+                    output = future.result()  # raises BrokenProcessPool if its worker died
+                    # Drop our references at once: a kept future keeps its shard's tables alive.
+                    del pending[futures.pop(future)]
+                    yield output
         except concurrent.futures.process.BrokenProcessPool:
             if attempt == _POOL_RESTARTS:
                 raise HarnessError(f"worker processes kept dying; {len(pending)} shards not run") from None
@@ -66,7 +81,11 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 
 
 def run_dask(
-    tasks: Iterable[ShardTask], *, scheduler: str | None = None, workers: int = 1
+    tasks: Iterable[ShardTask],
+    *,
+    scheduler: str | None = None,
+    workers: int = 1,
+    interrupted: threading.Event | None = None,
 ) -> Iterator[ShardOutput]:
     """Run the tasks on a Dask cluster.
 
@@ -76,6 +95,7 @@ def run_dask(
             ``distributed.LocalCluster`` of ``workers`` single-threaded processes is started
             for the run and stopped after it.
         workers: worker processes of the local cluster.
+        interrupted: once set, the run stops (KeyboardInterrupt) within :data:`POLL_S`.
 
     The scheduler reruns the shard of a worker that dies on another worker.
     """
@@ -100,13 +120,18 @@ def run_dask(
                 raise HarnessError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         with client:
             # pure=False: a rerun after an interruption must really run again.
-            completed = distributed.as_completed(
-                [client.submit(run_shard, task, key=f"shard-{task.name}", pure=False) for task in tasks]
-            )
-            for future in completed:
-                output = future.result()
-                future.release()  # the cluster may forget the shard's tables now
-                yield output
+            futures = {client.submit(run_shard, task, key=f"shard-{task.name}", pure=False) for task in tasks}
+            while futures:
+                _check(interrupted)
+                try:
+                    finished = distributed.wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED").done
+                except distributed.TimeoutError:
+                    continue
+                for future in finished:
+                    futures.discard(future)
+                    output = future.result()
+                    future.release()  # the cluster may forget the shard's tables now
+                    yield output
     finally:
         if cluster is not None:
             cluster.close()

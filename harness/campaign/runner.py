@@ -9,9 +9,12 @@ missing or damaged ones are run. Another scenario is refused unless ``overwrite`
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
+import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -26,6 +29,7 @@ from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import Shard, ShardOutput, ShardTask
 from harness.errors import CampaignInterruptedError, OutputError
+from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.collision import SelfCollisionChecker
 from harness.robot.model import load_robot
 
@@ -140,7 +144,7 @@ def run_campaign(
     scheduler: str | None = None,
     shard_configs: int = DEFAULT_SHARD_CONFIGS,
     overwrite: bool = False,
-    progress: Callable[[int, int, ShardOutput], None] | None = None,
+    progress: Callable[[Progress], None] | None = None,
     log: Callable[[str], None] = lambda message: None,
 ) -> dict[str, Any]:
     """Run every shard not yet done, then write configs, profile, summary and manifest.
@@ -153,7 +157,7 @@ def run_campaign(
         scheduler: address of a running Dask scheduler (``dask`` only).
         shard_configs: configurations per shard, for a new output directory.
         overwrite: delete what ``out_dir`` holds and start afresh.
-        progress: called after each shard with (shards done, shards in all, output).
+        progress: called after each shard with its :class:`Progress`.
         log: called with a line for each notable event (resume, damaged shard).
 
     Returns:
@@ -183,14 +187,20 @@ def run_campaign(
         log(f"resuming: {done} of {len(tasks)} shards already done in {out_dir}")
     manifest.update(complete=False, executor=executor, workers=workers)
     store.write_json(manifest, out_dir / store.MANIFEST)
-    try:
-        for output in _execute(todo, executor, workers, scheduler):
-            store.write_shard(out_dir, output.name, output.episodes, output.traces)
-            done += 1
-            if progress is not None:
-                progress(done, len(tasks), output)
-    except KeyboardInterrupt:
-        raise CampaignInterruptedError(done, len(tasks), out_dir) from None
+    kept_before = done
+    with interrupt_flag(log) as interrupted:
+        try:
+            for output in _execute(todo, executor, workers, scheduler, interrupted):
+                store.write_shard(out_dir, output.name, output.episodes, output.traces)
+                done += 1
+                if progress is not None:
+                    progress(Progress(done, len(tasks), kept_before, output))
+                if interrupted.is_set():
+                    raise KeyboardInterrupt
+            if interrupted.is_set():
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise CampaignInterruptedError(done, len(tasks), out_dir) from None
     summary = finalize(scenario, plan, out_dir)
     manifest["complete"] = True
     manifest["wall_time_s"] = time.perf_counter() - start
@@ -199,11 +209,62 @@ def run_campaign(
 
 
 def _execute(
-    tasks: list[ShardTask], executor: str, workers: int, scheduler: str | None
+    tasks: list[ShardTask], executor: str, workers: int, scheduler: str | None, interrupted: threading.Event
 ) -> Iterator[ShardOutput]:
     if executor == "dask":
-        return run_dask(tasks, scheduler=scheduler, workers=workers)
-    return run_local(tasks, workers)
+        return run_dask(tasks, scheduler=scheduler, workers=workers, interrupted=interrupted)
+    return run_local(tasks, workers, interrupted)
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a campaign stands after a shard.
+
+    Attributes:
+        done: shards finished, those kept from an earlier run included.
+        total: shards in all.
+        kept_before: shards kept from an earlier run (not computed by this one).
+        shard: the shard just finished.
+    """
+
+    done: int
+    total: int
+    kept_before: int
+    shard: ShardOutput
+
+    def eta_s(self, elapsed_s: float) -> float:
+        """Seconds left, at the pace of the shards this run computed in ``elapsed_s`` [s]."""
+        computed = self.done - self.kept_before
+        return elapsed_s / computed * (self.total - self.done)
+
+
+@contextmanager
+def interrupt_flag(log: Callable[[str], None]) -> Iterator[threading.Event]:
+    """Ctrl-C (SIGINT) recorded for the duration of a campaign, so that none is ever lost.
+
+    The handler sets the event before raising KeyboardInterrupt as Python's own does. Python
+    may run a handler where an exception is ignored (a finalizer, a weakref callback), so the
+    campaign also stops on the event itself: the executors check it while they wait, the
+    loop after each shard. Outside the main thread (where no handler can be installed) the
+    event is never set and Ctrl-C keeps Python's default.
+    """
+    event = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        if not event.is_set():
+            log("interrupted: stopping the workers; the finished shards are kept")
+        event.set()
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread
+        yield event
+        return
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str, Any]:
@@ -214,6 +275,9 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
         "q_star": store.vectors(plan.q_star),
         "exclusion": pa.array(["self_collision" if c else None for c in plan.self_collision], pa.string()),
     }
+    measures = conditioning(PinocchioDynamics(load_robot(scenario.robot)), plan.q_star)
+    for column, values in vars(measures).items():
+        configs[column] = pa.array(values, pa.float64())
     for spec in scenario.controllers:
         rows = episodes[episodes["controller"] == spec.name]
         first_failure = rows[rows["status"] != "ok"].groupby("config_id")["status"].first()

@@ -39,9 +39,12 @@ class Timing:
     Attributes:
         dt: simulation and control step [s] (the paper's 1 kHz: 0.001).
         hold: time holding q* before the force step [s].
-        force: duration of the force step [s].
+        force: duration of the force step [s]; with ``force_max``, its shortest duration.
         release: time after the force is released [s].
         record_rate_hz: rate of the recorded traces [Hz].
+        force_max: longest force step [s]: from ``force`` on, an episode is released as soon
+            as its tool is still (see :class:`Criteria`), and at ``force_max`` at the latest.
+            None: a fixed force step of ``force``.
     """
 
     dt: float = 0.001
@@ -49,6 +52,11 @@ class Timing:
     force: float = 2.0
     release: float = 0.5
     record_rate_hz: float = 100.0
+    force_max: float | None = None
+
+    def resolved(self) -> dict[str, Any]:
+        """The settings in force, ``force_max`` only when set (JSON-ready)."""
+        return {k: v for k, v in vars(self).items() if not (k == "force_max" and v is None)}
 
 
 @dataclass(frozen=True)
@@ -136,7 +144,7 @@ class Scenario:
             "name": self.name,
             "seed": self.seed,
             "sampling": {"n_configs": self.n_configs},
-            "timing": vars(self.timing),
+            "timing": self.timing.resolved(),
             "forces": {"magnitudes_n": list(self.forces.magnitudes_n), "axes": list(self.forces.axes)},
             "criteria": vars(self.criteria),
             "controllers": {c.name: c.build().resolved_gains() for c in self.controllers},
@@ -239,6 +247,11 @@ class _Parser:
         sampling = self.table(data, "sampling", ("n_configs",))
         n_configs = self.integer(sampling, "n_configs", "sampling.n_configs", minimum=1)
         timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
+        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
+        if criteria.settle_window >= timing.force:
+            raise self.error(
+                "criteria.settle_window", f"must be shorter than the force step ({timing.force:g} s)"
+            )
         robot = self.robot(self.table(data, "robot", _ROBOT_KEYS))
         try:
             arm = load_robot(robot)
@@ -251,7 +264,7 @@ class _Parser:
             n_configs=n_configs,
             timing=timing,
             forces=self.forces(self.table(data, "forces", ("magnitudes_n", "axes"))),
-            criteria=self.criteria(self.table(data, "criteria", tuple(vars(Criteria())))),
+            criteria=criteria,
             controllers=self.controllers(data, robot.name, arm.nv),
             description=description,
             robot=robot,
@@ -313,9 +326,15 @@ class _Parser:
 
     def timing(self, data: dict[str, Any]) -> Timing:
         defaults = Timing()
-        values = {
-            key: self.number(data, key, f"timing.{key}", getattr(defaults, key)) for key in vars(defaults)
+        values: dict[str, Any] = {
+            key: self.number(data, key, f"timing.{key}", getattr(defaults, key))
+            for key in vars(defaults)
+            if key != "force_max"
         }
+        if "force_max" in data:
+            values["force_max"] = self.number(data, "force_max", "timing.force_max", 0.0)
+            if values["force_max"] < values["force"]:
+                raise self.error("timing.force_max", f"must be at least timing.force = {values['force']:g} s")
         timing = Timing(**values)
         if timing.dt > 0.01:
             raise self.error("timing.dt", f"must be at most 0.01 s for a stable simulation, got {timing.dt}")

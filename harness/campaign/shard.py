@@ -90,7 +90,7 @@ def timeline_of(scenario: Scenario) -> Timeline:
     """The episode timeline of a scenario."""
     t = scenario.timing
     return Timeline.from_seconds(
-        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window
+        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window, t.force_max
     )
 
 
@@ -172,6 +172,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "err_online": pa.array(np.linalg.norm(pred_online, axis=1) - norm_sim, pa.float64()),
             "err_apriori": pa.array(np.linalg.norm(pred_apriori, axis=1) - norm_sim, pa.float64()),
             "settle_spread": pa.array(settle_spread, pa.float64()),
+            "force_s": pa.array(np.where(collision_free, results.force_s, np.nan), pa.float64()),
         }
     )
     traces = _trace_table(

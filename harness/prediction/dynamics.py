@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pinocchio
 
@@ -30,3 +32,43 @@ class PinocchioDynamics:
         lower = np.tril_indices(nv, -1)
         M[:, lower[0], lower[1]] = M[:, lower[1], lower[0]]
         return M, J
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """How close configurations are to where the controllers struggle, (k,) each.
+
+    Attributes:
+        jacobian_sigma_min: smallest singular value of the tool Jacobian's position block J_p
+            [m/rad]; zero at a singularity of the tool position.
+        jacobian_sigma_min_6d: smallest singular value of the whole 6 × n tool Jacobian (rows
+            in m/rad, then rad/rad); zero at any singularity of the tool pose, the wrist's
+            included.
+        lambda_condition: condition number of the apparent mass Λ = (J M⁻¹ Jᵀ)⁻¹ (6 × 6, SI
+            units: kg, kg·m, kg·m²), its heaviest over its lightest direction; infinite at a
+            singularity.
+        limit_distance: distance of the nearest limited joint to its range's end [rad or m];
+            NaN for an arm with no limited joint.
+    """
+
+    jacobian_sigma_min: np.ndarray
+    jacobian_sigma_min_6d: np.ndarray
+    lambda_condition: np.ndarray
+    limit_distance: np.ndarray
+
+
+def conditioning(dynamics: PinocchioDynamics, q: np.ndarray) -> Conditioning:
+    """The :class:`Conditioning` of configurations q [rad] (k, nv), from Pinocchio."""
+    M, J = dynamics.mass_and_jacobian(q)
+    inverse_mass = np.matmul(J, np.linalg.solve(M, J.transpose(0, 2, 1)))  # Λ⁻¹
+    eig = np.linalg.eigvalsh(inverse_mass)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        condition = np.where(eig[:, 0] > 0, eig[:, -1] / eig[:, 0], np.inf)
+    robot = dynamics.robot
+    margin = np.minimum(q - robot.q_lower, robot.q_upper - q)[:, robot.limited]
+    return Conditioning(
+        jacobian_sigma_min=np.linalg.svd(J[:, :3, :], compute_uv=False)[:, -1],
+        jacobian_sigma_min_6d=np.linalg.svd(J, compute_uv=False)[:, -1],
+        lambda_condition=condition,
+        limit_distance=margin.min(axis=1) if margin.shape[1] else np.full(len(q), np.nan),
+    )

@@ -4,7 +4,9 @@ Everything here is vectorised over the simulations of a ``mujoco.batch.Batch`` (
 ``n``) and assumes a serial chain: dof ``j`` moves body ``j + 1`` and every dof is an
 ancestor of the tool site. MuJoCo expresses the motion axes ``cdof`` (angular; linear) at the
 subtree centre of mass of the chain's root body, ``O`` below; the Jacobian of a world point
-``p`` is then ``[cdof_lin + cdof_ang x (p - O); cdof_ang]``.
+``p`` is then ``[cdof_lin + cdof_ang x (p - O); cdof_ang]``. The reading runs in one compiled
+loop over the simulations (:mod:`harness.simulation.small_linalg`), over all of them or over
+the ones still running.
 """
 
 from __future__ import annotations
@@ -14,17 +16,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from harness.simulation.batch_linalg import MassFactor
+from harness.simulation.small_linalg import jit, kernel_cache
 
 # What a controller may ask the reader for, beyond the tool pose and Jacobian.
 JDOT_QDOT = "jdot_qdot"
 MASS_MATRIX = "mass_matrix"
-MASS_FACTOR = "mass_factor"
 GRAVITY = "gravity"
 BIAS = "bias"
-JACOBIAN_BATCH_LAST = "jacobian_batch_last"
 TWIST = "twist"
-NEEDS = frozenset((JDOT_QDOT, MASS_MATRIX, MASS_FACTOR, GRAVITY, BIAS, JACOBIAN_BATCH_LAST, TWIST))
+NEEDS = frozenset((JDOT_QDOT, MASS_MATRIX, GRAVITY, BIAS, TWIST))
 
 
 @dataclass
@@ -37,13 +37,10 @@ class BatchKinematics:
         p_world_tcp: tool-point position [m], (n, 3).
         R_world_tcp: tool orientation, (n, 3, 3).
         J_world_tcp: world-aligned tool Jacobian, linear rows first [m/rad; 1], (n, 6, nv).
-        Jt_batch_last: its transpose with the batch axis last, (nv, 6, n), for
-            :mod:`harness.simulation.batch_linalg`.
         twist: tool twist J q̇ [m/s; rad/s], (n, 6).
         Jdot_qdot: classical tool acceleration at zero joint acceleration, J̇q̇ [m/s²; rad/s²],
             (n, 6).
         M: joint-space inertia [kg·m²], (n, nv, nv).
-        mass_factor: MuJoCo's factor M = Lᵀ D L, batch-last.
         bias: Coriolis, centrifugal and gravity torques h + g [N·m], (n, nv).
         gravity: gravity torques g [N·m], (n, nv).
     """
@@ -51,21 +48,25 @@ class BatchKinematics:
     p_world_tcp: np.ndarray
     R_world_tcp: np.ndarray
     J_world_tcp: np.ndarray
-    Jt_batch_last: np.ndarray
     twist: np.ndarray
     Jdot_qdot: np.ndarray
     M: np.ndarray
-    mass_factor: MassFactor
     bias: np.ndarray
     gravity: np.ndarray
 
-
-def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """a x b over the last axis, broadcast, into out (np.cross is several times slower)."""
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+    @classmethod
+    def zeros(cls, n: int, nv: int) -> BatchKinematics:
+        """Arrays for ``n`` simulations of an arm of ``nv`` joints."""
+        return cls(
+            p_world_tcp=np.zeros((n, 3)),
+            R_world_tcp=np.zeros((n, 3, 3)),
+            J_world_tcp=np.zeros((n, 6, nv)),
+            twist=np.zeros((n, 6)),
+            Jdot_qdot=np.zeros((n, 6)),
+            M=np.zeros((n, nv, nv)),
+            bias=np.zeros((n, nv)),
+            gravity=np.zeros((n, nv)),
+        )
 
 
 class KinematicsReader:
@@ -87,85 +88,134 @@ class KinematicsReader:
         unknown = set(needs) - NEEDS
         if unknown:
             raise ValueError(f"unknown kinematics fields {sorted(unknown)}; available: {sorted(NEEDS)}")
-        self._needs = needs
+        if np.any(model.opt.gravity[:2]):
+            raise ValueError("KinematicsReader expects gravity along -z")
+        self._flags = np.array([need in needs for need in (TWIST, JDOT_QDOT, MASS_MATRIX, BIAS, GRAVITY)])
+        self._flags[0] |= self._flags[1]  # J̇q̇ needs the twist
         self._site = model.site(site).id
+        self._all = np.arange(n)
         self._qvel = batch.bind("qvel")
         self._cdof = batch.bind("cdof")
         self._subtree_com = batch.bind("subtree_com")
         self._site_xpos = batch.bind("site_xpos")
         self._site_xmat = batch.bind("site_xmat")
         # Bind only what is needed: every bound output is copied out after each step.
-        sources = {
-            JDOT_QDOT: ("cdof_dot",),
-            MASS_MATRIX: ("M",),
-            MASS_FACTOR: ("qLD", "qLDiagInv"),
-            BIAS: ("qfrc_bias",),
-        }
-        self._fields = {field: batch.bind(field) for need in needs for field in sources.get(need, ())}
-        # Sparse lower-triangular M -> dense: flat indices of (row, col) and (col, row).
-        rows = np.repeat(np.arange(nv), model.M_rownnz)
-        self._M_lower = rows * nv + model.M_colind
-        self._M_upper = model.M_colind * nv + rows
+        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else np.zeros((n, nv, 6))
+        self._qM = batch.bind("M") if MASS_MATRIX in needs else np.zeros((n, model.nM))
+        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else np.zeros((n, nv))
+        # Sparse lower-triangular M: (row, col) of each stored value.
+        self._M_rows = np.repeat(np.arange(nv), model.M_rownnz)
+        self._M_cols = model.M_colind.copy()
         # Gravity torque of dof j: the weight of the subtree it carries, vertical [N].
         self._subtree_weight = model.body_subtreemass[1:] * -model.opt.gravity[2]
-        if np.any(model.opt.gravity[:2]):
-            raise ValueError("KinematicsReader expects gravity along -z")
-        self._r = np.zeros((n, 1, 3))
-        self._ang_x_r = np.zeros((n, nv, 3))
-        self._tmp3 = np.zeros((n, 3))
-        self.state = BatchKinematics(
-            p_world_tcp=np.zeros((n, 3)),
-            R_world_tcp=np.zeros((n, 3, 3)),
-            J_world_tcp=np.zeros((n, 6, nv)),
-            Jt_batch_last=np.zeros((nv, 6, n)),
-            twist=np.zeros((n, 6)),
-            Jdot_qdot=np.zeros((n, 6)),
-            M=np.zeros((n, nv, nv)),
-            mass_factor=MassFactor(model, n),
-            bias=np.zeros((n, nv)),
-            gravity=np.zeros((n, nv)),
+        self._kernel = _reader_kernel(nv)
+        self.state = BatchKinematics.zeros(n, nv)
+
+    def update(self, ids: np.ndarray | None = None) -> BatchKinematics:
+        """Refresh and return the state from the batch's current derived fields.
+
+        Args:
+            ids: the simulations to refresh (the others keep their values); all when None.
+        """
+        s = self.state
+        self._kernel(
+            self._all if ids is None else ids,
+            self._flags,
+            self._site,
+            self._qvel,
+            self._cdof,
+            self._cdof_dot,
+            self._subtree_com,
+            self._site_xpos,
+            self._site_xmat,
+            self._qM,
+            self._M_rows,
+            self._M_cols,
+            self._qfrc_bias,
+            self._subtree_weight,
+            s.p_world_tcp,
+            s.R_world_tcp,
+            s.J_world_tcp,
+            s.twist,
+            s.Jdot_qdot,
+            s.M,
+            s.bias,
+            s.gravity,
         )
-
-    def update(self) -> BatchKinematics:
-        """Refresh and return the state from the batch's current derived fields."""
-        s, needs = self.state, self._needs
-        ang, lin = self._cdof[:, :, :3], self._cdof[:, :, 3:]
-        origin = self._subtree_com[:, 1:2, :]  # O, (n, 1, 3)
-        s.p_world_tcp[:] = self._site_xpos[:, self._site]
-        s.R_world_tcp.reshape(-1, 9)[:] = self._site_xmat[:, self._site]
-        r = np.subtract(s.p_world_tcp[:, None, :], origin, out=self._r)
-        J_lin = lin + _cross(ang, r, self._ang_x_r)
-        s.J_world_tcp[:, :3, :] = J_lin.transpose(0, 2, 1)
-        s.J_world_tcp[:, 3:, :] = ang.transpose(0, 2, 1)
-
-        if TWIST in needs or JDOT_QDOT in needs:
-            s.twist[:] = np.matmul(s.J_world_tcp, self._qvel[:, :, None])[:, :, 0]
-        if JDOT_QDOT in needs:
-            # Spatial acceleration at O from cdof_dot, moved to the tool point, plus the
-            # classical term ω × v of the tool point.
-            a_spatial = np.matmul(self._fields["cdof_dot"].transpose(0, 2, 1), self._qvel[:, :, None])[
-                :, :, 0
-            ]
-            twist = s.twist
-            s.Jdot_qdot[:, :3] = a_spatial[:, 3:] + _cross(a_spatial[:, :3], r[:, 0], self._tmp3)
-            s.Jdot_qdot[:, :3] += _cross(twist[:, 3:], twist[:, :3], self._tmp3)
-            s.Jdot_qdot[:, 3:] = a_spatial[:, :3]
-        if MASS_MATRIX in needs:
-            M = s.M.reshape(len(s.M), -1)
-            M[:, self._M_lower] = self._fields["M"]
-            M[:, self._M_upper] = self._fields["M"]
-        if MASS_FACTOR in needs:
-            s.mass_factor.update(self._fields["qLD"], self._fields["qLDiagInv"])
-        if JACOBIAN_BATCH_LAST in needs:
-            s.Jt_batch_last[:] = s.J_world_tcp.transpose(2, 1, 0)
-        if BIAS in needs:
-            s.bias[:] = self._fields["qfrc_bias"]
-        if GRAVITY in needs:
-            # z-component of column j of the Jacobian at subtree j's centre of mass.
-            r_com = self._subtree_com[:, 1:, :] - origin  # (n, nv, 3)
-            jz = lin[:, :, 2] + ang[:, :, 0] * r_com[:, :, 1] - ang[:, :, 1] * r_com[:, :, 0]
-            np.multiply(jz, self._subtree_weight, out=s.gravity)
         return s
+
+
+@kernel_cache
+def _reader_kernel(nv: int):
+    """The reading loop for an arm of ``nv`` joints (see :class:`KinematicsReader`)."""
+
+    @jit
+    def kernel(
+        ids, flags, site, qvel, cdof, cdof_dot, subtree_com, site_xpos, site_xmat, qM, M_rows, M_cols,
+        qfrc_bias, subtree_weight, p, R, J, twist, jdq, M, bias, gravity,
+    ):  # fmt: skip
+        want_twist, want_jdq, want_M, want_bias, want_gravity = (
+            flags[0],
+            flags[1],
+            flags[2],
+            flags[3],
+            flags[4],
+        )
+        r = np.empty(3)
+        a = np.empty(6)
+        for s in ids:
+            for i in range(3):
+                p[s, i] = site_xpos[s, site, i]
+                r[i] = p[s, i] - subtree_com[s, 1, i]  # the tool point from O
+                for j in range(3):
+                    R[s, i, j] = site_xmat[s, site, 3 * i + j]
+            for j in range(nv):
+                wx, wy, wz = cdof[s, j, 0], cdof[s, j, 1], cdof[s, j, 2]
+                J[s, 0, j] = cdof[s, j, 3] + wy * r[2] - wz * r[1]
+                J[s, 1, j] = cdof[s, j, 4] + wz * r[0] - wx * r[2]
+                J[s, 2, j] = cdof[s, j, 5] + wx * r[1] - wy * r[0]
+                J[s, 3, j] = wx
+                J[s, 4, j] = wy
+                J[s, 5, j] = wz
+            if want_twist:
+                for i in range(6):
+                    acc = 0.0
+                    for j in range(nv):
+                        acc += J[s, i, j] * qvel[s, j]
+                    twist[s, i] = acc
+            if want_jdq:
+                # Spatial acceleration at O from cdof_dot, moved to the tool point, plus the
+                # classical term ω × v of the tool point.
+                for i in range(6):
+                    acc = 0.0
+                    for j in range(nv):
+                        acc += cdof_dot[s, j, i] * qvel[s, j]
+                    a[i] = acc
+                w0, w1, w2 = twist[s, 3], twist[s, 4], twist[s, 5]
+                v0, v1, v2 = twist[s, 0], twist[s, 1], twist[s, 2]
+                jdq[s, 0] = a[3] + a[1] * r[2] - a[2] * r[1] + w1 * v2 - w2 * v1
+                jdq[s, 1] = a[4] + a[2] * r[0] - a[0] * r[2] + w2 * v0 - w0 * v2
+                jdq[s, 2] = a[5] + a[0] * r[1] - a[1] * r[0] + w0 * v1 - w1 * v0
+                jdq[s, 3] = a[0]
+                jdq[s, 4] = a[1]
+                jdq[s, 5] = a[2]
+            if want_M:
+                for k in range(len(M_rows)):
+                    M[s, M_rows[k], M_cols[k]] = qM[s, k]
+                    M[s, M_cols[k], M_rows[k]] = qM[s, k]
+            if want_bias:
+                for j in range(nv):
+                    bias[s, j] = qfrc_bias[s, j]
+            if want_gravity:
+                # z-component of column j of the Jacobian at subtree j's centre of mass.
+                for j in range(nv):
+                    rx = subtree_com[s, j + 1, 0] - subtree_com[s, 1, 0]
+                    ry = subtree_com[s, j + 1, 1] - subtree_com[s, 1, 1]
+                    gravity[s, j] = (
+                        cdof[s, j, 5] + cdof[s, j, 0] * ry - cdof[s, j, 1] * rx
+                    ) * subtree_weight[j]
+
+    return kernel
 
 
 def rotation_log(R: np.ndarray) -> np.ndarray:

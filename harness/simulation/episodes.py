@@ -1,13 +1,26 @@
-"""Force-step episodes in lockstep: one ``mujoco.batch.Batch``, the controller in NumPy.
+"""Force-step episodes in lockstep: one ``mujoco.batch.Batch``, the controller compiled.
 
-Every episode of a batch follows the same timeline at the control rate 1/dt: it holds its
-commanded configuration q* for ``hold`` seconds, then a constant force is applied at the tool
-point for ``force`` seconds, then released for ``release`` seconds. The force enters the
-dynamics as the joint torque Jᵀ f of the tool-point Jacobian, so it acts at the tool point
-and not at a body's centre of mass.
+Every episode runs at the control rate 1/dt: it holds its commanded configuration q* for
+``hold`` seconds, then a constant force is applied at the tool point, then released for
+``release`` seconds. The force enters the dynamics as the joint torque Jᵀ f of the tool-point
+Jacobian, so it acts at the tool point and not at a body's centre of mass.
 
-An episode that diverges, or whose joints leave their range, is marked and frozen at rest
-for the rest of the batch; the others run on. No Python loop runs over episodes.
+The force phase lasts at least ``force`` seconds. From then on the episode is released as
+soon as its tool is still, a physical statement: over the last ``settle_window`` seconds the
+tool point moved by at most ``settle_tol`` (the norm of its per-axis range), checked every
+10 ms. An episode that is still moving at ``force_max`` is released then and counts as
+``not_settled``. With ``force_max = force`` this is the paper's fixed force step. Its static
+state (configuration, deviation) is the one at the moment it was found still.
+
+Episodes settle at their own pace, so each follows its own clock from its release on; an
+episode that has finished is no longer stepped, and the batch ends with its last episode. The
+recorded trace keeps the fixed timeline of ``force``: its samples up to ``force`` seconds
+after the onset are the episode's own, the sample at ``force`` is its state when released, and
+the release samples follow from there; the time an episode spent settling beyond ``force`` is
+left out of its trace, and given in ``force_s``.
+
+An episode that diverges, or whose joints leave their range, is marked and no longer stepped;
+the others run on. No Python loop runs over episodes.
 """
 
 from __future__ import annotations
@@ -24,6 +37,8 @@ from controllers import Controller
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE
 
+SETTLE_CHECK_PERIOD = 0.01  # [s] between two checks of whether a released episode is still
+
 
 class Status(enum.IntEnum):
     """Outcome of an episode; every value but ``ok`` excludes it from the statistics."""
@@ -37,23 +52,27 @@ class Status(enum.IntEnum):
 
 @dataclass(frozen=True)
 class Timeline:
-    """Step indices of the episode timeline.
+    """Step indices of the episode timeline, from the start of the episode.
 
     Attributes:
         dt: control and simulation step [s].
         force_on: first step with the force applied.
-        force_off: first step after the force phase.
-        end: number of steps of an episode.
+        force_off: first step after the shortest force phase (the paper's fixed one).
+        force_off_max: first step after the longest force phase.
+        release_steps: steps of the release phase.
         record_every: steps between two recorded samples.
-        settle_steps: steps at the end of the force phase over which the tool must be still.
+        settle_steps: steps of the window over which the tool must be still.
+        check_every: steps between two checks of whether the tool is still.
     """
 
     dt: float
     force_on: int
     force_off: int
-    end: int
+    force_off_max: int
+    release_steps: int
     record_every: int
     settle_steps: int
+    check_every: int
 
     @classmethod
     def from_seconds(
@@ -64,27 +83,38 @@ class Timeline:
         release: float,
         record_rate_hz: float,
         settle_window: float,
+        force_max: float | None = None,
     ) -> Timeline:
-        """Timeline from durations [s] and a record rate [Hz]."""
+        """Timeline from durations [s] and a record rate [Hz]; ``force_max`` defaults to
+        ``force`` (a fixed force phase)."""
         force_on = round(hold / dt)
         force_off = force_on + round(force / dt)
+        if round(settle_window / dt) >= force_off - force_on:
+            raise ValueError(f"the settle window ({settle_window} s) must be shorter than the force phase")
         return cls(
             dt=dt,
             force_on=force_on,
             force_off=force_off,
-            end=force_off + round(release / dt),
+            force_off_max=max(force_off, force_on + round((force if force_max is None else force_max) / dt)),
+            release_steps=round(release / dt),
             record_every=max(1, round(1.0 / (record_rate_hz * dt))),
             settle_steps=max(1, round(settle_window / dt)),
+            check_every=max(1, round(SETTLE_CHECK_PERIOD / dt)),
         )
 
     @property
+    def end(self) -> int:
+        """Steps of an episode released after the shortest force phase."""
+        return self.force_off + self.release_steps
+
+    @property
     def static_step(self) -> int:
-        """The last step of the force phase: its state is the static deviation."""
+        """The last step of the shortest force phase: the first whose state may be static."""
         return self.force_off - 1
 
     @property
     def sample_steps(self) -> np.ndarray:
-        """Steps whose state is recorded, (n_samples,)."""
+        """Steps of the recorded samples on the fixed timeline, (n_samples,)."""
         return np.arange(0, self.end + 1, self.record_every)
 
     @property
@@ -108,16 +138,18 @@ class EpisodeResults:
         q_final: configuration at the end of the force phase [rad], (n, nv).
         dev_sim: tool-point displacement at the end of the force phase, from the pose just
             before the force step, world frame [m], (n, 3).
-        trace_dev: tool-point displacement from that same pose at each sample [m],
-            (n, n_samples, 3); NaN after an episode failed.
+        force_s: how long the force acted [s], (n,); NaN where the episode failed before.
+        trace_dev: tool-point displacement from that same pose at each sample of the fixed
+            timeline [m], (n, n_samples, 3); NaN after an episode failed.
         trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
-            (norm of the per-axis range) [m], (n,).
+            ending at the static state (norm of the per-axis range) [m], (n,).
     """
 
     status: np.ndarray
     q_final: np.ndarray
     dev_sim: np.ndarray
+    force_s: np.ndarray
     trace_dev: np.ndarray
     trace_q: np.ndarray
     settle_spread: np.ndarray
@@ -131,6 +163,10 @@ def _batch(model: mujoco.MjModel, n: int, nthread: int) -> mujoco.batch.Batch:
     so a new batch per shard would grow a worker's memory by tens of MB per shard.
     """
     return mujoco.batch.Batch(model, n, nthread, persistent=True)
+
+
+# Phases of an episode.
+_HOLD, _FORCE, _RELEASE, _DONE = 0, 1, 2, 3
 
 
 def simulate_episodes(
@@ -159,6 +195,7 @@ def simulate_episodes(
         nthread: MuJoCo threads stepping the batch.
     """
     n, nv = q_star.shape
+    tl = timeline
     batch = _batch(model, n, nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
@@ -177,76 +214,112 @@ def simulate_episodes(
     controller.reset(q_star, kin)
 
     status = np.zeros(n, dtype=np.int8)
-    n_samples = len(timeline.sample_steps)
+    phase = np.full(n, _HOLD, dtype=np.int8)
+    n_samples = len(tl.sample_steps)
     trace_p = np.full((n, n_samples, 3), np.nan)
     trace_q = np.full((n, n_samples, nv), np.nan)
     p_before = kin.p_world_tcp.copy()
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
-    settle_start = timeline.static_step - timeline.settle_steps
-    p_min = np.full((n, 3), np.inf)
-    p_max = np.full((n, 3), -np.inf)
+    spread = np.full(n, np.nan)
+    # Step at which each episode's force was released; its clock then runs late by
+    # delay = released - force_off on the fixed timeline of the trace.
+    released = np.full(n, -1, dtype=np.int64)
+    delay = np.zeros(n, dtype=np.int64)
+    window = tl.settle_steps + 1  # positions over the settle window, a ring buffer
+    recent_p = np.zeros((n, window, 3))
     force_active = np.zeros((n, 3))
+    force_torque = np.zeros((n, nv))
+    active = np.arange(n)
 
-    for step in range(timeline.end + 1):
-        if step % timeline.record_every == 0:
-            sample = step // timeline.record_every
-            trace_p[:, sample] = kin.p_world_tcp
-            trace_q[:, sample] = qpos
-        if step == timeline.force_on:
-            p_before[:] = kin.p_world_tcp
-            force_active[:] = force_world
-        elif step == timeline.force_off:
-            force_active[:] = 0.0
-        if step >= settle_start and step <= timeline.static_step:
-            np.minimum(p_min, kin.p_world_tcp, out=p_min)
-            np.maximum(p_max, kin.p_world_tcp, out=p_max)
-        if step == timeline.static_step:
-            q_final[:] = qpos
-            p_final[:] = kin.p_world_tcp
-        if step == timeline.end:
+    for step in range(tl.force_off_max + tl.release_steps + 1):
+        # Record the samples of the fixed timeline that fall on this step.
+        nominal = step - delay
+        sampling = (
+            (phase != _DONE) & (nominal % tl.record_every == 0) & ((phase != _FORCE) | (step < tl.force_off))
+        )
+        if sampling.any():
+            rows = np.flatnonzero(sampling)
+            sample = nominal[rows] // tl.record_every
+            trace_p[rows, sample] = kin.p_world_tcp[rows]
+            trace_q[rows, sample] = qpos[rows]
+        if step == tl.force_on:
+            starting = phase == _HOLD
+            p_before[starting] = kin.p_world_tcp[starting]
+            force_active[starting] = force_world[starting]
+            phase[starting] = _FORCE
+        if step >= tl.force_on:
+            recent_p[:, step % window] = kin.p_world_tcp
+        # Release the episodes found still (or out of time) at this step.
+        checking = phase == _FORCE
+        if step >= tl.static_step and checking.any():
+            last = step == tl.force_off_max - 1
+            due = (step - tl.static_step) % tl.check_every == 0
+            if due or last:
+                rows = np.flatnonzero(checking)
+                window_p = recent_p[rows]
+                spread_now = np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)
+                still = spread_now <= settle_tol
+                going = rows[still | last]
+                spread[going] = spread_now[still | last]
+                q_final[going] = qpos[going]
+                p_final[going] = kin.p_world_tcp[going]
+                status[rows[~still & last]] = Status.not_settled
+                released[going] = step + 1
+                delay[going] = step + 1 - tl.force_off
+                phase[going] = _RELEASE
+        # This step's force acts on the episodes in their force phase, the last step of it
+        # included for those released now.
+        force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
+        finished = (phase == _RELEASE) & (step - released >= tl.release_steps)
+        phase[finished] = _DONE
+        active = np.flatnonzero(phase != _DONE)
+        if len(active) == 0:
             break
 
-        tau = controller.torque(kin, qpos, qvel)
+        everyone = len(active) == n
+        ids = None if everyone else active
+        tau = controller.torque(kin, qpos, qvel, ids)
         # The external force at the tool point, as joint torques: Jᵀ f.
-        tau += np.matmul(force_active[:, None, :], kin.J_world_tcp[:, :3, :])[:, 0, :]
-        qfrc_applied[:] = tau
+        np.matmul(force_active[:, None, :], kin.J_world_tcp[:, :3, :], out=force_torque[:, None, :])
+        if everyone:
+            qfrc_applied[:] = tau + force_torque
+        else:
+            qfrc_applied[active] = tau[active] + force_torque[active]
         failed = np.zeros(n, dtype=bool)
         try:
-            batch.step(stage=vel_stage)
+            batch.step(ids=ids, stage=vel_stage)
         except mujoco.batch.SimulationError as error:
             failed[np.asarray(error.ids)] = True
-        diverged = failed | ~np.isfinite(qvel).all(axis=1) | ~np.isfinite(qpos).all(axis=1)
-        diverged |= np.abs(qvel).max(axis=1, initial=0.0, where=np.isfinite(qvel)) > max_joint_speed
-        out_of_range = ((qpos < q_lower) | (qpos > q_upper)).any(axis=1)
-        newly_failed = (status == Status.ok) & (diverged | out_of_range)
-        if newly_failed.any():
-            status[newly_failed & out_of_range & ~diverged] = Status.joint_limit
-            status[newly_failed & diverged] = Status.unstable
-            # Freeze failed episodes at rest at q*: they hold still and cannot diverge again.
-            qpos[newly_failed] = q_star[newly_failed]
-            qvel[newly_failed] = 0.0
-            force_world = force_world.copy()
-            force_world[newly_failed] = 0.0
-            force_active[newly_failed] = 0.0
-            batch.forward(ids=np.flatnonzero(newly_failed), stage=vel_stage)
-            trace_p[newly_failed, step // timeline.record_every + 1 :] = np.nan
-            trace_q[newly_failed, step // timeline.record_every + 1 :] = np.nan
-        kin = reader.update()
+        q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
+        diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
+        diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
+        out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1)
+        newly_failed = active[(status[active] == Status.ok) & (diverged | out_of_range)]
+        if len(newly_failed):
+            status[newly_failed] = np.where(
+                diverged[np.searchsorted(active, newly_failed)], Status.unstable, Status.joint_limit
+            )
+            # A failed episode is no longer stepped: its trace ends here, its statics are lost.
+            phase[newly_failed] = _DONE
+            for row in newly_failed:
+                trace_p[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
+                trace_q[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
+            active = np.flatnonzero(phase != _DONE)
+        kin = reader.update(None if len(active) == n else active)
 
-    spread = np.linalg.norm(p_max - p_min, axis=1)
-    not_settled = (status == Status.ok) & ~(spread <= settle_tol)
-    status[not_settled] = Status.not_settled
     dev_sim = p_final - p_before
     trace_dev = trace_p - p_before[:, None, :]
-    # Frozen episodes have no static state to report.
+    force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
+    # Episodes that failed have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable)
-    for array in (q_final, dev_sim, spread):
+    for array in (q_final, dev_sim, spread, force_s):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
         q_final=q_final,
         dev_sim=dev_sim,
+        force_s=force_s,
         trace_dev=trace_dev,
         trace_q=trace_q,
         settle_spread=spread,
