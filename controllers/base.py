@@ -88,6 +88,20 @@ class Controller(ABC):
             [N] applied at the tool point (world frame, position only).
         """
 
+    def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """Static compliance of the tool point to a whole wrench [m/N, m/(N·m)], (k, 3, 6).
+
+        Args:
+            M: joint-space inertia [kg·m²], (k, nv, nv).
+            J_world_tcp: world-aligned tool Jacobian, linear rows first, (k, 6, nv).
+
+        Returns:
+            H such that the static deviation of the tool point (world frame, position only) is
+            ``H w`` for a wrench ``w = (f, τ)`` applied at the tool point, force [N] then
+            torque [N·m], both in world axes. Its first three columns are :meth:`compliance`.
+        """
+        raise NotImplementedError(f"controller {self.name!r} gives no wrench compliance")
+
 
 @dataclass(frozen=True)
 class ToolPoseTarget:

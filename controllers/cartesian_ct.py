@@ -108,3 +108,10 @@ class CartesianComputedTorque(Controller):
         J = J_world_tcp[:, :3, :]
         A = np.matmul(J, np.linalg.solve(M, J.transpose(0, 2, 1)))  # J M⁻¹ Jᵀ, position block
         return A / self.kp[:3, None]
+
+    def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """The position rows of eq. 13 on the whole wrench, (K_Px⁻¹ J M⁻¹ Jᵀ)_{1:3, :}: the
+        6-D task couples a tool torque into the position through Λ⁻¹."""
+        J = J_world_tcp
+        A = np.matmul(J[:, :3, :], np.linalg.solve(M, J.transpose(0, 2, 1)))  # (J M⁻¹ Jᵀ)_{1:3, :}
+        return A / self.kp[:3, None]

@@ -105,6 +105,13 @@ class JacobianTranspose(Controller):
         H = np.diag(1.0 / self.kp[:3])
         return np.broadcast_to(H, (len(M), 3, 3)).copy()
 
+    def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """The position rows of eq. 18 on the whole wrench, [K_p⁻¹ 0]: with a 6-D task at rest,
+        K e = -w coordinate by coordinate, so a torque does not move the tool point."""
+        H = np.zeros((3, 6))
+        H[:, :3] = np.diag(1.0 / self.kp[:3])
+        return np.broadcast_to(H, (len(M), 3, 6)).copy()
+
 
 def _sqrtm_spd(A: np.ndarray) -> np.ndarray:
     """Square roots of symmetric positive-definite matrices, (n, k, k)."""

@@ -56,3 +56,8 @@ class JointComputedTorque(Controller):
         J = J_world_tcp[:, :3, :]
         dq_per_f = np.linalg.solve(M, J.transpose(0, 2, 1)) / self.kp[:, None]  # K⁻¹ M⁻¹ Jᵀ
         return np.matmul(J, dq_per_f)
+
+    def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """J_p K_Pq⁻¹ M⁻¹ Jᵀ: the tool torque's joint torques Jᵀ w move the joints too."""
+        dq_per_w = np.linalg.solve(M, J_world_tcp.transpose(0, 2, 1)) / self.kp[:, None]
+        return np.matmul(J_world_tcp[:, :3, :], dq_per_w)
