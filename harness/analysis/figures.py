@@ -217,7 +217,12 @@ def profile_figure(
                 _empty(ax, f"force along {axis}")
                 continue
             _profile_panel(ax, frame, force_s)
-            ax.set_title(f"force along {axis} ({magnitudes} N), n = {int(frame['n'].max())} episodes")
+            along = (
+                f"box {axis} forces"
+                if axis in ("vertex", "interior")
+                else f"force along {axis} ({magnitudes} N)"
+            )
+            ax.set_title(f"{along}, n = {int(frame['n'].max())} episodes")
         handles = [
             plt.Line2D([], [], color=MEDIAN_COLOR, lw=1.6, label="median"),
             plt.Rectangle((0, 0), 1, 1, color=IQR_COLOR, label="interquartile range"),

@@ -101,7 +101,7 @@ def draw_panel(ax, panel: Panel) -> None:
         fontsize=9,
     )
     if panel.point_labels:
-        ax.legend(loc="lower left", fontsize=8, frameon=False)
+        ax.legend(loc="upper right", fontsize=7.5, frameon=False, bbox_to_anchor=(1.0, 1.02))
 
 
 def polytope_grid_figure(

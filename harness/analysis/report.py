@@ -31,6 +31,7 @@ import pandas as pd
 import pyarrow as pa
 
 from harness.analysis import figures, statistics
+from harness.analysis.report_polytopes import polytope_section
 from harness.campaign import store
 from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
 from harness.errors import HarnessError, OutputError
@@ -96,6 +97,9 @@ class Campaign:
             ``deviation`` (‖ε_s‖ [m]), ``err_online``, ``err_apriori`` [m].
         profile: error profile pooled over the force signs: ``controller``, ``axis``, ``t``
             [s from the onset], ``n`` and quantiles [m].
+        polytopes: ``polytopes.parquet`` for a campaign with a force box, else None.
+        box_deviations: its box episodes that ended ``ok``: ``controller``, ``config_id``,
+            ``axis`` (``vertex`` or ``interior``), ``dev_sim`` [m], else None.
     """
 
     out_dir: Path
@@ -104,6 +108,8 @@ class Campaign:
     configs: pd.DataFrame
     static: pd.DataFrame
     profile: pd.DataFrame
+    polytopes: pd.DataFrame | None = None
+    box_deviations: pd.DataFrame | None = None
 
     @property
     def scenario(self) -> dict[str, Any]:
@@ -124,8 +130,19 @@ class Campaign:
 
     @property
     def axes(self) -> list[str]:
-        """The force axes, in the scenario's order."""
-        return list(self.scenario["forces"]["axes"])
+        """The force axes, in the scenario's order, then the box's ``vertex`` and ``interior``."""
+        forces = self.scenario["forces"]
+        box = []
+        if "box_n" in forces:
+            box = ["vertex"] + (["interior"] if forces.get("box_interior", 0) else [])
+        return list(forces["axes"]) + box
+
+    @property
+    def forces_per_config(self) -> int:
+        """Force episodes of a configuration and controller."""
+        forces = self.scenario["forces"]
+        box = 8 + int(forces.get("box_interior", 0)) if "box_n" in forces else 0
+        return len(forces["magnitudes_n"]) * len(forces["axes"]) + box
 
 
 def _missing_field(doc: Any, dotted: str) -> bool:
@@ -203,7 +220,18 @@ def load_campaign(out_dir: Path) -> Campaign:
         raise ReportInputError(f"{traces}: no such directory; is {out_dir} a finished campaign?")
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(pooled))
     profile = statistics.error_profile(pooled, _guarded(traces, blocks)).drop(columns="sign")
-    return Campaign(out_dir, manifest, summary, configs, static.reset_index(drop=True), profile)
+    polytopes = box_deviations = None
+    if (out_dir / store.POLYTOPES).exists() or "box_n" in manifest["scenario"]["forces"]:
+        path = out_dir / store.POLYTOPES
+        polytopes = _read_table(path, lambda: pd.read_parquet(path))
+        _check_fields(summary, out_dir / store.SUMMARY, ("polytopes.controllers", "polytopes.inside_tol"))
+        box = episodes["axis"].isin(("vertex", "interior")) & (episodes["status"] == "ok")
+        box_deviations = episodes.loc[box, ["controller", "config_id", "axis", "dev_sim"]].reset_index(
+            drop=True
+        )
+    return Campaign(
+        out_dir, manifest, summary, configs, static.reset_index(drop=True), profile, polytopes, box_deviations
+    )
 
 
 def _e(value: object) -> str:
@@ -282,7 +310,13 @@ def _scenario_section(campaign: Campaign) -> str:
         [
             "forces",
             ", ".join(f"{f:+g} N".replace("-", "−") for f in forces["magnitudes_n"])
-            + f" along {', '.join(forces['axes'])} (world axes, applied at the tool point)",
+            + f" along {', '.join(forces['axes'])} (world axes, applied at the tool point)"
+            + (
+                f"; a box of forces ±[{', '.join(f'{v:g}' for v in forces['box_n'])}] N: its 8 vertices "
+                f"and {forces.get('box_interior', 0)} seeded forces inside it"
+                if "box_n" in forces
+                else ""
+            ),
         ],
         [
             "timeline",
@@ -356,7 +390,7 @@ def _configurations_section(campaign: Campaign) -> str:
         '<section id="configurations"><h2>Configurations sampled, kept and excluded</h2>'
         + _table(["controller", "sampled", *(_e(r) for r in reasons), "kept"], rows)
         + '<p class="note">A configuration is kept for a controller when every one of its '
-        f"{len(campaign.scenario['forces']['magnitudes_n']) * len(campaign.axes)} force episodes ended "
+        f"{campaign.forces_per_config} force episodes ended "
         "<code>ok</code>; an excluded one is counted under the first reason its episodes met. "
         "<code>self_collision</code> is checked at q* (before any simulation), <code>joint_limit</code>: a "
         "joint left its range, <code>unstable</code>: the simulation diverged, <code>not_settled</code>: the "
@@ -541,6 +575,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
         _distribution_section(campaign, report_dir),
         _deviation_section(campaign, report_dir),
     ]
+    if campaign.polytopes is not None:
+        sections.append(polytope_section(campaign, report_dir))
     nav = " ".join(
         f'<a href="#{anchor}">{title}</a>'
         for anchor, title in (
@@ -552,6 +588,9 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
             ("deviation", "Error vs deviation"),
         )
     )
+    if campaign.polytopes is not None:
+        nav += ' <a href="#polytopes">Polytopes</a>'
+
     page = f"""<!DOCTYPE html>
 <html lang="en">
 <head>

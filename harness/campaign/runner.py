@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.analysis import statistics
+from harness.analysis import containment, statistics
 from harness.campaign import store
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
@@ -207,7 +207,8 @@ def _execute(
 
 
 def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str, Any]:
-    """Write ``configs.parquet``, ``profile.parquet`` and ``summary.json`` from the shards."""
+    """Write ``configs.parquet``, ``profile.parquet`` and ``summary.json`` from the shards, and
+    ``polytopes.parquet`` when the forces have a box."""
     episodes = store.read_episodes(out_dir)
     configs: dict[str, Any] = {
         "config_id": pa.array(np.arange(scenario.n_configs), pa.int32()),
@@ -226,6 +227,10 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     summary = statistics.summarize(episodes, scenario.n_configs)
     summary["scenario"] = scenario.name
     summary["kept_episodes"] = int(statistics.kept_episodes(episodes).sum())
+    if scenario.forces.box_n is not None:
+        polytopes = containment.polytope_table(scenario, plan.q_star, episodes)
+        store.write_parquet(containment.to_arrow(polytopes), out_dir / store.POLYTOPES)
+        summary["polytopes"] = containment.summarize(polytopes, scenario.forces.box_inside_tol)
     store.write_json(summary, out_dir / store.SUMMARY)
     return summary
 

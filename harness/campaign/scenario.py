@@ -21,9 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from controllers import CONTROLLERS, Controller
 from controllers.base import JOINT, TASK, gain_length
 from harness.errors import RobotModelError, ScenarioError
+from harness.prediction.polytopes import Box
 from harness.robot import catalog
 from harness.robot.model import DEFAULT_ROBOT, RobotDescription, load_robot
 
@@ -53,19 +56,83 @@ class Timing:
 
 @dataclass(frozen=True)
 class Forces:
-    """Force steps applied at the tool point: every magnitude along every axis.
+    """Force steps applied at the tool point: every magnitude along every axis, then, for a
+    box of forces (eq. 19's), its 8 vertices and seeded random forces inside it.
 
     Attributes:
         magnitudes_n: signed magnitudes [N].
         axes: world axes among ``x``, ``y``, ``z``.
+        box_n: half-widths of the force box ``|f_i| ≤ box_n[i]`` [N], or None for no box.
+        box_interior: forces drawn uniformly inside the box, also in ``interior_n``.
+        interior_n: those forces [N], drawn from the scenario's seed (see
+            :func:`interior_forces`).
+        box_inside_tol: a simulated deviation is inside a predicted polytope when its signed
+            distance is at most this [m] (so that one on a vertex counts as inside).
     """
 
     magnitudes_n: tuple[float, ...] = (20.0, -20.0)
     axes: tuple[str, ...] = AXES
+    box_n: tuple[float, float, float] | None = None
+    box_interior: int = 0
+    interior_n: tuple[tuple[float, float, float], ...] = ()
+    box_inside_tol: float = 1e-9
 
     def steps(self) -> list[tuple[str, float]]:
-        """The (axis, signed magnitude [N]) of each episode of a configuration, in order."""
-        return [(axis, magnitude) for axis in self.axes for magnitude in self.magnitudes_n]
+        """The (axis, signed magnitude [N]) of each episode of a configuration, in order; a box
+        force's axis is ``vertex`` or ``interior`` and its magnitude the force's norm."""
+        steps = [(axis, magnitude) for axis in self.axes for magnitude in self.magnitudes_n]
+        labels = [VERTEX] * (8 if self.box_n is not None else 0) + [INTERIOR] * len(self.interior_n)
+        return steps + [
+            (label, float(np.linalg.norm(f)))
+            for label, f in zip(labels, self.vectors()[len(steps) :], strict=True)
+        ]
+
+    def vectors(self) -> np.ndarray:
+        """The force of each episode of a configuration, in :meth:`steps` order [N], (n, 3)
+        (world frame): axis steps, the box's vertices (in
+        :meth:`harness.prediction.polytopes.Box.vertices` order), then the interior forces."""
+        axis_steps = [(axis, magnitude) for axis in self.axes for magnitude in self.magnitudes_n]
+        forces = np.zeros((len(axis_steps), 3))
+        for i, (axis, magnitude) in enumerate(axis_steps):
+            forces[i, AXES.index(axis)] = magnitude
+        if self.box_n is None:
+            return forces
+        return np.vstack([forces, self.box().vertices(), np.reshape(self.interior_n, (-1, 3))])
+
+    def box(self) -> Box:
+        """The force box [N].
+
+        Raises:
+            ValueError: the scenario has none.
+        """
+        if self.box_n is None:
+            raise ValueError("these forces have no box")
+        return Box.symmetric(self.box_n)
+
+    def resolved(self) -> dict[str, Any]:
+        """The forces' settings (JSON-ready); the box keys only when there is a box."""
+        out: dict[str, Any] = {"magnitudes_n": list(self.magnitudes_n), "axes": list(self.axes)}
+        if self.box_n is not None:
+            out.update(
+                box_n=list(self.box_n), box_interior=self.box_interior, box_inside_tol=self.box_inside_tol
+            )
+        return out
+
+
+VERTEX = "vertex"
+INTERIOR = "interior"
+# The stream of the interior box forces, apart from the configurations' (the seed itself).
+INTERIOR_FORCES_STREAM = 1
+
+
+def interior_forces(
+    seed: int, box_n: tuple[float, float, float], n: int
+) -> tuple[tuple[float, float, float], ...]:
+    """``n`` forces uniform in ``|f_i| ≤ box_n[i]`` [N], from a generator seeded by the scenario's
+    seed on a stream of their own (the configurations use the seed's first stream)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(INTERIOR_FORCES_STREAM,)))
+    drawn = Box.symmetric(box_n).sample(rng, n)
+    return tuple((float(f[0]), float(f[1]), float(f[2])) for f in drawn)
 
 
 @dataclass(frozen=True)
@@ -137,7 +204,7 @@ class Scenario:
             "seed": self.seed,
             "sampling": {"n_configs": self.n_configs},
             "timing": vars(self.timing),
-            "forces": {"magnitudes_n": list(self.forces.magnitudes_n), "axes": list(self.forces.axes)},
+            "forces": self.forces.resolved(),
             "criteria": vars(self.criteria),
             "controllers": {c.name: c.build().resolved_gains() for c in self.controllers},
         }
@@ -250,7 +317,12 @@ class _Parser:
             seed=seed,
             n_configs=n_configs,
             timing=timing,
-            forces=self.forces(self.table(data, "forces", ("magnitudes_n", "axes"))),
+            forces=self.forces(
+                self.table(
+                    data, "forces", ("magnitudes_n", "axes", "box_n", "box_interior", "box_inside_tol")
+                ),
+                seed,
+            ),
             criteria=self.criteria(self.table(data, "criteria", tuple(vars(Criteria())))),
             controllers=self.controllers(data, robot.name, arm.nv),
             description=description,
@@ -326,27 +398,60 @@ class _Parser:
             raise self.error("timing.record_rate_hz", f"must be at most 1/dt = {1 / timing.dt:g} Hz")
         return timing
 
-    def forces(self, data: dict[str, Any]) -> Forces:
-        magnitudes = data.get("magnitudes_n", list(Forces().magnitudes_n))
-        if not isinstance(magnitudes, list) or not magnitudes:
-            raise self.error("forces.magnitudes_n", "must be a non-empty list of forces [N]")
-        for value in magnitudes:
+    def forces(self, data: dict[str, Any], seed: int) -> Forces:
+        box_only = "box_n" in data and "magnitudes_n" not in data and "axes" not in data
+        for key in ("box_interior", "box_inside_tol"):
+            if key in data and "box_n" not in data:
+                raise self.error(f"forces.{key}", "goes with 'box_n', the force box")
+        box_n = None
+        if "box_n" in data:
+            box = data["box_n"]
             if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or value == 0
-                or not math.isfinite(value)
+                not isinstance(box, list)
+                or len(box) != 3
+                or any(
+                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
+                    for v in box
+                )
             ):
-                raise self.error("forces.magnitudes_n", f"must hold non-zero numbers [N], got {value!r}")
-        axes = data.get("axes", list(AXES))
-        if not isinstance(axes, list) or not axes:
-            raise self.error("forces.axes", f"must be a non-empty list of axes among {list(AXES)}")
-        for axis in axes:
-            if axis not in AXES:
-                raise self.error("forces.axes", f"unknown axis {axis!r}; allowed: {list(AXES)}")
-        if len(set(axes)) != len(axes) or len(set(magnitudes)) != len(magnitudes):
-            raise self.error("forces", "axes and magnitudes_n must not repeat")
-        return Forces(magnitudes_n=tuple(float(m) for m in magnitudes), axes=tuple(axes))
+                raise self.error(
+                    "forces.box_n", f"must be 3 numbers > 0, the box's half-widths [N], got {box!r}"
+                )
+            box_n = (float(box[0]), float(box[1]), float(box[2]))
+        n_interior = 0
+        if "box_interior" in data:
+            n_interior = self.integer(data, "box_interior", "forces.box_interior", minimum=0)
+        inside_tol = self.number(data, "box_inside_tol", "forces.box_inside_tol", Forces().box_inside_tol)
+        if box_only:
+            magnitudes, axes = [], []
+        else:
+            magnitudes = data.get("magnitudes_n", list(Forces().magnitudes_n))
+            if not isinstance(magnitudes, list) or not magnitudes:
+                raise self.error("forces.magnitudes_n", "must be a non-empty list of forces [N]")
+            for value in magnitudes:
+                if (
+                    isinstance(value, bool)
+                    or not isinstance(value, int | float)
+                    or value == 0
+                    or not math.isfinite(value)
+                ):
+                    raise self.error("forces.magnitudes_n", f"must hold non-zero numbers [N], got {value!r}")
+            axes = data.get("axes", list(AXES))
+            if not isinstance(axes, list) or not axes:
+                raise self.error("forces.axes", f"must be a non-empty list of axes among {list(AXES)}")
+            for axis in axes:
+                if axis not in AXES:
+                    raise self.error("forces.axes", f"unknown axis {axis!r}; allowed: {list(AXES)}")
+            if len(set(axes)) != len(axes) or len(set(magnitudes)) != len(magnitudes):
+                raise self.error("forces", "axes and magnitudes_n must not repeat")
+        return Forces(
+            magnitudes_n=tuple(float(m) for m in magnitudes),
+            axes=tuple(axes),
+            box_n=box_n,
+            box_interior=n_interior,
+            interior_n=interior_forces(seed, box_n, n_interior) if box_n is not None else (),
+            box_inside_tol=inside_tol,
+        )
 
     def criteria(self, data: dict[str, Any]) -> Criteria:
         defaults = Criteria()

@@ -124,8 +124,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     force_index = np.tile(np.arange(len(steps)), n_configs)
     axis = np.array([steps[i][0] for i in force_index], dtype=object)
     force_n = np.array([steps[i][1] for i in force_index])
-    force_world = np.zeros((len(local), 3))
-    force_world[np.arange(len(local)), [AXES.index(a) for a in axis]] = force_n
+    force_world = scenario.forces.vectors()[force_index]
     q_star = task.q_star[local]
     collision_free = ~task.self_collision[local]
 
@@ -163,6 +162,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "controller": pa.array([spec.name] * n, pa.string()),
             "axis": pa.array(axis, pa.string()),
             "force_n": pa.array(force_n, pa.float64()),
+            "force": store.vectors(force_world),
             "status": pa.array(status_names, pa.string()),
             "q_star": store.vectors(q_star),
             "q_final": store.vectors(q_final),

@@ -8,6 +8,7 @@ Layout of an output directory::
     traces/            one Parquet file per shard, one row per episode and recorded sample
     profile.parquet    error profile over time, per controller x axis x sign
     summary.json       static-phase statistics per controller x axis
+    polytopes.parquet  with a force box: one row per configuration x controller, containment
 
 Every file is written to a temporary name in its folder, then renamed: a reader never sees a
 half-written file.
@@ -35,6 +36,7 @@ EPISODES = "episodes"
 TRACES = "traces"
 PROFILE = "profile.parquet"
 SUMMARY = "summary.json"
+POLYTOPES = "polytopes.parquet"
 
 
 def _umask() -> int:
@@ -126,7 +128,7 @@ def remove_campaign(out_dir: Path) -> None:
         for path in (out_dir / folder).glob("*.parquet"):
             path.unlink()
     remove_temporary_files(out_dir)
-    for name in (MANIFEST, CONFIGS, PROFILE, SUMMARY):
+    for name in (MANIFEST, CONFIGS, PROFILE, SUMMARY, POLYTOPES):
         (out_dir / name).unlink(missing_ok=True)
 
 
@@ -156,9 +158,34 @@ def vectors(array: np.ndarray) -> pa.FixedSizeListArray:
 
 
 def read_episodes(out_dir: Path) -> pd.DataFrame:
-    """Every episode of a campaign, sorted by ``episode_id``."""
+    """Every episode of a campaign, sorted by ``episode_id``; the ``force`` of episodes written
+    before that column existed is rebuilt from their ``axis`` and ``force_n``."""
     frame = pd.read_parquet(out_dir / EPISODES)
-    return frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
+    frame = frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
+    if "force" not in frame or frame["force"].isna().any():
+        frame["force"] = list(episode_forces(frame))
+    return frame
+
+
+_AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+
+
+def episode_forces(frame: pd.DataFrame) -> np.ndarray:
+    """The force of each episode [N], (n, 3), world frame: its ``force`` column, or for an
+    episode without one (written before it existed, always along an axis) ``force_n`` along
+    ``axis``."""
+    forces = np.full((len(frame), 3), np.nan)
+    if "force" in frame:
+        known = frame["force"].notna().to_numpy()
+        if known.any():
+            forces[known] = np.stack(frame.loc[known, "force"].to_numpy())
+    else:
+        known = np.zeros(len(frame), dtype=bool)
+    for axis, k in _AXIS_INDEX.items():
+        rows = ~known & (frame["axis"] == axis).to_numpy()
+        forces[rows] = 0.0
+        forces[rows, k] = frame.loc[rows, "force_n"].to_numpy()
+    return forces
 
 
 def read_traces(out_dir: Path, columns: list[str] | None = None) -> pd.DataFrame:
