@@ -187,5 +187,12 @@ def summarize(table: pd.DataFrame, inside_tol: float) -> dict[str, Any]:
             "max_vertex_error_apriori": largest("max_vertex_error_apriori"),
             "margin_apriori_m": None if margin_m is None else max(margin_m, 0.0),
             "margin_apriori_scale": None if scale is None else max(scale - 1.0, 0.0),
+            # Per configuration, over the kept ones: the distance and the scale each needed.
+            "margin_apriori_m_by_config": statistics.describe(
+                np.maximum(rows["max_signed_distance_apriori"].to_numpy(dtype=float), 0.0)
+            ),
+            "margin_apriori_scale_by_config": statistics.describe(
+                np.maximum(rows["scale_apriori"].to_numpy(dtype=float) - 1.0, 0.0)
+            ),
         }
     return out
