@@ -450,16 +450,20 @@ def _analysis_json(request: Request, a: ControllerAnalysis) -> dict[str, Any]:
         obj["held"] = list(a.tuned.held)
     if a.simulation is not None:
         sim = a.simulation
+        ok = mask & np.array([status == "ok" for status in sim.status])
         obj["simulation"] = {
             "status": [sim.status[i] for i in np.flatnonzero(mask)],
-            "worst_deviation": np.abs(sim.dev_sim).max(axis=0).tolist(),
-            "max_h_change": np.nanmax(sim.h_change, axis=0).tolist(),
+            "worst_deviation": np.abs(sim.dev_sim[ok]).max(axis=0).tolist() if ok.any() else None,
+            "max_change_of_H": sim.h_change[ok].max(axis=0).tolist() if ok.any() else None,
         }
     return obj
 
 
-def _mm(values: np.ndarray) -> str:
-    return " ".join(f"{v * 1e3:+10.4f}" for v in values)
+_W = 11  # characters per number of the vertex table
+
+
+def _cell(title: str, numbers: int) -> str:
+    return f"{title:>{_W * numbers}}"
 
 
 def to_text(request: Request, analyses: list[ControllerAnalysis]) -> str:
@@ -490,11 +494,14 @@ def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
         )
         lines.append(f"gains for a tolerance of ±[{tol}] mm{margin}: the smallest diagonal kp above")
         if a.tuned.held:
-            what = "joints" if a.name == "joint_ct" else "task axes"
+            several = len(a.tuned.held) > 1
+            if a.name == "joint_ct":
+                what = "joints" if several else "joint"
+            else:
+                what = "task axes" if several else "task axis"
             held = ", ".join(str(i + 1) for i in a.tuned.held)
-            lines.append(
-                f"  ({what} {held} keep their gains: the position tolerance does not constrain them)"
-            )
+            verb = "keep their gains" if several else "keeps its gain"
+            lines.append(f"  ({what} {held} {verb}: the position tolerance leaves it free)")
     lines += [
         f"deviation polytope (eq. 19): {s.n_vertices} vertices, {int(P.facet_valid[0].sum())} facets",
         f"  volume {s.volume:.4g} m³",
@@ -504,14 +511,17 @@ def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
     mask = P.is_vertex[0]
     inputs = P.box.vertices()[mask]
     names = list(a.vertex_deviations)
-    head = f"  {'force [N]':>24}" + (f"{'torque [N·m]':>24}" if P.box.dim == 6 else "")
-    head += "".join(f"  {name + ' [mm]':>32}" for name in names)
+    head = "  " + _cell("force [N]", 3)
+    if P.box.dim == 6:
+        head += "  " + _cell("torque [N·m]", 3)
+    head += "".join("  " + _cell(f"{name} [mm]", 3) for name in names)
     lines.append(head)
     for row, v in enumerate(np.flatnonzero(mask)):
-        cells = f"  {' '.join(f'{f:+7.3g}' for f in inputs[row, :3]):>24}"
+        cells = "  " + "".join(f"{f:>{_W}.4g}" for f in inputs[row, :3])
         if P.box.dim == 6:
-            cells += f"{' '.join(f'{t:+7.3g}' for t in inputs[row, 3:]):>24}"
-        cells += "".join(f"  {_mm(np.asarray(a.vertex_deviations[n])[v]):>32}" for n in names)
+            cells += "  " + "".join(f"{t:>{_W}.4g}" for t in inputs[row, 3:])
+        for n in names:
+            cells += "  " + "".join(f"{d * 1e3:>{_W}.4f}" for d in np.asarray(a.vertex_deviations[n])[v])
         if a.simulation is not None and a.simulation.status[v] != "ok":
             cells += f"  ({a.simulation.status[v]})"
         lines.append(cells)
@@ -522,8 +532,9 @@ def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
             f"admissible forces for deviations within ±[{dev}] mm (eq. 20): "
             f"{int(a.admissible.is_vertex[0].sum())} vertices [N]"
         )
+        lines.append("  " + _cell("force [N]", 3))
         for vertex in a.admissible.vertices(0):
-            lines.append("  " + " ".join(f"{f:+10.4g}" for f in vertex))
+            lines.append("  " + "".join(f"{f:>{_W}.4g}" for f in vertex))
         largest = a.max_admissible_force
         assert largest is not None
         lines.append(
@@ -532,15 +543,19 @@ def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
         )
     if a.simulation is not None:
         sim = a.simulation
-        worst = np.abs(sim.dev_sim[mask]).max(axis=0)
-        ok = sum(sim.status[v] == "ok" for v in np.flatnonzero(mask))
+        ok = mask & np.array([status == "ok" for status in sim.status])
+        if not ok.any():
+            lines.append(f"simulated: none of the {int(mask.sum())} episodes ended ok")
+            return lines
+        worst = np.abs(sim.dev_sim[ok]).max(axis=0)
+        change = sim.h_change[ok].max(axis=0)
         lines.append(
-            f"simulated ({ok} of {int(mask.sum())} episodes ok): worst |deviation| per axis "
-            f"[{', '.join(f'{w * 1e3:.4f}' for w in worst)}] mm; change of H at the settled configurations "
-            f"up to [{', '.join(f'{c * 1e3:.4f}' for c in np.nanmax(sim.h_change[mask], axis=0))}] mm"
+            f"simulated ({int(ok.sum())} of {int(mask.sum())} episodes ok): worst |deviation| per axis "
+            f"[{', '.join(f'{w * 1e3:.4f}' for w in worst)}] mm over the ok ones; change of H at their "
+            f"settled configurations up to [{', '.join(f'{c * 1e3:.4f}' for c in change)}] mm"
         )
         if request.tolerance is not None:
-            excess = np.maximum(np.abs(sim.dev_sim[mask]) - request.tolerance.hi, 0.0).max(axis=0)
+            excess = np.maximum(np.abs(sim.dev_sim[ok]) - request.tolerance.hi, 0.0).max(axis=0)
             lines.append(
                 "  beyond the tolerance by at most "
                 f"[{', '.join(f'{e * 1e6:.2f}' for e in excess)}] µm per axis"

@@ -41,3 +41,15 @@ def test_campaign_cost_benchmark_measures_a_real_run(tmp_path):
     )
     assert figures["returncode"] == 0 and figures["wall_s"] > 0 and figures["peak_pss_mb"] > 10
     assert (out / "summary.json").is_file()
+
+
+def test_polytope_cost_benchmark_runs_and_reports_every_figure():
+    """polytope_cost.py prints the polytope timings (positive) and the box-over-axis step-cost
+    ratio of every controller."""
+    figures = _run_benchmark(
+        "polytope_cost.py", "--configs", "20", "--repeat", "1", "--nsim", "4", "--steps", "10"
+    )
+    for key in ("pinocchio_s", "compliance_s", "polytopes_s", "total_s", "wrench_polytopes_s"):
+        assert figures[key] > 0
+    assert figures["configs"] == 20 and figures["signed_distance_us_per_point"] > 0
+    assert set(figures["box_over_axis_step_ratio"]) == {"joint_ct", "cartesian_ct", "jacobian_transpose"}
