@@ -501,7 +501,8 @@ def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
                 what = "task axes" if several else "task axis"
             held = ", ".join(str(i + 1) for i in a.tuned.held)
             verb = "keep their gains" if several else "keeps its gain"
-            lines.append(f"  ({what} {held} {verb}: the position tolerance leaves it free)")
+            them = "them" if several else "it"
+            lines.append(f"  ({what} {held} {verb}: the position tolerance leaves {them} free)")
     lines += [
         f"deviation polytope (eq. 19): {s.n_vertices} vertices, {int(P.facet_valid[0].sum())} facets",
         f"  volume {s.volume:.4g} m³",
