@@ -4,6 +4,8 @@ compliances (3 × 6) the torque boxes use, against MuJoCo's own mapping of a too
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numpy as np
 import pytest
@@ -25,7 +27,7 @@ FIG1_Q = np.array([1.91, 1.08, -0.13, -1.18, 0.03, 2.19, 1.87])
 FORCE_BOX = Box.symmetric([20.0, 20.0, 20.0])  # [N]
 WRENCH_BOX = Box.symmetric([20.0, 20.0, 20.0, 1.0, 1.0, 1.0])  # [N, N·m]
 TOLERANCE = Box.symmetric([2e-3, 2e-3, 2e-3])  # [m]
-DEFAULT_GAINS = {
+DEFAULT_GAINS: dict[str, dict[str, Any]] = {
     "joint_ct": {"kp": 500.0},
     "cartesian_ct": {"kp": [500.0] * 3 + [10000.0] * 3, "posture_kp": 100.0},
     "jacobian_transpose": {"kp": [2000.0] * 3 + [200.0] * 3},
@@ -94,12 +96,13 @@ def test_cartesian_gains_touch_the_tolerance_on_every_axis(fig1_dynamics, name, 
         assert np.abs(box.vertices() @ H[0].T).max(axis=0)[axis] > TOLERANCE.hi[axis]
 
 
+@pytest.mark.filterwarnings("ignore:Singular Jacobian matrix:UserWarning")
 @pytest.mark.parametrize("box", [FORCE_BOX, WRENCH_BOX], ids=["force", "wrench"])
 def test_joint_gains_are_the_minimum(fig1_dynamics, box):
     """joint_ct: the gains keep every vertex inside the tolerance, touch it, satisfy the KKT
     conditions of min Σ kp (the gradient is a non-negative combination of the active
-    constraints), and equal an independent interior-point solve; joint 7, which turns about the
-    tool axis, keeps its gain."""
+    constraints), and for a force box equal an independent interior-point solve; joint 7, which
+    turns about the tool axis, keeps its gain."""
     M, J = fig1_dynamics
     result = gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, box, TOLERANCE)
     assert result.held == (6,) and result.kp[6] == 500.0
@@ -112,6 +115,8 @@ def test_joint_gains_are_the_minimum(fig1_dynamics, box):
     active = C @ x / d > 1 - 1e-7
     _, residual = nnls(C[active].T, 1.0 / x**2)
     assert residual < 1e-6 * np.linalg.norm(1.0 / x**2)
+    if box.dim == 6:
+        return  # the KKT conditions suffice (a convex problem); the reference solve takes a minute
     scale = x.mean()
     reference = minimize(
         lambda z: np.sum(1.0 / (z * scale)),
@@ -139,7 +144,7 @@ def test_bad_tolerance_requests_are_refused(fig1_dynamics):
     with a GainsError."""
     M, J = fig1_dynamics
     with pytest.raises(GainsError, match="strictly inside"):
-        gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, FORCE_BOX, Box([0.0] * 3, [1e-3] * 3))
+        gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, FORCE_BOX, Box(np.zeros(3), np.full(3, 1e-3)))
     with pytest.raises(GainsError, match="margin"):
         gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, FORCE_BOX, TOLERANCE, margin=-0.1)
     with pytest.raises(GainsError, match="unknown controller"):

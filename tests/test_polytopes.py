@@ -265,6 +265,7 @@ def test_box_vertex_order():
     assert vertices[7].tolist() == [1.0, 2.0, 3.0]
 
 
+@pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 def test_facets_match_pycapacity(rng):
     """The facets equal those of pycapacity's hyper_plane_shift_method (the paper's group's
     library), which builds the same H-representation one matrix at a time."""
