@@ -9,6 +9,7 @@ evaluates it on Pinocchio's, independently of the simulator.
 
 from controllers.base import Controller
 from controllers.cartesian_ct import CartesianComputedTorque
+from controllers.cartesian_qp import CartesianQP
 from controllers.jacobian_transpose import JacobianTranspose
 from controllers.joint_ct import JointComputedTorque
 
@@ -16,11 +17,13 @@ CONTROLLERS: dict[str, type[Controller]] = {
     JointComputedTorque.name: JointComputedTorque,
     CartesianComputedTorque.name: CartesianComputedTorque,
     JacobianTranspose.name: JacobianTranspose,
+    CartesianQP.name: CartesianQP,
 }
 
 __all__ = [
     "CONTROLLERS",
     "CartesianComputedTorque",
+    "CartesianQP",
     "Controller",
     "JacobianTranspose",
     "JointComputedTorque",

@@ -11,16 +11,17 @@ import numpy as np
 
 from harness.robot.kinematics import BatchKinematics
 
-# The two lengths a gain can have: one per task coordinate (x, y, z, then rotation), or one per
-# joint of the robot.
+# The lengths a gain can have: one per task coordinate (x, y, z, then rotation), one per joint
+# of the robot, or a single number.
 TASK = "task"
 JOINT = "joint"
+SCALAR = "scalar"
 TASK_DIM = 6
 
 
 def gain_length(kind: str, n_joints: int) -> int:
-    """Number of values of a gain of ``kind`` (:data:`TASK` or :data:`JOINT`)."""
-    return TASK_DIM if kind == TASK else n_joints
+    """Number of values of a gain of ``kind`` (:data:`TASK`, :data:`JOINT` or :data:`SCALAR`)."""
+    return {TASK: TASK_DIM, JOINT: n_joints, SCALAR: 1}[kind]
 
 
 def gain_vector(values: float | Sequence[float], length: int, name: str) -> np.ndarray:
@@ -52,6 +53,11 @@ class Controller(ABC):
     name: ClassVar[str]
     gains: ClassVar[Mapping[str, str]]
     needs: ClassVar[frozenset[str]]
+    # Whether the constructor takes the robot's joint limits and the control period
+    # (keywords ``limits`` and ``dt``).
+    takes_limits: ClassVar[bool] = False
+    # The gains that must be > 0 (the others must be >= 0).
+    positive_gains: ClassVar[frozenset[str]] = frozenset({"kp"})
 
     def __init__(self, n_joints: int, **gains: Any) -> None:
         """Args: n_joints: the robot's joints; gains: as :attr:`gains` names them."""
@@ -59,12 +65,16 @@ class Controller(ABC):
         self._q_star = np.zeros((0, n_joints))
         self._tau = np.zeros((0, n_joints))
         self._all = np.zeros(0, dtype=np.int64)
+        self.failed = np.zeros(0, dtype=bool)
 
     def _start(self, q_star: np.ndarray) -> None:
-        """Hold ``q_star`` (n, nv): the commanded configurations and the torque buffer."""
+        """Hold ``q_star`` (n, nv): the commanded configurations, the torque buffer, and
+        :attr:`failed`: whether the law could not be computed for a simulation (a QP that
+        failed), since the reset."""
         self._q_star = np.ascontiguousarray(q_star, dtype=float).copy()
         self._tau = np.zeros_like(self._q_star)
         self._all = np.arange(len(q_star))
+        self.failed = np.zeros(len(q_star), dtype=bool)
 
     def _rows(self, ids: np.ndarray | None) -> np.ndarray:
         """The simulations a torque call computes: ``ids``, or all of them."""

@@ -123,8 +123,9 @@ class CartesianComputedTorque(Controller):
         A = np.matmul(J[:, :3, :], np.linalg.solve(M, J.transpose(0, 2, 1)))  # (J M⁻¹ Jᵀ)_{1:3, :}
         return A / self.kp[:3, None]
 
+
 @kernel_cache
-def _cartesian_kernel(nv: int):
+def _cartesian_kernel(nv: int, stamp: int):
     """The control law of :class:`CartesianComputedTorque` for an arm of ``nv`` joints.
 
     Per simulation: q̈_p = k_p (q* − q) − k_d q̇ (kept only with a null space); the task
@@ -136,6 +137,7 @@ def _cartesian_kernel(nv: int):
 
     @jit
     def kernel(ids, J, twist, jdq, M, bias, p, R, p_target, R_target, q, v, q_star, kp, kd, pkp, pkd, tau):
+        _ = stamp  # keys the disk cache to the inlined routines' sources
         L = np.empty((nv, nv))
         L_inv_diag = np.empty(nv)
         X = np.empty((nv, 6))

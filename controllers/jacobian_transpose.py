@@ -137,7 +137,7 @@ def critical_damping_matrix(apparent_mass: np.ndarray, kp: np.ndarray) -> np.nda
 
 
 @kernel_cache
-def _jacobian_transpose_kernel(nv: int):
+def _jacobian_transpose_kernel(nv: int, stamp: int):
     """The control law of :class:`JacobianTranspose` for an arm of ``nv`` joints.
 
     Per simulation: f_d = K_Px (x* ⊖ x) − D J q̇; with a null space, τ_n = K_n (q* − q) − D_n q̇
@@ -147,6 +147,7 @@ def _jacobian_transpose_kernel(nv: int):
 
     @jit
     def kernel(ids, J, twist, gravity, p, R, p_target, R_target, q, v, q_star, kp, D, pkp, pkd, tau):
+        _ = stamp  # keys the disk cache to the inlined routines' sources
         G = np.empty((6, 6))
         G_inv_diag = np.empty(6)
         e = np.empty(6)

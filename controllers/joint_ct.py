@@ -66,12 +66,14 @@ class JointComputedTorque(Controller):
         dq_per_w = np.linalg.solve(M, J_world_tcp.transpose(0, 2, 1)) / self.kp[:, None]
         return np.matmul(J_world_tcp[:, :3, :], dq_per_w)
 
+
 @kernel_cache
-def _joint_kernel(nv: int):
+def _joint_kernel(nv: int, stamp: int):
     """τ = M (K_Pq (q* − q) − K_Dq q̇) + h + g for each simulation of ``ids``."""
 
     @jit
     def kernel(ids, M, bias, q, v, q_star, kp, kd, tau):
+        _ = stamp  # keys the disk cache to the inlined routines' sources
         qdd = np.empty(nv)
         for s in ids:
             for j in range(nv):

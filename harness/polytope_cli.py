@@ -27,6 +27,7 @@ with status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass, field
@@ -178,7 +179,9 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
         "deviation tolerance. Lengths in m, forces in N, torques in N·m, angles in rad.",
     )
     parser.add_argument(
-        "--controller", required=True, help=f"one of {', '.join(CONTROLLERS)}, or all (every one)"
+        "--controller",
+        required=True,
+        help=f"one of {', '.join(CONTROLLERS)}, or all (every one of the scenario's)",
     )
     parser.add_argument("--q", required=True, help="the configuration, comma-separated [rad]")
     parser.add_argument(
@@ -225,7 +228,6 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     parser.add_argument("--plot", type=Path, help="write a 3-D picture of the polytope(s) to this PNG")
     args = parser.parse_args(argv)
 
-    names = tuple(CONTROLLERS) if args.controller == "all" else (args.controller,)
     if args.controller != "all" and args.controller not in CONTROLLERS:
         raise PolytopeInputError(
             f"--controller: unknown controller {args.controller!r}; available: {', '.join(CONTROLLERS)}, all"
@@ -263,6 +265,7 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     tolerance = None if args.tolerance is None else _positive_box(args.tolerance, "--tolerance", "m")
 
     specs = {spec.name: spec for spec in scenario.controllers}
+    names = tuple(specs) if args.controller == "all" else (args.controller,)
     gains: dict[str, dict[str, Any]] = {}
     for name in names:
         if name not in specs:
@@ -333,7 +336,8 @@ def analyse(request: Request) -> list[ControllerAnalysis]:
                 min_gain=request.min_gain,
             )
             gains = tuned.gains
-        controller = CONTROLLERS[name](robot.nv, **gains)
+        spec = next(s for s in request.scenario.controllers if s.name == name)
+        controller = dataclasses.replace(spec, gains=tuple(gains.items())).build()
         polytope = zonotopes(_compliance(controller, M, J, wrench), request.load_box)
         analysis = ControllerAnalysis(name=name, gains=gains, polytope=polytope, tuned=tuned)
         analysis.vertex_deviations["predicted"] = polytope.vertex_points[0]

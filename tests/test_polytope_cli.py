@@ -10,6 +10,7 @@ import pytest
 
 from controllers import CONTROLLERS
 from harness.analysis import fig1
+from harness.campaign.scenario import load_scenario
 from harness.polytope_cli import main
 from harness.prediction.polytopes import Box
 from tests.conftest import write_scenario
@@ -88,7 +89,8 @@ def test_tolerance_gives_gains_that_fit(capsys):
         "--tolerance",
         "0.002,0.002,0.002",
     )
-    assert set(doc["controllers"]) == set(CONTROLLERS)
+    scenario = load_scenario("scenarios/paper-random.toml")  # the default scenario: all its controllers
+    assert list(doc["controllers"]) == [spec.name for spec in scenario.controllers]
     for name, entry in doc["controllers"].items():
         assert len(entry["gains"]) == (7 if name == "joint_ct" else 6)
         reach = np.abs(np.array(entry["vertices"])).max(axis=0)
@@ -123,6 +125,8 @@ def test_text_output_and_plot(capsys, tmp_path):
         Q1,
         "--force-box",
         "20,20,20",
+        "--kp",
+        "2000,2000,2000",
         "--max-deviation",
         "0.01,0.01,0.01",
         "--plot",

@@ -384,6 +384,7 @@ STATUS_COLORS = {
     "not_settled": "#e09f3e",
     "unstable": "#c0392b",
     "joint_limit": "#5d6d7e",
+    "qp_failed": "#8e44ad",
 }
 # What configs.parquet measures at q*: (column, axis label, logarithmic).
 CONDITIONING = (

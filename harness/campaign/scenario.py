@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 
 from controllers import CONTROLLERS, Controller
-from controllers.base import JOINT, TASK, gain_length
+from controllers.base import JOINT, SCALAR, TASK, gain_length
 from harness.errors import RobotModelError, ScenarioError
 from harness.prediction.polytopes import Box
 from harness.robot import catalog
-from harness.robot.model import DEFAULT_ROBOT, RobotDescription, load_robot
+from harness.robot.model import DEFAULT_ROBOT, JointLimits, RobotDescription, load_robot
 
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
@@ -167,15 +167,26 @@ class ControllerSpec:
         name: one of :data:`controllers.CONTROLLERS`.
         gains: (gain name, values) pairs, each of the controller's declared length.
         n_joints: the robot's joints.
+        limits: the robot's joint limits, for the controllers that take them.
+        dt: the control period [s], likewise.
     """
 
     name: str
     gains: tuple[tuple[str, tuple[float, ...]], ...]
     n_joints: int = 7
+    limits: JointLimits | None = None
+    dt: float = 0.001
 
     def build(self) -> Controller:
-        """A fresh controller with these gains."""
-        return CONTROLLERS[self.name](self.n_joints, **dict(self.gains))
+        """A fresh controller with these gains (and the robot's limits, if it takes them)."""
+        controller = CONTROLLERS[self.name]
+        gains: dict[str, Any] = {
+            key: values[0] if gain_length(controller.gains[key], self.n_joints) == 1 else values
+            for key, values in self.gains
+        }
+        if controller.takes_limits:
+            gains.update(limits=self.limits, dt=self.dt)
+        return controller(self.n_joints, **gains)
 
 
 @dataclass(frozen=True)
@@ -337,7 +348,7 @@ class _Parser:
                 seed,
             ),
             criteria=criteria,
-            controllers=self.controllers(data, robot.name, arm.nv),
+            controllers=self.controllers(data, robot.name, arm.nv, arm.joint_limits(), timing.dt),
             description=description,
             robot=robot,
         )
@@ -481,8 +492,14 @@ class _Parser:
             }
         )
 
-    def controllers(self, data: dict[str, Any], robot: str, n_joints: int) -> tuple[ControllerSpec, ...]:
-        notes = {TASK: "x, y, z, then rotation", JOINT: f"one per joint: {robot} has {n_joints}"}
+    def controllers(
+        self, data: dict[str, Any], robot: str, n_joints: int, limits: JointLimits, dt: float
+    ) -> tuple[ControllerSpec, ...]:
+        notes = {
+            TASK: "x, y, z, then rotation",
+            JOINT: f"one per joint: {robot} has {n_joints}",
+            SCALAR: "a single number",
+        }
         tables = data.get("controllers")
         if not isinstance(tables, dict) or not tables:
             raise self.error(
@@ -504,16 +521,20 @@ class _Parser:
                 (
                     key,
                     self.gain(
-                        table[key], f"{full}.{key}", gain_length(kinds[key], n_joints), notes[kinds[key]]
+                        table[key],
+                        f"{full}.{key}",
+                        gain_length(kinds[key], n_joints),
+                        notes[kinds[key]],
+                        key in CONTROLLERS[name].positive_gains,
                     ),
                 )
                 for key in kinds
                 if key in table
             )
-            specs.append(ControllerSpec(name=name, gains=gains, n_joints=n_joints))
+            specs.append(ControllerSpec(name=name, gains=gains, n_joints=n_joints, limits=limits, dt=dt))
         return tuple(specs)
 
-    def gain(self, value: Any, full: str, length: int, note: str) -> tuple[float, ...]:
+    def gain(self, value: Any, full: str, length: int, note: str, positive: bool) -> tuple[float, ...]:
         values = value if isinstance(value, list) else [value]
         if len(values) not in (1, length):
             raise self.error(
@@ -522,6 +543,6 @@ class _Parser:
         for v in values:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise self.error(full, f"must hold numbers, got {v!r}")
-            if v < 0 or (v == 0 and full.endswith(".kp")):
-                raise self.error(full, f"must be {'> 0' if full.endswith('.kp') else '>= 0'}, got {v!r}")
+            if v < 0 or (v == 0 and positive):
+                raise self.error(full, f"must be {'> 0' if positive else '>= 0'}, got {v!r}")
         return tuple(float(v) for v in values) * (length if len(values) == 1 else 1)

@@ -146,7 +146,7 @@ class KinematicsReader:
 
 
 @kernel_cache
-def _reader_kernel(nv: int):
+def _reader_kernel(nv: int, stamp: int):
     """The reading loop for an arm of ``nv`` joints (see :class:`KinematicsReader`)."""
 
     @jit
@@ -154,6 +154,7 @@ def _reader_kernel(nv: int):
         ids, flags, site, qvel, cdof, cdof_dot, subtree_com, site_xpos, site_xmat, qM, M_rows, M_cols,
         qfrc_bias, subtree_weight, p, R, J, twist, jdq, M, bias, gravity,
     ):  # fmt: skip
+        _ = stamp  # keys the disk cache to the inlined routines' sources
         want_twist, want_jdq, want_M, want_bias, want_gravity = (
             flags[0],
             flags[1],

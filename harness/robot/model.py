@@ -123,6 +123,29 @@ class RobotDescription:
 DEFAULT_ROBOT = RobotDescription.shipped()
 
 
+@dataclass(frozen=True)
+class JointLimits:
+    """What the robot's joints allow, from its URDF; for the controllers that respect them.
+
+    Attributes:
+        q_lower, q_upper: position range [rad or m], (nv,); ±inf for a continuous joint.
+        velocity: largest speed [rad/s or m/s], (nv,).
+        effort: largest torque [N·m or N], (nv,).
+    """
+
+    q_lower: tuple[float, ...]
+    q_upper: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+    def resolved(self) -> dict[str, list[float]]:
+        """JSON-ready (an infinite bound is written as None)."""
+        return {
+            name: [v if np.isfinite(v) else None for v in values]  # type: ignore[misc]
+            for name, values in vars(self).items()
+        }
+
+
 def _rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll), the URDF's fixed-axis convention."""
     return pinocchio.rpy.rpyToMatrix(roll, pitch, yaw)
@@ -220,6 +243,16 @@ class Robot:
     def name(self) -> str:
         """The robot's name."""
         return self.description.name
+
+    def joint_limits(self) -> JointLimits:
+        """The joints' position range, largest speed and torque, from the URDF."""
+        model = self.pin_model
+        return JointLimits(
+            q_lower=tuple(self.q_lower.tolist()),
+            q_upper=tuple(self.q_upper.tolist()),
+            velocity=tuple(np.asarray(model.velocityLimit, dtype=float).tolist()),
+            effort=tuple(np.asarray(model.effortLimit, dtype=float).tolist()),
+        )
 
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vectors of joint configurations q [rad or m], (..., nv)

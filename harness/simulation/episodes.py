@@ -19,8 +19,8 @@ after the onset are the episode's own, the sample at ``force`` is its state when
 the release samples follow from there; the time an episode spent settling beyond ``force`` is
 left out of its trace, and given in ``force_s``.
 
-An episode that diverges, or whose joints leave their range, is marked and no longer stepped;
-the others run on. No Python loop runs over episodes.
+An episode that diverges, whose joints leave their range, or whose controller fails (a QP
+without solution), is marked and no longer stepped; the others run on. No Python loop runs over episodes.
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ class Status(enum.IntEnum):
     joint_limit = 2  # a joint left its range during the episode
     unstable = 3  # the simulation diverged
     not_settled = 4  # the tool had not come to rest by the end of the force phase
+    qp_failed = 5  # the controller's QP had no solution (or hit its iteration limit)
 
 
 @dataclass(frozen=True)
@@ -295,10 +296,14 @@ def simulate_episodes(
         diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
         diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
         out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1)
-        newly_failed = active[(status[active] == Status.ok) & (diverged | out_of_range)]
+        qp_failed = controller.failed[active]
+        newly_failed = active[(status[active] == Status.ok) & (diverged | out_of_range | qp_failed)]
         if len(newly_failed):
+            rows = np.searchsorted(active, newly_failed)
             status[newly_failed] = np.where(
-                diverged[np.searchsorted(active, newly_failed)], Status.unstable, Status.joint_limit
+                diverged[rows],
+                Status.unstable,
+                np.where(qp_failed[rows], Status.qp_failed, Status.joint_limit),
             )
             # A failed episode is no longer stepped: its trace ends here, its statics are lost.
             phase[newly_failed] = _DONE
@@ -312,7 +317,7 @@ def simulate_episodes(
     trace_dev = trace_p - p_before[:, None, :]
     force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
     # Episodes that failed have no static state to report.
-    lost = (status == Status.joint_limit) | (status == Status.unstable)
+    lost = (status == Status.joint_limit) | (status == Status.unstable) | (status == Status.qp_failed)
     for array in (q_final, dev_sim, spread, force_s):
         array[lost] = np.nan
     return EpisodeResults(

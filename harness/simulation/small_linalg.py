@@ -16,7 +16,9 @@ yields NaN, which the simulation then reports as a diverged episode.
 from __future__ import annotations
 
 import functools
+import hashlib
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
@@ -111,10 +113,30 @@ def pose_error(
     rotation_log(R_err, e[3:])
 
 
-def kernel_cache(build: Callable[[int], Any]) -> Callable[[int], Any]:
+# Numba's disk cache keys a kernel to its own file's time stamp, not to those of the routines
+# it inlines from here and from small_qp.py: a kernel compiled before an edit of them would be
+# loaded after it. Their sources' digest is therefore handed to every kernel as a closure
+# constant, which Numba does key its cache to.
+_ROUTINES = ("small_linalg.py", "small_qp.py")
+ROUTINES_STAMP = int.from_bytes(
+    hashlib.sha256(b"".join((Path(__file__).with_name(name)).read_bytes() for name in _ROUTINES)).digest()[
+        :7
+    ],
+    "little",
+)
+
+
+def kernel_cache(build: Callable[[int, int], Any]) -> Callable[[int], Any]:
     """A factory of compiled kernels, one per number of joints, built on first use.
 
-    ``build(nv)`` returns a kernel whose loops run over the constant ``nv``; Numba caches it on
-    disk keyed by that constant, so a worker process loads it instead of compiling it.
+    ``build(nv, stamp)`` returns a kernel whose loops run over the constant ``nv`` and which
+    refers to ``stamp`` (:data:`ROUTINES_STAMP`); Numba caches it on disk keyed by both, so a
+    worker process loads it instead of compiling it, and an edit of the routines here
+    recompiles it.
     """
-    return functools.cache(build)
+
+    @functools.cache
+    def kernel(nv: int) -> Any:
+        return build(nv, ROUTINES_STAMP)
+
+    return kernel
