@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -22,7 +23,8 @@ def summary_table(summary: dict[str, Any]) -> str:
     """The end-of-campaign table: kept counts and static errors [µm] beside the paper's."""
     header = (
         f"{'controller':<20}{'axis':<6}{'kept':>6}{'n':>7}"
-        f"{'online med':>12}{'online IQR':>12}{'apriori med':>13}{'apriori IQR':>13}{'|dev| med':>11}"
+        f"{'online med':>12}{'online IQR':>12}{'apriori med':>13}{'apriori IQR':>13}"
+        f"{'exact med':>12}{'exact IQR':>12}{'|dev| med':>11}"
         f"{'paper med':>11}{'paper IQR':>11}"
     )
     lines = [
@@ -35,17 +37,55 @@ def summary_table(summary: dict[str, Any]) -> str:
     for controller, entry in summary["controllers"].items():
         for axis, stats in entry["axes"].items():
             online, apriori = stats["online"], stats["apriori"]
+            exact = stats.get("exact", {"median": math.nan, "iqr": math.nan})
             paper = PAPER_STATIC.get(axis) if controller == PAPER_CONTROLLER else None
             lines.append(
                 f"{controller:<20}{axis:<6}{entry['kept_configs']:>6}{online['n']:>7}"
                 f"{online['median'] * 1e6:>12.4g}{online['iqr'] * 1e6:>12.4g}"
                 f"{apriori['median'] * 1e6:>13.4g}{apriori['iqr'] * 1e6:>13.4g}"
+                f"{exact['median'] * 1e6:>12.4g}{exact['iqr'] * 1e6:>12.4g}"
                 f"{stats['deviation_norm']['median'] * 1e3:>11.3g}"
                 + (f"{paper[0]:>11.2f}{paper[1]:>11.2f}" if paper else f"{'':>11}{'':>11}")
             )
         excluded = {k: v for k, v in entry["episodes_by_status"].items() if k != "ok"}
         lines.append(f"{'':<20}excluded episodes: {excluded or 'none'}")
+        if "exact_prediction" in entry:
+            lines.append(f"{'':<20}{exact_prediction_line(entry['exact_prediction'])}")
+    if "linearity" in summary:
+        lines += linearity_lines(summary["linearity"])
     return "\n".join(lines)
+
+
+def exact_prediction_line(stats: dict[str, Any]) -> str:
+    """How the exact prediction went for one controller, in one line."""
+    agreement = stats["q_agreement_rad"]
+    text = f"exact prediction: {stats['predict_failed']} of {stats['predicted']} predict_failed"
+    if agreement is not None:
+        text += f", |q_pred - q_final| median {agreement:.2g} rad over ok episodes"
+    return text
+
+
+def linearity_lines(linearity: dict[str, Any]) -> list[str]:
+    """The largest force at which the linear a-priori prediction stays within tolerance of the
+    exact one, per controller."""
+    tolerance, quantile = linearity["tolerance"], linearity["quantile"]
+    lines = [
+        f"linear a-priori prediction (eq. 8/13/18 at q*) within {tolerance * 100:g} % of the exact one "
+        f"for {quantile} % of the episodes, up to:"
+    ]
+    for controller, entry in linearity["controllers"].items():
+        forces = entry["forces_n"]
+        limit, crossing = entry["limit_n"], entry["limit_interpolated_n"]
+        if limit is None:
+            text = f"below {min(forces):g} N, the smallest force tested" if forces else "no data"
+        elif crossing is None:
+            text = f"{limit:g} N, the largest force tested, and beyond"
+        else:
+            text = f"{limit:g} N tested (the 1 % crossing interpolated at {crossing:.3g} N)"
+        if forces and entry["p95"][0] is not None:
+            text += f"; p95 {entry['p95'][0]:.2g} at {forces[0]:g} N"
+        lines.append(f"{controller:<20}{text}")
+    return lines
 
 
 def _progress(start: float):

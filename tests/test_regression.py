@@ -82,7 +82,7 @@ def test_update_creates_a_baseline_the_campaign_then_passes(campaign, baseline, 
         f"{c}.{axis}.{kind}.{stat}"
         for c, entry in summary["controllers"].items()
         for axis in entry["axes"]
-        for kind in ("online", "apriori")
+        for kind in ("online", "apriori", "exact")
         for stat in ("median", "iqr")
     }
     assert set(doc["figures"]) == expected

@@ -19,7 +19,16 @@ from harness.campaign.scenario import load_scenario
 from harness.cli import PAPER_STATIC
 from tests.conftest import write_scenario
 
-SECTIONS = ("scenario", "configurations", "profile", "static", "distribution", "deviation")
+SECTIONS = (
+    "scenario",
+    "configurations",
+    "profile",
+    "static",
+    "distribution",
+    "deviation",
+    "exact",
+    "linearity",
+)
 
 
 class _Page(HTMLParser):

@@ -12,6 +12,8 @@ Figures:
   on a log axis, one panel per controller.
 - :func:`error_vs_deviation_figure`: the static |error| against the size of the simulated
   deviation ‖ε_s‖, one panel per controller.
+- :func:`linearity_figure`: the relative error of the paper's linear a-priori prediction
+  against the exact one, as a function of the force, one line per controller (log-log).
 """
 
 from __future__ import annotations
@@ -369,3 +371,72 @@ def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path
 def _leading(value: float) -> int:
     """The leading digit of a positive number."""
     return int(f"{value:e}"[0])
+
+
+# One colour per controller in the linearity figure, in the scenario's order.
+CONTROLLER_COLORS = ("#1f4e9c", "#d9730d", "#2e8b57", "#8e44ad", "#b03a2e", "#5d6d7e")
+
+
+def linearity_figure(linearity: dict[str, Any], controllers: list[str], path: Path) -> None:
+    """Relative error of the linear a-priori prediction against the exact one, against |f|.
+
+    Args:
+        linearity: ``summary.json``'s ``linearity``: ``tolerance``, ``quantile`` and per
+            controller ``forces_n`` [N], ``median`` and ``p95`` (relative errors, None where no
+            episode).
+        controllers: the lines, in order.
+        path: where to write the PNG.
+    """
+    tolerance = float(linearity["tolerance"])
+    with _styled():
+        fig, ax = plt.subplots(figsize=(7.2, 4.6))
+        values = [tolerance]
+        forces_all: list[float] = []
+        for i, controller in enumerate(controllers):
+            entry = linearity["controllers"].get(controller)
+            if entry is None:
+                continue
+            color = CONTROLLER_COLORS[i % len(CONTROLLER_COLORS)]
+            forces = np.asarray(entry["forces_n"], dtype=float)
+            for key, ls, marker, label in (
+                ("median", "-", "o", "median"),
+                ("p95", "--", "^", f"{linearity['quantile']}th percentile"),
+            ):
+                series = np.array([np.nan if v is None else v for v in entry[key]], dtype=float)
+                shown = np.isfinite(series) & (series > 0)
+                ax.plot(
+                    forces[shown],
+                    series[shown],
+                    color=color,
+                    ls=ls,
+                    marker=marker,
+                    ms=4,
+                    lw=1.6,
+                    label=f"{controller}, {label}",
+                )
+                values += list(series[shown])
+            forces_all += list(forces)
+        ax.axhline(tolerance, color="0.45", ls=":", lw=1.2)
+        ax.annotate(
+            f"{tolerance * 100:g} %",
+            (0.01, tolerance),
+            xycoords=("axes fraction", "data"),
+            xytext=(0, 3),
+            textcoords="offset points",
+            color="0.35",
+            fontsize=9,
+        )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        if forces_all:
+            lo, hi = min(forces_all), max(forces_all)
+            ax.set_xlim(lo / 1.3, hi * 1.3)
+        positive = [v for v in values if v > 0]
+        ax.set_ylim(min(positive) / 3, max(positive) * 3)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.set_xlabel("force |f| at the tool point [N] (log scale)")
+        ax.set_ylabel("‖ε̂_linear − ε̂_exact‖ / ‖ε̂_exact‖ (log scale)")
+        ax.set_title("the paper's linear a-priori prediction against the exact equilibrium")
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+        fig.tight_layout()
+        _save(fig, path)

@@ -4,7 +4,8 @@ A baseline (``results/baseline/<scenario name>.json``, committed) records, for o
 (its name and ``scenario_digest``), a set of *figures*, each a value with its tolerance:
 
 - ``<controller>.kept_configs``: configurations kept [configurations];
-- ``<controller>.<axis>.<online|apriori>.<median|iqr>``: static error statistics [m].
+- ``<controller>.<axis>.<online|apriori|exact>.<median|iqr>``: static error statistics [m]
+  (``exact`` only for campaigns that have the exact prediction).
 
 The campaign in DIR passes when every figure holds:
 
@@ -43,7 +44,8 @@ TOLERANCE_RULE = (
     "Absolute tolerances, set when a figure first enters the baseline and kept by --update. "
     f"Errors (median and IQR of ||eps_hat|| - ||eps_s||, in m): max({ERROR_FLOOR_M:g} m, "
     f"{ERROR_FRACTION:g} x |baseline value|). The 1 nm floor covers the figures at round-off and "
-    "settling level (cartesian_ct and jacobian_transpose online, ~1e-13 to 1e-8 m), well above "
+    "settling level (cartesian_ct and jacobian_transpose online, every exact figure, ~1e-15 to "
+    "1e-8 m), well above "
     "round-off yet a thousand times below the paper's micrometre figures; the 20 % covers the "
     "millimetre-level figures (joint_ct, a-priori errors), where round-off changes nothing "
     "visible and a real worsening moves the value by much more. A figure fails when "
@@ -54,6 +56,7 @@ TOLERANCE_RULE = (
 _KEPT = "kept_configs"
 _ERROR_STATS = ("median", "iqr")
 _ERROR_KINDS = ("online", "apriori")
+_OPTIONAL_ERROR_KINDS = ("exact",)  # absent from campaigns run before the exact prediction
 
 
 @dataclass(frozen=True)
@@ -162,7 +165,8 @@ def summary_figures(summary: dict[str, Any], path: Path) -> dict[str, float | No
         for controller, entry in summary["controllers"].items():
             figures[f"{controller}.{_KEPT}"] = _finite(entry[_KEPT])
             for axis, stats in entry["axes"].items():
-                for kind in _ERROR_KINDS:
+                kinds = _ERROR_KINDS + tuple(k for k in _OPTIONAL_ERROR_KINDS if k in stats)
+                for kind in kinds:
                     for stat in _ERROR_STATS:
                         figures[f"{controller}.{axis}.{kind}.{stat}"] = _finite(stats[kind][stat])
     except (KeyError, TypeError, AttributeError) as exc:

@@ -10,7 +10,12 @@ with:
   :func:`harness.analysis.statistics.error_profile`, the function that wrote ``profile.parquet`` per sign;
 - the static-phase statistics (from ``summary.json``) beside the paper's section IV-B figures;
 - the distribution of the static errors and the static error against the deviation's size
-  (from ``episodes/``).
+  (from ``episodes/``);
+- the exact a-priori prediction (the controlled robot's static equilibrium): how it went, and
+  the confusion tables of its joint-limit and stability flags against the simulated statuses
+  (from ``episodes/``);
+- where the paper's linear formula stops being good enough: its relative error against the
+  exact prediction as a function of the force (from ``summary.json``).
 
 Lengths are stored in metres and shown with an SI prefix.
 """
@@ -19,10 +24,11 @@ from __future__ import annotations
 
 import argparse
 import html
+import math
 import sys
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +77,7 @@ _EPISODE_COLUMNS = {
     "err_online",
     "err_apriori",
 }
+_PREDICTED_FLAGS = ("pred_joint_limit", "pred_stable")
 _Block = tuple[np.ndarray, np.ndarray]
 _STAT_FIELDS = tuple(
     f"{kind}.{stat}"
@@ -96,6 +103,10 @@ class Campaign:
             ``deviation`` (‖ε_s‖ [m]), ``err_online``, ``err_apriori`` [m].
         profile: error profile pooled over the force signs: ``controller``, ``axis``, ``t``
             [s from the onset], ``n`` and quantiles [m].
+        confusion: the a-priori flags against the simulated statuses, by flag
+            (``pred_joint_limit``, ``pred_stable``), see
+            :func:`harness.analysis.statistics.confusion`; empty for a campaign without the
+            exact prediction.
     """
 
     out_dir: Path
@@ -104,6 +115,7 @@ class Campaign:
     configs: pd.DataFrame
     static: pd.DataFrame
     profile: pd.DataFrame
+    confusion: dict[str, pd.DataFrame] = field(default_factory=dict)
 
     @property
     def scenario(self) -> dict[str, Any]:
@@ -192,7 +204,8 @@ def load_campaign(out_dir: Path) -> Campaign:
     if missing:
         raise ReportInputError(f"{out_dir / store.EPISODES}: missing columns {missing}")
     kept = statistics.kept_episodes(episodes)
-    static = episodes.loc[kept, ["controller", "axis", "force_n", "err_online", "err_apriori"]]
+    errors = ["err_online", "err_apriori"] + [c for c in ("err_exact",) if c in episodes.columns]
+    static = episodes.loc[kept, ["controller", "axis", "force_n", *errors]]
     static = static.assign(
         deviation=np.linalg.norm(store.column_matrix(episodes.loc[kept], "dev_sim"), axis=1)
     )
@@ -203,7 +216,9 @@ def load_campaign(out_dir: Path) -> Campaign:
         raise ReportInputError(f"{traces}: no such directory; is {out_dir} a finished campaign?")
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(pooled))
     profile = statistics.error_profile(pooled, _guarded(traces, blocks)).drop(columns="sign")
-    return Campaign(out_dir, manifest, summary, configs, static.reset_index(drop=True), profile)
+    flags = [f for f in _PREDICTED_FLAGS if {f, "pred_status"} <= set(episodes.columns)]
+    confusion = {flag: statistics.confusion(episodes, flag) for flag in flags}
+    return Campaign(out_dir, manifest, summary, configs, static.reset_index(drop=True), profile, confusion)
 
 
 def _e(value: object) -> str:
@@ -419,6 +434,11 @@ def _static_section(campaign: Campaign) -> str:
         return figures.si_length(value, trailing_zeros=True)
 
     rows = []
+    has_exact = any(
+        "exact" in stats
+        for entry in campaign.summary["controllers"].values()
+        for stats in entry["axes"].values()
+    )
     for controller in campaign.controllers:
         entry = campaign.summary["controllers"].get(controller)
         if entry is None:
@@ -428,6 +448,9 @@ def _static_section(campaign: Campaign) -> str:
             cells.append(str(stats["online"]["n"]))
             for kind in ("online", "apriori"):
                 cells += [length(stats[kind][key]) for key in ("median", "iqr", "p05", "p95")]
+            if has_exact:
+                exact = stats.get("exact", {})
+                cells += [length(exact.get(key, math.nan)) for key in ("median", "iqr", "p05", "p95")]
             cells.append(length(stats["deviation_norm"]["median"]))
             paper = PAPER_STATIC.get(axis) if controller == PAPER_CONTROLLER else None
             cells += [f"{paper[0]:.2f} µm", f"{paper[1]:.2f} µm"] if paper else ["", ""]
@@ -440,6 +463,7 @@ def _static_section(campaign: Campaign) -> str:
         "episodes",
         *quantiles,
         *quantiles,
+        *(quantiles if has_exact else []),
         "median",
         "median",
         "IQR",
@@ -448,14 +472,17 @@ def _static_section(campaign: Campaign) -> str:
         ("", 4),
         ("online error (H at q_final)", 4),
         ("a-priori error (H at q*)", 4),
+        *([("exact a-priori error (equilibrium)", 4)] if has_exact else []),
         ("‖ε_s‖", 1),
         ("paper", 2),
     ]
     return (
         '<section id="static"><h2>Static-phase statistics</h2>'
         "<p>The error ‖ε̂‖ − ‖ε_s‖ at the last step of the force phase, over the kept episodes (both "
-        "signs), <b>online</b> (H at the configuration the robot settled in) and <b>a priori</b> (H at the "
-        "commanded q*, what one would predict before applying the force), the median simulated deviation "
+        "signs), <b>online</b> (H at the configuration the robot settled in), <b>a priori</b> (H at the "
+        "commanded q*, what one would predict before applying the force) and, where the campaign has it, "
+        "<b>exact a priori</b> (fk(q̂) − fk(q*), q̂ the controlled robot's static equilibrium solved "
+        "before the force is applied, see below), the median simulated deviation "
         "‖ε_s‖, and the paper’s section IV-B figures for "
         f"<code>{_e(PAPER_CONTROLLER)}</code> ({PAPER_KEPT[0]} of {PAPER_KEPT[1]} configurations, "
         "simulated with Pinocchio and Gazebo).</p>"
@@ -494,6 +521,132 @@ def _deviation_section(campaign: Campaign, report_dir: Path) -> str:
     )
 
 
+_FLAG_TITLES = {
+    "pred_joint_limit": ("q̂ outside the joint range (<code>pred_joint_limit</code>)", "outside", "within"),
+    "pred_stable": ("linearised closed loop at q̂ stable (<code>pred_stable</code>)", "stable", "unstable"),
+}
+
+
+def _confusion_table(campaign: Campaign, flag: str) -> str:
+    """One confusion table: per controller and predicted value, the simulated statuses."""
+    table = campaign.confusion[flag]
+    title, true_text, false_text = _FLAG_TITLES[flag]
+    statuses = [str(c) for c in table.columns]
+    rows = []
+    for controller in campaign.controllers:
+        if controller not in table.index.get_level_values(0):
+            continue
+        part = table.loc[controller]
+        for j, (value, text) in enumerate(
+            (("True", true_text), ("False", false_text), ("predict_failed", "<code>predict_failed</code>"))
+        ):
+            counts = part.loc[value] if value in part.index else pd.Series(0, index=table.columns)
+            rows.append(
+                [
+                    f"<code>{_e(controller)}</code>" if j == 0 else "",
+                    text,
+                    *(str(int(counts[c])) for c in statuses),
+                ]
+            )
+    header = ["controller", "predicted", *(f"<code>{_e(c)}</code>" for c in statuses)]
+    groups = [("", 2), ("simulated status (episodes)", len(statuses))]
+    return f"<h3>{title}</h3>" + _table(header, rows, numeric_from=2, groups=groups)
+
+
+def _exact_section(campaign: Campaign) -> str:
+    rows = []
+    for controller in campaign.controllers:
+        stats = campaign.summary["controllers"].get(controller, {}).get("exact_prediction")
+        if stats is None:
+            continue
+        agreement, rotation = stats["q_agreement_rad"], stats["rotation_error_rad"]
+        rows.append(
+            [
+                f"<code>{_e(controller)}</code>",
+                str(stats["predicted"]),
+                str(stats["predict_failed"]),
+                "—" if stats["iterations"] is None else f"{stats['iterations']:g}",
+                "—" if agreement is None else f"{agreement:.2g} rad",
+                "—" if rotation is None else f"{rotation:.2g} rad",
+            ]
+        )
+    if not rows:
+        return ""
+    header = [
+        "controller",
+        "episodes predicted",
+        "<code>predict_failed</code>",
+        "Newton steps (median)",
+        "|q_pred − q_final| (median, ok)",
+        "|rot_pred − rot_sim| (median, ok)",
+    ]
+    tables = "".join(
+        _confusion_table(campaign, flag) for flag in _PREDICTED_FLAGS if flag in campaign.confusion
+    )
+    return (
+        '<section id="exact"><h2>Exact a-priori prediction: the static equilibrium</h2>'
+        "<p>Before any simulation, the harness solves the controlled robot's static equilibrium "
+        "τ_ctrl(q, 0) − g(q) + J(q)ᵀ f = 0 for its rest configuration q̂ (Newton's method from q*, each "
+        "controller's own control law evaluated on Pinocchio's kinematics), and predicts the deviation "
+        "fk(q̂) − fk(q*), whether q̂ lies outside the joint range, and whether the linearised closed loop "
+        "at q̂, sampled at the control step, is asymptotically stable. An equilibrium it could not find is "
+        "<code>predict_failed</code>. Agreements are medians over the episodes that ended "
+        "<code>ok</code>, of the largest joint difference and of the rotation vectors' difference.</p>"
+        + _table(header, rows, numeric_from=1)
+        + tables
+        + '<p class="note">Self-colliding episodes are left out. The simulated '
+        "<code>joint_limit</code> says a joint left its range at some time of the episode, transients "
+        "included, where <code>pred_joint_limit</code> is about the rest alone; <code>not_settled</code> "
+        "says the tool still moved at the end of the force phase, which a stable but slow loop also "
+        "gives.</p></section>"
+    )
+
+
+def _linearity_section(campaign: Campaign, report_dir: Path) -> str:
+    linearity = campaign.summary.get("linearity")
+    if linearity is None:
+        return ""
+    name = "linearity.png"
+    figures.linearity_figure(linearity, campaign.controllers, report_dir / name)
+    tolerance, quantile = linearity["tolerance"], linearity["quantile"]
+    rows = []
+    for controller in campaign.controllers:
+        entry = linearity["controllers"].get(controller)
+        if entry is None:
+            continue
+        limit, crossing = entry["limit_n"], entry["limit_interpolated_n"]
+        forces = entry["forces_n"]
+        if limit is None:
+            limit_text = f"below {min(forces):g} N" if forces else "—"
+        else:
+            limit_text = f"{limit:g} N" + (" (every force tested)" if crossing is None else "")
+        rows.append(
+            [
+                f"<code>{_e(controller)}</code>",
+                limit_text,
+                "—" if crossing is None else f"{crossing:.3g} N",
+                *("—" if p is None else f"{100 * p:.3g} %" for p in entry["p95"]),
+            ]
+        )
+    forces = next(iter(linearity["controllers"].values()))["forces_n"] if linearity["controllers"] else []
+    header = ["controller", "within 1 % up to", "crossing (log-log)", *(f"{f:g} N" for f in forces)]
+    groups = [("", 3), (f"{quantile}th percentile of the relative error at |f| =", len(forces))]
+    return (
+        '<section id="linearity"><h2>Where the linear prediction stops being good enough</h2>'
+        f'<figure><img src="{name}" alt="relative error of the linear prediction against the force">'
+        "<figcaption>The relative error ‖ε̂_linear − ε̂_exact‖ / ‖ε̂_exact‖ of the paper's formula evaluated "
+        "a priori at q* (eq. 8, 13 or 18) against the exact prediction, for each force magnitude: median "
+        f"(solid) and {quantile}th percentile (dashed) over the episodes of that magnitude (every "
+        "configuration, axis and sign one sample; rests outside the joint range or unstable left out). "
+        "A first-order formula's relative error grows like |f| (slope 1); eq. 18 is exact at any force "
+        f"(round-off only). The dotted line is {tolerance * 100:g} %.</figcaption></figure>"
+        + _table(header, rows, numeric_from=1, groups=groups)
+        + f'<p class="note">"Within {tolerance * 100:g} % up to": the largest force tested up to which '
+        f"the {quantile}th percentile stays within {tolerance * 100:g} %; the crossing interpolates "
+        "log-log between the tested forces around it.</p></section>"
+    )
+
+
 _CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1b1b;
        max-width: 1420px; margin: 1.5em auto; padding: 0 1.5em; line-height: 1.45; }
@@ -519,6 +672,11 @@ th.group { text-align: center; background: #e8edf4; border-left: 2px solid #fff;
 """
 
 
+def _any_entry(campaign: Campaign) -> dict[str, Any]:
+    """The summary entry of the first controller (empty when none)."""
+    return next(iter(campaign.summary["controllers"].values()), {})
+
+
 def render_report(campaign: Campaign, report_dir: Path) -> Path:
     """Write the page and its figures into ``report_dir``.
 
@@ -540,6 +698,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
         _static_section(campaign),
         _distribution_section(campaign, report_dir),
         _deviation_section(campaign, report_dir),
+        _exact_section(campaign),
+        _linearity_section(campaign, report_dir),
     ]
     nav = " ".join(
         f'<a href="#{anchor}">{title}</a>'
@@ -550,6 +710,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
             ("static", "Static statistics"),
             ("distribution", "Distribution"),
             ("deviation", "Error vs deviation"),
+            *((("exact", "Exact prediction"),) if "exact_prediction" in _any_entry(campaign) else ()),
+            *((("linearity", "Linearity"),) if "linearity" in campaign.summary else ()),
         )
     )
     page = f"""<!DOCTYPE html>

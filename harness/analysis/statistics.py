@@ -14,6 +14,12 @@ import numpy as np
 import pandas as pd
 
 QUANTILES = {"p05": 5, "q25": 25, "median": 50, "q75": 75, "p95": 95}
+# The linear prediction is "good enough" while its relative error against the exact one stays
+# within LINEARITY_TOLERANCE for LINEARITY_QUANTILE % of the episodes.
+LINEARITY_TOLERANCE = 0.01
+LINEARITY_QUANTILE = 95
+# The simulated statuses the a-priori flags are compared with, in the report's column order.
+SIMULATED_STATUSES = ("ok", "joint_limit", "unstable", "not_settled")
 
 
 def kept_episodes(episodes: pd.DataFrame) -> pd.Series:
@@ -57,8 +63,142 @@ def summarize(episodes: pd.DataFrame, n_configs: int) -> dict[str, Any]:
                 "apriori": describe(rows["err_apriori"].to_numpy()),
                 "deviation_norm": describe(dev),
             }
+            if "err_exact" in rows:
+                entry["axes"][axis]["exact"] = describe(rows["err_exact"].to_numpy())
+        if "q_pred" in group:
+            entry["exact_prediction"] = exact_prediction_summary(group)
         summary["controllers"][controller] = entry
+    if "dev_pred_exact" in episodes:
+        summary["linearity"] = linearity(episodes)
     return summary
+
+
+def exact_prediction_summary(episodes: pd.DataFrame) -> dict[str, Any]:
+    """How the exact prediction of one controller's episodes went.
+
+    Returns:
+        ``predicted`` (episodes not self-colliding), ``predict_failed`` (of those, the
+        equilibrium was not found), ``iterations`` (median Newton steps), ``q_agreement_rad``
+        (median over ``ok`` episodes of max_i |q_pred_i - q_final_i| [rad]), and the
+        ``rotation_error_rad`` (median over ``ok`` episodes of |rot_pred_exact - rot_sim| [rad]).
+    """
+    predicted = episodes["pred_status"].notna()
+    failed = episodes["pred_status"] == "predict_failed"
+    ok = (episodes["status"] == "ok") & (episodes["pred_status"] == "ok")
+    rows = episodes[ok]
+    q_gap = np.abs(_matrix(rows, "q_pred") - _matrix(rows, "q_final")).max(axis=1, initial=0.0)
+    rot_gap = np.linalg.norm(_matrix(rows, "rot_pred_exact") - _matrix(rows, "rot_sim"), axis=1)
+    return {
+        "predicted": int(predicted.sum()),
+        "predict_failed": int(failed.sum()),
+        "iterations": float(np.median(episodes.loc[predicted, "pred_iterations"]))
+        if predicted.any()
+        else None,
+        "q_agreement_rad": float(np.median(q_gap)) if len(rows) else None,
+        "rotation_error_rad": float(np.median(rot_gap)) if len(rows) else None,
+    }
+
+
+def _matrix(frame: pd.DataFrame, column: str) -> np.ndarray:
+    """A column of fixed-size float lists as an (n, k) array ((0, 0) when empty)."""
+    return np.stack(frame[column].to_numpy()) if len(frame) else np.zeros((0, 0))
+
+
+def linear_relative_error(episodes: pd.DataFrame) -> pd.Series:
+    """‖ε̂_linear - ε̂_exact‖ / ‖ε̂_exact‖ of each episode: the paper's a-priori formula (eq. 8,
+    13 or 18 at q*) against the exact a-priori prediction; NaN where there is no rest to
+    compare with (not predicted, not converged, outside the joint range, or not stable)."""
+    usable = (episodes["pred_status"] == "ok") & (episodes["pred_joint_limit"] == False)  # noqa: E712
+    usable &= episodes["pred_stable"] == True  # noqa: E712
+    out = pd.Series(np.nan, index=episodes.index)
+    rows = episodes[usable]
+    if len(rows):
+        exact = _matrix(rows, "dev_pred_exact")
+        linear = _matrix(rows, "dev_pred_apriori")
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[usable] = np.linalg.norm(linear - exact, axis=1) / np.linalg.norm(exact, axis=1)
+    return out
+
+
+def linearity(episodes: pd.DataFrame) -> dict[str, Any]:
+    """Where the paper's linear a-priori prediction stops being good enough, per controller.
+
+    For every force magnitude |f| of the campaign, the median and the 95th percentile of
+    :func:`linear_relative_error` over the episodes of that magnitude (every configuration,
+    axis and sign a sample; self-colliding configurations and rests outside the joint range or
+    unstable left out), and the largest force at which the 95th percentile is within 1 %.
+
+    Returns:
+        ``tolerance`` (1 %), ``quantile`` (95), and per controller: ``forces_n`` [N], ``n``,
+        ``median``, ``p95`` (relative errors, one per force), ``limit_n``: the largest tested
+        force up to which every tested force is within tolerance (None when the smallest is
+        not), ``limit_interpolated_n``: where the 95th percentile crosses the tolerance,
+        interpolated log-log between the tested forces around it (None when it does not cross
+        within them).
+    """
+    relative = linear_relative_error(episodes)
+    out: dict[str, Any] = {
+        "tolerance": LINEARITY_TOLERANCE,
+        "quantile": LINEARITY_QUANTILE,
+        "controllers": {},
+    }
+    magnitude = episodes["force_n"].abs()
+    for controller, group in episodes.groupby("controller", sort=False):
+        forces, counts, medians, p95s = [], [], [], []
+        for force in sorted(magnitude[group.index].unique()):
+            values = relative[group.index][magnitude[group.index] == force].to_numpy()
+            values = values[np.isfinite(values)]
+            forces.append(float(force))
+            counts.append(len(values))
+            medians.append(float(np.median(values)) if len(values) else None)
+            p95s.append(float(np.percentile(values, LINEARITY_QUANTILE)) if len(values) else None)
+        limit, crossing = _linearity_limit(forces, p95s)
+        out["controllers"][controller] = {
+            "forces_n": forces,
+            "n": counts,
+            "median": medians,
+            "p95": p95s,
+            "limit_n": limit,
+            "limit_interpolated_n": crossing,
+        }
+    return out
+
+
+def _linearity_limit(forces: list[float], p95s: list[float | None]) -> tuple[float | None, float | None]:
+    """(the largest tested force up to which every p95 is within tolerance, the log-log
+    interpolated force where p95 first exceeds it)."""
+    limit = None
+    previous: float | None = None
+    for force, p95 in zip(forces, p95s, strict=True):
+        if p95 is None or p95 > LINEARITY_TOLERANCE:
+            if limit is None or p95 is None or previous is None or previous <= 0:
+                return limit, None
+            fraction = np.log(LINEARITY_TOLERANCE / previous) / np.log(p95 / previous)
+            return limit, float(np.exp(np.log(limit) + fraction * np.log(force / limit)))
+        limit, previous = force, p95
+    return limit, None
+
+
+def confusion(episodes: pd.DataFrame, flag: str) -> pd.DataFrame:
+    """Counts of an a-priori flag against the simulated status, per controller.
+
+    Args:
+        episodes: the episodes table (self-colliding episodes are left out).
+        flag: ``pred_joint_limit`` or ``pred_stable``.
+
+    Returns:
+        One row per controller and predicted value (``True``, ``False``, ``predict_failed``),
+        one column per simulated status of :data:`SIMULATED_STATUSES` (and any other that
+        occurs), the counts of episodes.
+    """
+    rows = episodes[episodes["status"] != "self_collision"]
+    predicted = (
+        rows[flag].map({True: "True", False: "False"}).where(rows["pred_status"] == "ok", "predict_failed")
+    )
+    table = pd.crosstab([rows["controller"], predicted.rename(flag)], rows["status"])
+    statuses = list(SIMULATED_STATUSES)
+    statuses += [s for s in table.columns if s not in statuses]
+    return table.reindex(columns=statuses, fill_value=0)
 
 
 def error_profile(episodes: pd.DataFrame, blocks: Iterable[tuple[np.ndarray, np.ndarray]]) -> pd.DataFrame:

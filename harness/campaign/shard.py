@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -20,7 +20,9 @@ from controllers import Controller
 from harness.campaign import store
 from harness.campaign.scenario import AXES, Scenario
 from harness.prediction.dynamics import PinocchioDynamics
+from harness.prediction.exact import ExactPrediction, predict_exact
 from harness.prediction.linear import predict_deviation
+from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
 
@@ -77,13 +79,15 @@ class ShardTask:
 
 @dataclass(frozen=True)
 class ShardOutput:
-    """A finished shard: its tables, its counts by status, and its wall time [s]."""
+    """A finished shard: its tables, its counts by status, its wall time [s], and the time
+    [s] of its parts (``simulate_s``, ``predict_exact_s``)."""
 
     name: str
     episodes: pa.Table
     traces: pa.Table
     status_counts: dict[str, int]
     wall_s: float
+    timings: dict[str, float] = field(default_factory=dict)
 
 
 def timeline_of(scenario: Scenario) -> Timeline:
@@ -101,6 +105,20 @@ def _mujoco_model(robot: RobotDescription, dt: float) -> mujoco.MjModel:
 @functools.cache
 def _pinocchio_dynamics(robot: RobotDescription) -> PinocchioDynamics:
     return PinocchioDynamics(load_robot(robot))
+
+
+@functools.cache
+def _pinocchio_kinematics(robot: RobotDescription) -> PinocchioKinematics:
+    return PinocchioKinematics(load_robot(robot))
+
+
+def predict_shard_exact(
+    scenario: Scenario, controller: Controller, q_star: np.ndarray, force_world: np.ndarray
+) -> ExactPrediction:
+    """The exact a-priori prediction of episodes (rows of NaN q* are not predicted): from the
+    scenario, the commanded configurations and the forces only, never from a simulation."""
+    kinematics = _pinocchio_kinematics(scenario.robot)
+    return predict_exact(controller, kinematics, q_star, force_world, dt=scenario.timing.dt)
 
 
 def episode_ids(
@@ -129,7 +147,15 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     q_star = task.q_star[local]
     collision_free = ~task.self_collision[local]
 
+    # The exact prediction needs nothing the simulation computes: it is made before it.
+    predict_start = time.perf_counter()
+    exact = predict_shard_exact(
+        scenario, spec.build(), np.where(collision_free[:, None], q_star, np.nan), force_world
+    )
+    predict_exact_s = time.perf_counter() - predict_start
+
     timeline = timeline_of(scenario)
+    simulate_start = time.perf_counter()
     # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
     # size is then the shard's alone, so a worker steps batches of at most two sizes (full
     # shards and the campaign's last, shorter one), each built once.
@@ -143,6 +169,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
         max_joint_speed=scenario.criteria.max_joint_speed,
         nthread=nthread,
     )
+    simulate_s = time.perf_counter() - simulate_start
     n = len(local)
     status = np.where(collision_free, results.status, np.int8(Status.self_collision)).astype(np.int8)
     q_final = np.where(collision_free[:, None], results.q_final, np.nan)
@@ -172,6 +199,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "err_online": pa.array(np.linalg.norm(pred_online, axis=1) - norm_sim, pa.float64()),
             "err_apriori": pa.array(np.linalg.norm(pred_apriori, axis=1) - norm_sim, pa.float64()),
             "settle_spread": pa.array(settle_spread, pa.float64()),
+            **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
         }
     )
     traces = _trace_table(
@@ -190,7 +218,37 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
         traces=traces,
         status_counts=counts,
         wall_s=time.perf_counter() - start,
+        timings={"simulate_s": simulate_s, "predict_exact_s": predict_exact_s},
     )
+
+
+PREDICT_OK = "ok"
+PREDICT_FAILED = "predict_failed"
+
+
+def _exact_columns(exact: ExactPrediction, dev_sim: np.ndarray, rot_sim: np.ndarray) -> dict[str, pa.Array]:
+    """The episodes table's columns of the exact prediction, and the simulated rotation.
+
+    ``pred_status`` is null for the episodes not predicted (self-colliding), ``ok`` or
+    ``predict_failed``; the flags are null where there is no converged prediction.
+    """
+    status = np.where(exact.converged, PREDICT_OK, PREDICT_FAILED).astype(object)
+    status[~exact.attempted] = None
+    no_rest = ~exact.converged
+    norm_exact = np.linalg.norm(exact.dev_world, axis=1)
+    return {
+        "q_pred": store.vectors(exact.q),
+        "dev_pred_exact": store.vectors(exact.dev_world),
+        "err_exact": pa.array(norm_exact - np.linalg.norm(dev_sim, axis=1), pa.float64()),
+        "rot_sim": store.vectors(rot_sim),
+        "rot_pred_exact": store.vectors(exact.rot_world),
+        "pred_status": pa.array(status, pa.string()),
+        "pred_joint_limit": pa.array(exact.joint_limit, pa.bool_(), mask=no_rest),
+        "pred_stable": pa.array(exact.stable, pa.bool_(), mask=no_rest),
+        "pred_residual": pa.array(exact.residual, pa.float64()),
+        "pred_iterations": pa.array(exact.iterations, pa.int32()),
+        "pred_time_constant": pa.array(exact.time_constant, pa.float64()),
+    }
 
 
 TRACE_SCHEMA = pa.schema(

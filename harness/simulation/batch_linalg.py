@@ -36,6 +36,44 @@ class MassFactor:
         self.L.reshape(self.nv * self.nv, -1)[self._flat] = qLD.T
         np.sqrt(qLDiagInv.T, out=self.d_inv_sqrt)
 
+    @classmethod
+    def from_dense(cls, M: np.ndarray) -> MassFactor:
+        """The factor of dense mass matrices M [kg·m²], (n, nv, nv), for mass matrices that
+        do not come from MuJoCo (the predictions' Pinocchio kinematics).
+
+        It is the factor MuJoCo computes, M = Lᵀ D L with L unit lower-triangular, laid out
+        as :meth:`update` lays out MuJoCo's ``qLD``; :meth:`update_dense` refreshes it.
+        """
+        n, nv = M.shape[0], M.shape[1]
+        factor = cls.__new__(cls)
+        rows, cols = np.tril_indices(nv)  # a serial chain's dense lower-triangular layout
+        factor._flat = rows * nv + cols
+        factor.nv = nv
+        factor.L = np.zeros((nv, nv, n))
+        factor.d_inv_sqrt = np.zeros((nv, n))
+        factor.update_dense(M)
+        return factor
+
+    def update_dense(self, M: np.ndarray) -> None:
+        """Factor dense mass matrices M [kg·m²], (n, nv, nv): M = Lᵀ D L, from the last row up.
+
+        Row i of L and D_i follow from the rows below it:
+        D_i = M_ii - Σ_{k>i} L_ki² D_k and L_ij = (M_ij - Σ_{k>i} L_ki D_k L_kj) / D_i, j < i.
+        A matrix that is not positive definite gives NaN or infinite entries.
+        """
+        A = M.transpose(1, 2, 0)  # batch last
+        L = self.L
+        L[:] = 0.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for i in range(self.nv - 1, -1, -1):
+                below = L[i + 1 :, : i + 1]  # L_kj for k > i, j <= i
+                d_below = np.diagonal(L, axis1=0, axis2=1)[:, i + 1 :].T  # D_k, (nv - i - 1, n)
+                weighted = below[:, i] * d_below  # L_ki D_k
+                d_i = A[i, i] - (weighted * below[:, i]).sum(axis=0)
+                L[i, :i] = (A[i, :i] - (weighted[:, None] * below[:, :i]).sum(axis=0)) / d_i
+                L[i, i] = d_i
+                self.d_inv_sqrt[i] = 1.0 / np.sqrt(d_i)
+
     def half_solve(self, X: np.ndarray) -> np.ndarray:
         """W = D^-½ L⁻ᵀ X for X (nv, k, n), so that Wᵀ W = Xᵀ M⁻¹ X (see :func:`gram`)."""
         X = X.copy()

@@ -21,7 +21,7 @@ import mujoco.batch
 import numpy as np
 
 from controllers import Controller
-from harness.robot.kinematics import KinematicsReader
+from harness.robot.kinematics import KinematicsReader, rotation_log
 from harness.robot.model import TCP_SITE
 
 
@@ -113,6 +113,9 @@ class EpisodeResults:
         trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
             (norm of the per-axis range) [m], (n,).
+        rot_sim: tool rotation at the end of the force phase from the orientation just before
+            the force step, log(R_final R_beforeᵀ), a rotation vector in the world frame [rad],
+            (n, 3).
     """
 
     status: np.ndarray
@@ -121,6 +124,7 @@ class EpisodeResults:
     trace_dev: np.ndarray
     trace_q: np.ndarray
     settle_spread: np.ndarray
+    rot_sim: np.ndarray
 
 
 @functools.lru_cache(maxsize=2)
@@ -181,8 +185,10 @@ def simulate_episodes(
     trace_p = np.full((n, n_samples, 3), np.nan)
     trace_q = np.full((n, n_samples, nv), np.nan)
     p_before = kin.p_world_tcp.copy()
+    R_before = kin.R_world_tcp.copy()
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
+    R_final = np.full((n, 3, 3), np.nan)
     settle_start = timeline.static_step - timeline.settle_steps
     p_min = np.full((n, 3), np.inf)
     p_max = np.full((n, 3), -np.inf)
@@ -195,6 +201,7 @@ def simulate_episodes(
             trace_q[:, sample] = qpos
         if step == timeline.force_on:
             p_before[:] = kin.p_world_tcp
+            R_before[:] = kin.R_world_tcp
             force_active[:] = force_world
         elif step == timeline.force_off:
             force_active[:] = 0.0
@@ -204,6 +211,7 @@ def simulate_episodes(
         if step == timeline.static_step:
             q_final[:] = qpos
             p_final[:] = kin.p_world_tcp
+            R_final[:] = kin.R_world_tcp
         if step == timeline.end:
             break
 
@@ -238,10 +246,11 @@ def simulate_episodes(
     not_settled = (status == Status.ok) & ~(spread <= settle_tol)
     status[not_settled] = Status.not_settled
     dev_sim = p_final - p_before
+    rot_sim = rotation_log(np.matmul(R_final, R_before.transpose(0, 2, 1)))
     trace_dev = trace_p - p_before[:, None, :]
     # Frozen episodes have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable)
-    for array in (q_final, dev_sim, spread):
+    for array in (q_final, dev_sim, spread, rot_sim):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
@@ -250,4 +259,5 @@ def simulate_episodes(
         trace_dev=trace_dev,
         trace_q=trace_q,
         settle_spread=spread,
+        rot_sim=rot_sim,
     )
