@@ -48,3 +48,19 @@ def test_cholesky_solve_matches_numpy(rng):
     np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-10)
     singular = -np.eye(6)[:, :, None]
     assert np.isnan(cholesky_solve(singular, np.ones((6, 1)))).all()
+
+
+def test_mass_factor_from_dense_is_mujocos_own_factor(mj_model, rng):
+    """The factor M = Lᵀ D L built from dense mass matrices (as the predictions build it from
+    Pinocchio's) is the one MuJoCo computes, entry for entry, and refreshing it with other
+    matrices gives their factor."""
+    q = random_configurations(mj_model, rng, 5, margin=0.0)
+    mujoco_factor, M = _factor_and_mass(mj_model, q)
+    dense = MassFactor.from_dense(M)
+    tril = np.tril_indices(7)
+    np.testing.assert_allclose(dense.L[tril], mujoco_factor.L[tril], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(dense.d_inv_sqrt, mujoco_factor.d_inv_sqrt, rtol=1e-12)
+    other, M_other = _factor_and_mass(mj_model, random_configurations(mj_model, rng, 5, margin=0.0))
+    dense.update_dense(M_other)
+    np.testing.assert_allclose(dense.L[tril], other.L[tril], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(dense.d_inv_sqrt, other.d_inv_sqrt, rtol=1e-12)

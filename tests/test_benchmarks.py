@@ -41,3 +41,17 @@ def test_campaign_cost_benchmark_measures_a_real_run(tmp_path):
     )
     assert figures["returncode"] == 0 and figures["wall_s"] > 0 and figures["peak_pss_mb"] > 10
     assert (out / "summary.json").is_file()
+
+
+def test_predictor_cost_benchmark_times_the_predictor_inside_a_real_run(tmp_path):
+    """predictor_cost.py runs a campaign to completion and reports, per controller and in all,
+    the predictor's and the simulation's summed seconds and the predictor's share, a fraction."""
+    out = tmp_path / "out"
+    figures = _run_benchmark(
+        "predictor_cost.py", str(write_scenario(tmp_path)), "--out", str(out), "--workers", "1"
+    )
+    assert set(figures["controllers"]) == {"cartesian_ct", "jacobian_transpose"}
+    for entry in (*figures["controllers"].values(), figures["all"]):
+        assert entry["predict_exact_s"] > 0 and entry["simulate_s"] > 0
+        assert 0 < entry["predict_over_shard"] < 1
+    assert (out / "summary.json").is_file()

@@ -47,6 +47,7 @@ from harness.prediction.pinocchio_kinematics import PinocchioKinematics, copy_ro
 from harness.robot.kinematics import BatchKinematics
 
 RESIDUAL_TOL = 1e-9  # [N·m]: below any torque that matters, above round-off (~1e-13 N·m)
+STEP_TOL = 1e-12  # [rad]: a Newton step this small means q̂ is known, whatever the residual's round-off
 POSITION_STEP = 1e-7  # [rad]: forward-difference step of ∂τ_ctrl/∂q
 VELOCITY_STEP = 1e-6  # [rad/s]: forward-difference step of ∂τ_ctrl/∂q̇
 MAX_ITER = 15  # Newton steps under one wrench
@@ -219,20 +220,28 @@ def solve_equilibrium(
         q_star: commanded configurations [rad], (k, nv).
         wrench_world: wrench applied to the robot at the tool point, world axes: (k, 6), force
             [N] then moment [N·m], or (k, 3), a force [N].
-        tol: largest |r_i| of a solution [N·m].
+        tol: largest |r_i| of a solution [N·m] (a Newton step within :data:`STEP_TOL` also is
+            one: a very stiff law's residual can stay above ``tol`` from round-off alone).
         max_iter: Newton steps at most, under the whole wrench and at each continuation step.
     """
     problem = ClosedLoopStatics(controller, kinematics, q_star, wrench_world)
     # Most episodes converge in a few steps; the others go on in a problem of their own, whose
     # control laws then run over their rows only.
-    first = solve_newton(problem.residual, problem.stiffness, q_star, tol=tol, max_iter=FIRST_PASS_ITER)
+    first = solve_newton(
+        problem.residual, problem.stiffness, q_star, tol=tol, step_tol=STEP_TOL, max_iter=FIRST_PASS_ITER
+    )
     x, iterations = first.x.copy(), first.iterations.copy()
     converged = first.converged.copy()
     going = np.flatnonzero(~first.converged & ~first.failed)
     if len(going) and max_iter > FIRST_PASS_ITER:
         sub = problem.subset(going)
         more = solve_newton(
-            sub.residual, sub.stiffness, x[going], tol=tol, max_iter=max_iter - FIRST_PASS_ITER
+            sub.residual,
+            sub.stiffness,
+            x[going],
+            tol=tol,
+            step_tol=STEP_TOL,
+            max_iter=max_iter - FIRST_PASS_ITER,
         )
         x[going], converged[going] = more.x, more.converged
         iterations[going] += more.iterations
@@ -303,6 +312,7 @@ def _continuation(problem: ClosedLoopStatics, tol: float) -> tuple[np.ndarray, n
             stiffness,
             x[out],
             tol=tol,
+            step_tol=STEP_TOL,
             max_iter=CONTINUATION_ITER,
             max_halvings=CONTINUATION_HALVINGS,
         )

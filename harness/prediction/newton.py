@@ -7,7 +7,10 @@ the caller says they are (joint coordinates today; joint coordinates and constra
 once joints may lock at their limits).
 
 Each iteration solves K Δ = -F(x) (K the Jacobian at x) and tries x + α Δ with α = 1, ½, ¼, …:
-the first α whose residual has a smaller largest component is kept. A row fails, and stops,
+the first α whose residual has a smaller largest component is kept. A row converges when its
+residual is within ``tol``, or when its Newton step is within ``step_tol``: x is then known to
+that precision even where round-off keeps the residual above ``tol`` (a very stiff system's
+residual, stiffness times round-off of x, can be). A row fails, and stops,
 when its residual or Jacobian is not finite, its Jacobian is singular, no step length lowers
 its residual, or ``max_iter`` iterations have not brought it to ``tol``. Failure is data in
 the result, never an exception.
@@ -32,7 +35,8 @@ class NewtonResult:
         x: the last accepted iterate, (k, m).
         residual: largest absolute component of F at ``x`` [the residual's unit], (k,).
         iterations: Newton steps taken, (k,).
-        converged: whether ``residual <= tol``, (k,).
+        converged: whether ``residual <= tol`` or the last Newton step was within ``step_tol``,
+            (k,).
         failed: whether the row stopped before ``max_iter`` without converging (a residual or
             Jacobian not finite, a singular Jacobian, no step length lowering the residual),
             (k,). A row neither converged nor failed ran out of iterations.
@@ -51,6 +55,7 @@ def solve_newton(
     x0: np.ndarray,
     *,
     tol: float,
+    step_tol: float = 0.0,
     max_iter: int = 30,
     max_halvings: int = 12,
 ) -> NewtonResult:
@@ -62,6 +67,7 @@ def solve_newton(
         jacobian: K(rows, x) -> (len(rows), m, m): ∂F/∂x of rows ``rows`` at x.
         x0: the starting points, (k, m).
         tol: largest residual component of a converged row [the residual's unit].
+        step_tol: largest component of a Newton step that counts as converged [x's unit].
         max_iter: Newton steps at most.
         max_halvings: step halvings at most within one step.
     """
@@ -72,14 +78,18 @@ def solve_newton(
     norm = _max_abs(r)
     iterations = np.zeros(k, dtype=np.int32)
     failed = ~np.isfinite(norm)
+    converged = norm <= tol
     for _ in range(max_iter):
-        rows = np.flatnonzero(~failed & ~(norm <= tol))
+        rows = np.flatnonzero(~failed & ~converged)
         if len(rows) == 0:
             break
         K = jacobian(rows, x[rows])
         step, solvable = _solve(K, -r[rows])
         failed[rows[~solvable]] = True
         rows, step = rows[solvable], step[solvable]
+        tiny = np.abs(step).max(axis=1, initial=0.0) <= step_tol
+        converged[rows[tiny]] = True
+        rows, step = rows[~tiny], step[~tiny]
         iterations[rows] += 1
         alpha = 1.0
         pending = np.arange(len(rows))
@@ -97,7 +107,7 @@ def solve_newton(
                 break
             alpha *= 0.5
         failed[rows[pending]] = True
-    converged = norm <= tol
+        converged |= norm <= tol
     return NewtonResult(
         x=x, residual=norm, iterations=iterations, converged=converged, failed=failed & ~converged
     )
