@@ -81,7 +81,7 @@ def linearity_lines(linearity: dict[str, Any]) -> list[str]:
         elif crossing is None:
             text = f"{limit:g} N, the largest force tested, and beyond"
         else:
-            text = f"{limit:g} N tested (the 1 % crossing interpolated at {crossing:.3g} N)"
+            text = f"{limit:g} N tested (the {tolerance * 100:g} % crossing interpolated at {crossing:.3g} N)"
         if forces and entry["p95"][0] is not None:
             text += f"; p95 {entry['p95'][0]:.2g} at {forces[0]:g} N"
         lines.append(f"{controller:<20}{text}")

@@ -276,6 +276,26 @@ def test_sampled_stability_predicts_the_integration_blow_up(mj_model, kinematics
     assert continuous.time_constant[0] == pytest.approx(1 / np.sqrt(kp), rel=1e-3)
 
 
+def test_an_unstable_rest_is_solved_again_along_the_branch_from_q_star(mj_model, kinematics):
+    """Configuration 219 of the default campaign under cartesian_ct and 20 N downwards: the
+    full Newton step lands near an unstable rest, 0.04 rad away from where the robot goes;
+    the prediction then follows the branch of rests from q* as the force grows, which leads to
+    the stable rest the simulation settles in."""
+    q_star = np.array([[2.102137508492841, 0.6388053202834025, 0.49832467332289676, -2.32109486721912,
+                        -1.4938274306607093, 3.5086238348281467, 0.6176168325807119]])  # fmt: skip
+    force = np.array([[0.0, 0.0, -20.0]])
+    controller = _controllers()[1]
+    newton = solve_equilibrium(controller, kinematics, q_star, force)
+    assert newton.converged.all()
+    assert not linear_stability(newton.kin.M, newton.stiffness, newton.damping, DT).stable.any()
+    exact = predict_exact(controller, kinematics, q_star, force, dt=DT)
+    assert exact.converged.all() and exact.stable.all()
+    result = _simulate(mj_model, controller, q_star, force)
+    assert result.status[0] == Status.ok
+    assert np.abs(newton.q - result.q_final).max() > 1e-2
+    np.testing.assert_allclose(exact.q, result.q_final, atol=1e-8)
+
+
 def test_newton_reports_failure_as_data():
     """A batch of scalar equations: x² = 4 converges to 2, x² = -1 (no root) and a zero
     Jacobian fail, each in its own row, and nothing raises."""

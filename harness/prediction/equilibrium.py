@@ -204,6 +204,7 @@ def solve_equilibrium(
     *,
     tol: float = RESIDUAL_TOL,
     max_iter: int = MAX_ITER,
+    continuation: bool = False,
 ) -> Equilibrium:
     """The rest configurations q̂ of (1), one per episode, by Newton's method from q*.
 
@@ -214,6 +215,11 @@ def solve_equilibrium(
     the branch of equilibria that starts at q*. An episode whose step falls below
     1/:data:`MAX_CONTINUATION_SPLITS` of the wrench has not converged.
 
+    Equation (1) may have several solutions far from q* (a redundant arm's null space, under a
+    large force): Newton's full first step may land nearer another one than the one the branch
+    from q* leads to. ``continuation`` follows the branch for every episode from the start,
+    which costs a few times more.
+
     Args:
         controller: the control law with its gains (copied, never modified).
         kinematics: Pinocchio's kinematics of the robot.
@@ -223,16 +229,23 @@ def solve_equilibrium(
         tol: largest |r_i| of a solution [N·m] (a Newton step within :data:`STEP_TOL` also is
             one: a very stiff law's residual can stay above ``tol`` from round-off alone).
         max_iter: Newton steps at most, under the whole wrench and at each continuation step.
+        continuation: follow the branch from q* for every episode, not only for those Newton
+            under the whole wrench does not solve.
     """
     problem = ClosedLoopStatics(controller, kinematics, q_star, wrench_world)
-    # Most episodes converge in a few steps; the others go on in a problem of their own, whose
-    # control laws then run over their rows only.
-    first = solve_newton(
-        problem.residual, problem.stiffness, q_star, tol=tol, step_tol=STEP_TOL, max_iter=FIRST_PASS_ITER
-    )
-    x, iterations = first.x.copy(), first.iterations.copy()
-    converged = first.converged.copy()
-    going = np.flatnonzero(~first.converged & ~first.failed)
+    k = len(q_star)
+    x, iterations = q_star.copy(), np.zeros(k, dtype=np.int32)
+    converged = np.zeros(k, dtype=bool)
+    going = np.zeros(0, dtype=int)
+    if not continuation:
+        # Most episodes converge in a few steps; the others go on in a problem of their own,
+        # whose control laws then run over their rows only.
+        first = solve_newton(
+            problem.residual, problem.stiffness, q_star, tol=tol, step_tol=STEP_TOL, max_iter=FIRST_PASS_ITER
+        )
+        x, iterations = first.x.copy(), first.iterations.copy()
+        converged = first.converged.copy()
+        going = np.flatnonzero(~first.converged & ~first.failed)
     if len(going) and max_iter > FIRST_PASS_ITER:
         sub = problem.subset(going)
         more = solve_newton(
@@ -250,7 +263,7 @@ def solve_equilibrium(
         x_sub, it_sub, ok_sub = _continuation(problem.subset(stragglers), tol)
         x[stragglers], converged[stragglers] = x_sub, ok_sub
         iterations[stragglers] += it_sub
-    k, nv = q_star.shape
+    nv = q_star.shape[1]
     rows = np.flatnonzero(converged)
     q = np.full((k, nv), np.nan)
     q[rows] = x[rows]

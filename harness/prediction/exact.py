@@ -8,15 +8,16 @@ force, with Pinocchio, before and without any simulation (see
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from controllers import Controller
-from harness.prediction.equilibrium import solve_equilibrium
+from harness.prediction.equilibrium import Equilibrium, solve_equilibrium
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.prediction.stability import linear_stability
 from harness.robot.kinematics import rotation_log
+from harness.robot.model import Robot
 
 
 @dataclass(frozen=True)
@@ -72,14 +73,44 @@ def predict_exact(
         dt: control step [s] of the loop whose stability is judged (see
             :func:`~harness.prediction.stability.state_matrix`); None for continuous time.
         chunk: episodes solved together, which bounds memory.
+
+    Newton's method from q* may find a rest that is not stable (equation (1) has other
+    solutions far from q*); those episodes are solved again by continuation along the branch
+    of rests from q*, whose answer is kept when it is stable.
     """
     k, nv = q_star.shape
-    attempted = np.isfinite(q_star).all(axis=1) & np.isfinite(force_world).all(axis=1)
-    out = ExactPrediction(
+    out = _unsolved(k, nv)
+    out.attempted[:] = np.isfinite(q_star).all(axis=1) & np.isfinite(force_world).all(axis=1)
+    robot = kinematics.robot
+    rows = np.flatnonzero(out.attempted)
+    for start in range(0, len(rows), chunk):
+        part = rows[start : start + chunk]
+        _fill(
+            out, part, solve_equilibrium(controller, kinematics, q_star[part], force_world[part]), robot, dt
+        )
+        # An unstable rest is not where the robot comes to rest: follow the branch from q*
+        # instead, and keep what it finds when that is stable.
+        retry = part[out.converged[part] & ~out.stable[part]]
+        if len(retry) == 0:
+            continue
+        first_iterations = out.iterations[retry].copy()
+        again = _unsolved(len(retry), nv)
+        eq = solve_equilibrium(controller, kinematics, q_star[retry], force_world[retry], continuation=True)
+        _fill(again, np.arange(len(retry)), eq, robot, dt)
+        better = again.stable
+        for name in (f.name for f in fields(ExactPrediction) if f.name != "attempted"):
+            getattr(out, name)[retry[better]] = getattr(again, name)[better]
+        out.iterations[retry] = first_iterations + again.iterations
+    return out
+
+
+def _unsolved(k: int, nv: int) -> ExactPrediction:
+    """A prediction of k rows, none attempted yet."""
+    return ExactPrediction(
         q=np.full((k, nv), np.nan),
         dev_world=np.full((k, 3), np.nan),
         rot_world=np.full((k, 3), np.nan),
-        attempted=attempted,
+        attempted=np.zeros(k, dtype=bool),
         converged=np.zeros(k, dtype=bool),
         residual=np.full(k, np.nan),
         iterations=np.zeros(k, dtype=np.int32),
@@ -87,23 +118,22 @@ def predict_exact(
         stable=np.zeros(k, dtype=bool),
         time_constant=np.full(k, np.nan),
     )
-    robot = kinematics.robot
-    rows = np.flatnonzero(attempted)
-    for start in range(0, len(rows), chunk):
-        part = rows[start : start + chunk]
-        eq = solve_equilibrium(controller, kinematics, q_star[part], force_world[part])
-        ok = eq.converged
-        out.q[part] = eq.q
-        out.converged[part] = ok
-        out.residual[part] = eq.residual
-        out.iterations[part] = eq.iterations
-        out.dev_world[part] = eq.kin.p_world_tcp - eq.kin_star.p_world_tcp
-        R_rel = np.matmul(eq.kin.R_world_tcp[ok], eq.kin_star.R_world_tcp[ok].transpose(0, 2, 1))
-        out.rot_world[part[ok]] = rotation_log(R_rel)
-        with np.errstate(invalid="ignore"):
-            outside = ((eq.q < robot.q_lower) | (eq.q > robot.q_upper)) & robot.limited
-        out.joint_limit[part] = outside.any(axis=1) & ok
-        stability = linear_stability(eq.kin.M, eq.stiffness, eq.damping, dt)
-        out.stable[part] = stability.stable & ok
-        out.time_constant[part] = stability.time_constant
-    return out
+
+
+def _fill(out: ExactPrediction, part: np.ndarray, eq: Equilibrium, robot: Robot, dt: float | None) -> None:
+    """Write the equilibria ``eq`` of rows ``part`` into ``out``: the rest, the tool's
+    deviation, whether the rest is outside the joint range, and its stability at ``dt``."""
+    ok = eq.converged
+    out.q[part] = eq.q
+    out.converged[part] = ok
+    out.residual[part] = eq.residual
+    out.iterations[part] = eq.iterations
+    out.dev_world[part] = eq.kin.p_world_tcp - eq.kin_star.p_world_tcp
+    R_rel = np.matmul(eq.kin.R_world_tcp[ok], eq.kin_star.R_world_tcp[ok].transpose(0, 2, 1))
+    out.rot_world[part[ok]] = rotation_log(R_rel)
+    with np.errstate(invalid="ignore"):
+        outside = ((eq.q < robot.q_lower) | (eq.q > robot.q_upper)) & robot.limited
+    out.joint_limit[part] = outside.any(axis=1) & ok
+    stability = linear_stability(eq.kin.M, eq.stiffness, eq.damping, dt)
+    out.stable[part] = stability.stable & ok
+    out.time_constant[part] = stability.time_constant
