@@ -53,3 +53,17 @@ def test_polytope_cost_benchmark_runs_and_reports_every_figure():
         assert figures[key] > 0
     assert figures["configs"] == 20 and figures["signed_distance_us_per_point"] > 0
     assert set(figures["box_over_axis_step_ratio"]) == {"joint_ct", "cartesian_ct", "jacobian_transpose"}
+
+
+def test_predictor_cost_benchmark_times_the_predictor_inside_a_real_run(tmp_path):
+    """predictor_cost.py runs a campaign to completion and reports, per controller and in all,
+    the predictor's and the simulation's summed seconds and the predictor's share, a fraction."""
+    out = tmp_path / "out"
+    figures = _run_benchmark(
+        "predictor_cost.py", str(write_scenario(tmp_path)), "--out", str(out), "--workers", "1"
+    )
+    assert set(figures["controllers"]) == {"cartesian_ct", "jacobian_transpose"}
+    for entry in (*figures["controllers"].values(), figures["all"]):
+        assert entry["predict_exact_s"] > 0 and entry["simulate_s"] > 0
+        assert 0 < entry["predict_over_shard"] < 1
+    assert (out / "summary.json").is_file()

@@ -34,7 +34,7 @@ import mujoco.batch
 import numpy as np
 
 from controllers import Controller
-from harness.robot.kinematics import KinematicsReader
+from harness.robot.kinematics import KinematicsReader, rotation_log
 from harness.robot.model import TCP_SITE
 
 SETTLE_CHECK_PERIOD = 0.01  # [s] between two checks of whether a released episode is still
@@ -145,6 +145,9 @@ class EpisodeResults:
         trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
             ending at the static state (norm of the per-axis range) [m], (n,).
+        rot_sim: tool rotation at the end of the force phase from the orientation just before
+            the force step, log(R_final R_beforeᵀ), a rotation vector in the world frame [rad],
+            (n, 3).
     """
 
     status: np.ndarray
@@ -154,6 +157,7 @@ class EpisodeResults:
     trace_dev: np.ndarray
     trace_q: np.ndarray
     settle_spread: np.ndarray
+    rot_sim: np.ndarray
 
 
 @functools.lru_cache(maxsize=2)
@@ -220,8 +224,10 @@ def simulate_episodes(
     trace_p = np.full((n, n_samples, 3), np.nan)
     trace_q = np.full((n, n_samples, nv), np.nan)
     p_before = kin.p_world_tcp.copy()
+    R_before = kin.R_world_tcp.copy()
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
+    R_final = np.full((n, 3, 3), np.nan)
     spread = np.full(n, np.nan)
     # Step at which each episode's force was released; its clock then runs late by
     # delay = released - force_off on the fixed timeline of the trace.
@@ -247,6 +253,7 @@ def simulate_episodes(
         if step == tl.force_on:
             starting = phase == _HOLD
             p_before[starting] = kin.p_world_tcp[starting]
+            R_before[starting] = kin.R_world_tcp[starting]
             force_active[starting] = force_world[starting]
             phase[starting] = _FORCE
         if step >= tl.force_on:
@@ -265,6 +272,7 @@ def simulate_episodes(
                 spread[going] = spread_now[still | last]
                 q_final[going] = qpos[going]
                 p_final[going] = kin.p_world_tcp[going]
+                R_final[going] = kin.R_world_tcp[going]
                 status[rows[~still & last]] = Status.not_settled
                 released[going] = step + 1
                 delay[going] = step + 1 - tl.force_off
@@ -314,11 +322,12 @@ def simulate_episodes(
         kin = reader.update(None if len(active) == n else active)
 
     dev_sim = p_final - p_before
+    rot_sim = rotation_log(np.matmul(R_final, R_before.transpose(0, 2, 1)))
     trace_dev = trace_p - p_before[:, None, :]
     force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
     # Episodes that failed have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable) | (status == Status.qp_failed)
-    for array in (q_final, dev_sim, spread, force_s):
+    for array in (q_final, dev_sim, spread, force_s, rot_sim):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
@@ -328,4 +337,5 @@ def simulate_episodes(
         trace_dev=trace_dev,
         trace_q=trace_q,
         settle_spread=spread,
+        rot_sim=rot_sim,
     )
