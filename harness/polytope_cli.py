@@ -390,6 +390,7 @@ def _simulate(
         timeline_of(scenario),
         settle_tol=scenario.criteria.settle_tol,
         max_joint_speed=scenario.criteria.max_joint_speed,
+        settle_tol_rad=scenario.criteria.settle_tol_rad,
     )
     status = [Status(int(s)).name for s in results.status]
     ok = np.isfinite(results.q_final).all(axis=1)

@@ -152,11 +152,18 @@ class Criteria:
             [s].
         settle_tol: largest spread of the tool position over that window [m].
         max_joint_speed: joint speed above which the simulation counts as diverged [rad/s].
+        settle_tol_rad: largest spread of any joint over that window [rad or m]: the whole
+            robot, not only its tool, must be still; None: the joints are not checked.
     """
 
     settle_window: float = 0.1
     settle_tol: float = 1e-8
     max_joint_speed: float = 20.0
+    settle_tol_rad: float | None = None
+
+    def resolved(self) -> dict[str, Any]:
+        """The settings in force, ``settle_tol_rad`` only when set (JSON-ready)."""
+        return {k: v for k, v in vars(self).items() if not (k == "settle_tol_rad" and v is None)}
 
 
 @dataclass(frozen=True)
@@ -224,7 +231,7 @@ class Scenario:
             "sampling": {"n_configs": self.n_configs},
             "timing": self.timing.resolved(),
             "forces": self.forces.resolved(),
-            "criteria": vars(self.criteria),
+            "criteria": self.criteria.resolved(),
             "controllers": {c.name: c.build().resolved_gains() for c in self.controllers},
         }
         if self.robot != DEFAULT_ROBOT:
@@ -485,12 +492,14 @@ class _Parser:
 
     def criteria(self, data: dict[str, Any]) -> Criteria:
         defaults = Criteria()
-        return Criteria(
-            **{
-                key: self.number(data, key, f"criteria.{key}", getattr(defaults, key))
-                for key in vars(defaults)
-            }
-        )
+        values: dict[str, Any] = {
+            key: self.number(data, key, f"criteria.{key}", getattr(defaults, key))
+            for key in vars(defaults)
+            if key != "settle_tol_rad"
+        }
+        if "settle_tol_rad" in data:
+            values["settle_tol_rad"] = self.number(data, "settle_tol_rad", "criteria.settle_tol_rad", 0.0)
+        return Criteria(**values)
 
     def controllers(
         self, data: dict[str, Any], robot: str, n_joints: int, limits: JointLimits, dt: float

@@ -165,6 +165,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
         force_world,
         timeline,
         settle_tol=scenario.criteria.settle_tol,
+        settle_tol_rad=scenario.criteria.settle_tol_rad,
         max_joint_speed=scenario.criteria.max_joint_speed,
         nthread=nthread,
     )
@@ -200,6 +201,9 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "err_apriori": pa.array(np.linalg.norm(pred_apriori, axis=1) - norm_sim, pa.float64()),
             "settle_spread": pa.array(settle_spread, pa.float64()),
             "force_s": pa.array(np.where(collision_free, results.force_s, np.nan), pa.float64()),
+            "settle_spread_rad": pa.array(
+                np.where(collision_free, results.settle_spread_rad, np.nan), pa.float64()
+            ),
             **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
         }
     )

@@ -7,9 +7,10 @@ Jacobian, so it acts at the tool point and not at a body's centre of mass.
 
 The force phase lasts at least ``force`` seconds. From then on the episode is released as
 soon as its tool is still, a physical statement: over the last ``settle_window`` seconds the
-tool point moved by at most ``settle_tol`` (the norm of its per-axis range), checked every
-10 ms. An episode that is still moving at ``force_max`` is released then and counts as
-``not_settled``. With ``force_max = force`` this is the paper's fixed force step. Its static
+tool point moved by at most ``settle_tol`` (the norm of its per-axis range), and, with
+``settle_tol_rad``, no joint moved by more than that, checked every 10 ms. An episode that is
+still moving at ``force_max`` is released then and counts as ``not_settled``. With
+``force_max = force`` this is the paper's fixed force step. Its static
 state (configuration, deviation) is the one at the moment it was found still.
 
 Episodes settle at their own pace, so each follows its own clock from its release on; an
@@ -145,6 +146,8 @@ class EpisodeResults:
         trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
             ending at the static state (norm of the per-axis range) [m], (n,).
+        settle_spread_rad: largest range of a joint over that window [rad or m], (n,); NaN
+            where the joints were not checked.
         rot_sim: tool rotation at the end of the force phase from the orientation just before
             the force step, log(R_final R_beforeᵀ), a rotation vector in the world frame [rad],
             (n, 3).
@@ -157,6 +160,7 @@ class EpisodeResults:
     trace_dev: np.ndarray
     trace_q: np.ndarray
     settle_spread: np.ndarray
+    settle_spread_rad: np.ndarray
     rot_sim: np.ndarray
 
 
@@ -183,6 +187,7 @@ def simulate_episodes(
     *,
     settle_tol: float,
     max_joint_speed: float,
+    settle_tol_rad: float | None = None,
     nthread: int = 1,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
@@ -196,6 +201,8 @@ def simulate_episodes(
         timeline: the episode timeline.
         settle_tol: largest spread of the tool position over the settle window that still
             counts as at rest [m].
+        settle_tol_rad: largest spread of a joint over the settle window that still counts
+            as at rest [rad or m]; None: only the tool is checked.
         max_joint_speed: joint speed above which an episode counts as diverged [rad/s].
         nthread: MuJoCo threads stepping the batch.
     """
@@ -235,6 +242,9 @@ def simulate_episodes(
     delay = np.zeros(n, dtype=np.int64)
     window = tl.settle_steps + 1  # positions over the settle window, a ring buffer
     recent_p = np.zeros((n, window, 3))
+    check_joints = settle_tol_rad is not None
+    recent_q = np.zeros((n, window if check_joints else 0, nv))
+    spread_rad = np.full(n, np.nan)
     force_active = np.zeros((n, 3))
     force_torque = np.zeros((n, nv))
     active = np.arange(n)
@@ -258,6 +268,8 @@ def simulate_episodes(
             phase[starting] = _FORCE
         if step >= tl.force_on:
             recent_p[:, step % window] = kin.p_world_tcp
+            if check_joints:
+                recent_q[:, step % window] = qpos
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
         if step >= tl.static_step and checking.any():
@@ -268,6 +280,11 @@ def simulate_episodes(
                 window_p = recent_p[rows]
                 spread_now = np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)
                 still = spread_now <= settle_tol
+                if check_joints:
+                    window_q = recent_q[rows]
+                    joints_now = (window_q.max(axis=1) - window_q.min(axis=1)).max(axis=1)
+                    still &= joints_now <= settle_tol_rad
+                    spread_rad[rows[still | last]] = joints_now[still | last]
                 going = rows[still | last]
                 spread[going] = spread_now[still | last]
                 q_final[going] = qpos[going]
@@ -327,7 +344,7 @@ def simulate_episodes(
     force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
     # Episodes that failed have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable) | (status == Status.qp_failed)
-    for array in (q_final, dev_sim, spread, force_s, rot_sim):
+    for array in (q_final, dev_sim, spread, spread_rad, force_s, rot_sim):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
@@ -337,5 +354,6 @@ def simulate_episodes(
         trace_dev=trace_dev,
         trace_q=trace_q,
         settle_spread=spread,
+        settle_spread_rad=spread_rad,
         rot_sim=rot_sim,
     )
