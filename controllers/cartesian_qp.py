@@ -55,6 +55,7 @@ import numpy as np
 from controllers.base import JOINT, SCALAR, TASK, ToolPoseTarget, gain_vector
 from controllers.cartesian_ct import CartesianComputedTorque
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
+from harness.robot.kinematics import pose_error as pose_error_numpy
 from harness.robot.model import JointLimits
 from harness.simulation.small_linalg import (
     cholesky,
@@ -324,3 +325,49 @@ def _qp_kernel(nv: int, stamp: int):
                 tau[s, i] = acc
 
     return kernel
+
+
+def qp_problem(
+    controller: CartesianQP, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The QP of every simulation, in NumPy: min ½ uᵀHu + gᵀu s.t. C u ≥ d (u = q̈).
+
+    The same problem the compiled kernel sets up, written out independently of it, to check
+    its solutions and to time other solvers on it (``benchmarks/qp_cost.py``).
+
+    Returns:
+        H (n, nv, nv), g (n, nv), C (n, 4 nv, nv), d (n, 4 nv).
+    """
+    assert controller.limits is not None and controller.dt is not None
+    limits, dt, T = controller.limits, controller.dt, controller.limit_damper
+    n, nv = qpos.shape
+    J, M = kin.J_world_tcp, kin.M
+    target = controller._target
+    e = pose_error_numpy(target.p_world, target.R_world, kin.p_world_tcp, kin.R_world_tcp)
+    b = controller.kp * e - controller.kd * kin.twist - kin.Jdot_qdot
+    posture = controller.has_null_space
+    qdd_p = (
+        (controller.posture_kp * (controller._q_star - qpos) - controller.posture_kd * qvel)
+        if posture
+        else 0.0 * qpos
+    )
+    u_reg = qdd_p - np.linalg.solve(M, (controller.reg_kd * qvel)[:, :, None])[:, :, 0]
+    Jt = J.transpose(0, 2, 1)
+    H = np.matmul(Jt, J) + controller.omega_reg * M
+    g = -(
+        np.matmul(Jt, b[:, :, None])[:, :, 0]
+        + controller.omega_reg * np.matmul(M, u_reg[:, :, None])[:, :, 0]
+    )
+    v_max, tau_max = np.asarray(limits.velocity), np.asarray(limits.effort)
+    lo, hi = np.asarray(limits.q_lower), np.asarray(limits.q_upper)
+    with np.errstate(invalid="ignore"):
+        a_lo = np.maximum(
+            (-v_max - qvel) / dt, np.where(np.isfinite(lo), ((lo - qpos) / T - qvel) / dt, -np.inf)
+        )
+        a_hi = np.minimum(
+            (v_max - qvel) / dt, np.where(np.isfinite(hi), ((hi - qpos) / T - qvel) / dt, np.inf)
+        )
+    eye = np.broadcast_to(np.eye(nv), (n, nv, nv))
+    C = np.concatenate([eye, -eye, M, -M], axis=1)
+    d = np.concatenate([a_lo, -a_hi, -tau_max - kin.bias, -(tau_max - kin.bias)], axis=1)
+    return H, g, C, d

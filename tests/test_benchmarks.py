@@ -67,3 +67,14 @@ def test_predictor_cost_benchmark_times_the_predictor_inside_a_real_run(tmp_path
         assert entry["predict_exact_s"] > 0 and entry["simulate_s"] > 0
         assert 0 < entry["predict_over_shard"] < 1
     assert (out / "summary.json").is_file()
+
+
+def test_qp_cost_benchmark_compares_the_solvers_on_the_same_qps():
+    """qp_cost.py times cartesian_qp's law (far from and near a limit) and proxsuite on the same
+    QPs, all positive, and says how far apart their solutions are."""
+    figures = _run_benchmark("qp_cost.py", "--nsim", "8", "--prox-nsim", "4", "--repeat", "1")
+    assert all(v > 0 for v in figures["law_us"].values())
+    for case in ("far", "near"):
+        assert set(figures["proxsuite_us"][case]) == {"cold", "warm", "batch"}
+        assert all(v > 0 for v in figures["proxsuite_us"][case].values())
+    assert figures["max_disagreement"] >= 0

@@ -175,3 +175,31 @@ def test_a_qp_without_solution_is_recorded_as_qp_failed_not_raised(mj_model, pan
 def test_omega_reg_must_be_positive(panda, omega):
     with pytest.raises(ValueError, match="omega_reg"):
         CartesianQP(7, 500.0, omega_reg=omega, limits=panda.joint_limits(), dt=0.001)
+
+
+def test_with_active_limits_the_kernel_solves_the_qp_proxsuite_solves(mj_model, panda, rng):
+    """Near joint 4's upper limit and moving towards it, with a target beyond it, the velocity
+    damper binds: the compiled kernel's torque is M u + h + g for the u that proxsuite finds on
+    the same QP, written out independently in NumPy (``qp_problem``)."""
+    from controllers.cartesian_qp import qp_problem
+
+    limits = panda.joint_limits()
+    q = np.tile([0.0, -0.4, 0.0, -0.5, 0.0, 1.6, 0.8], (6, 1))
+    q[:, 3] = limits.q_upper[3] - rng.uniform(0.001, 0.02, 6)
+    v = rng.normal(scale=0.05, size=q.shape)
+    v[:, 3] = rng.uniform(0.2, 0.6, 6)  # towards the limit
+    target = q.copy()
+    target[:, 3] = limits.q_upper[3] + 0.3
+    controller = CartesianQP(7, 500.0, posture_kp=100.0, limits=limits, dt=0.001)
+    controller.reset(target, _kinematics(mj_model, target, np.zeros_like(q)))
+    kin = _kinematics(mj_model, q, v)
+    tau = controller.torque(kin, q, v).copy()
+    assert not controller.failed.any() and (controller._n_active[:, 0] > 0).all()
+    H, g, C, d = qp_problem(controller, kin, q, v)
+    for s in range(len(q)):
+        qp = proxsuite.proxqp.dense.QP(7, 0, C.shape[1])
+        qp.settings.eps_abs = 1e-10
+        qp.settings.eps_rel = 0.0
+        qp.init(H[s], g[s], None, None, C[s], d[s], np.full(C.shape[1], 1e20))
+        qp.solve()
+        np.testing.assert_allclose(tau[s], kin.M[s] @ qp.results.x + kin.bias[s], rtol=1e-6, atol=1e-6)
