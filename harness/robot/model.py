@@ -38,6 +38,10 @@ from harness.errors import RobotModelError
 from harness.robot import catalog
 
 TCP_SITE = "tcp"
+# Joint stops (MuJoCo's limit constraints) made stiff: a 2 ms time constant (MuJoCo's floor at
+# a 1 ms step) and an impedance of 0.9999 at once, instead of 20 ms and 0.9-0.95.
+STOP_SOLREF = (0.002, 1.0)
+STOP_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 _IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -286,22 +290,26 @@ class Robot:
             frozenset((e.attrib["link1"], e.attrib["link2"])) for e in root.iter("disable_collisions")
         )
 
-    def mujoco_model(self, dt: float, *, contacts: bool = False) -> mujoco.MjModel:
-        """The MuJoCo model of the arm, built once per time step and contact setting.
+    def mujoco_model(self, dt: float, *, contacts: bool = False, stops: bool = False) -> mujoco.MjModel:
+        """The MuJoCo model of the arm, built once per time step and setting.
 
         Args:
             dt: time step [s].
-            contacts: keep collision detection on (for the self-collision check). The campaign's
-                simulations run without contacts or joint-limit constraints: the robot moves by
+            contacts: keep collision detection and joint-limit constraints on (for the
+                self-collision check).
+            stops: keep the joint-limit constraints on, contacts off: a joint that reaches its
+                limit stays there (``[plant] joint_limits = "stop"``). The stops are made stiff
+                (:data:`STOP_SOLREF`, :data:`STOP_SOLIMP`), so that a joint held against one
+                passes it by micro-radians, not milliradians. Without either, the robot moves by
                 its rigid-body dynamics alone, and reaching a joint limit is detected, not
                 simulated.
         """
-        key = (dt, contacts)
+        key = (dt, contacts, stops)
         if key not in self._mujoco_models:
-            self._mujoco_models[key] = self._build_mujoco(dt, contacts)
+            self._mujoco_models[key] = self._build_mujoco(dt, contacts, stops)
         return self._mujoco_models[key]
 
-    def _build_mujoco(self, dt: float, contacts: bool) -> mujoco.MjModel:
+    def _build_mujoco(self, dt: float, contacts: bool, stops: bool = False) -> mujoco.MjModel:
         spec = mujoco.MjSpec.from_string(self._urdf_for_mujoco())
         locked = dict(self.description.locked_joints)
         # A URDF's equalities are its mimic tags: those of locked joints go first.
@@ -336,8 +344,14 @@ class Robot:
         )
         spec.option.timestep = dt
         disabled = mujoco.mjtDisableBit
+        if stops:
+            for joint in spec.joints:
+                joint.solref_limit = STOP_SOLREF
+                joint.solimp_limit = STOP_SOLIMP
         if not contacts:
-            spec.option.disableflags |= disabled.mjDSBL_CONTACT | disabled.mjDSBL_LIMIT
+            spec.option.disableflags |= disabled.mjDSBL_CONTACT
+        if not contacts and not stops:
+            spec.option.disableflags |= disabled.mjDSBL_LIMIT
         try:
             model = spec.compile()
         except ValueError as exc:

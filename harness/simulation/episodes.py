@@ -188,6 +188,7 @@ def simulate_episodes(
     settle_tol: float,
     max_joint_speed: float,
     settle_tol_rad: float | None = None,
+    stops: bool = False,
     nthread: int = 1,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
@@ -203,6 +204,8 @@ def simulate_episodes(
             counts as at rest [m].
         settle_tol_rad: largest spread of a joint over the settle window that still counts
             as at rest [rad or m]; None: only the tool is checked.
+        stops: the model's joint stops hold the joints (``Robot.mujoco_model(dt,
+            stops=True)``): reaching a limit is then part of the episode, not a failure.
         max_joint_speed: joint speed above which an episode counts as diverged [rad/s].
         nthread: MuJoCo threads stepping the batch.
     """
@@ -320,7 +323,7 @@ def simulate_episodes(
         q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
         diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
         diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
-        out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1)
+        out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1) & (not stops)
         qp_failed = controller.failed[active]
         newly_failed = active[(status[active] == Status.ok) & (diverged | out_of_range | qp_failed)]
         if len(newly_failed):
