@@ -33,6 +33,7 @@ exact to first order in the force, not beyond.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,7 +168,7 @@ def locked_compliance(
 
     Rows with a non-finite configuration give NaN.
     """
-    k, nv = q.shape
+    k = len(q)
     H = np.full((k, 3, 3), np.nan)
     rows = np.flatnonzero(np.isfinite(q).all(axis=1) & np.isfinite(q_star).all(axis=1))
     if len(rows) == 0:
@@ -180,9 +181,6 @@ def locked_compliance(
     for i, row in enumerate(rows):
         free = locked[row] == 0
         Jf = J_p[i][:, free]
-        with np.errstate(all="ignore"):
-            try:
-                H[row] = Jf @ np.linalg.solve(-K[i][np.ix_(free, free)], Jf.T)
-            except np.linalg.LinAlgError:
-                pass
+        with np.errstate(all="ignore"), contextlib.suppress(np.linalg.LinAlgError):
+            H[row] = Jf @ np.linalg.solve(-K[i][np.ix_(free, free)], Jf.T)
     return H
