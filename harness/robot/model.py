@@ -241,7 +241,7 @@ class Robot:
         self._idx_q = np.array([model.joints[j].idx_q for j in range(1, model.njoints)])
         _place_base(model, description.base_pose)
         self.pin_model = model
-        self._mujoco_models: dict[tuple[float, bool], mujoco.MjModel] = {}
+        self._mujoco_models: dict[tuple[float, bool, bool], mujoco.MjModel] = {}
 
     @property
     def name(self) -> str:
