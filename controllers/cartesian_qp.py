@@ -114,7 +114,7 @@ class CartesianQP(CartesianComputedTorque):
         kd: float | Sequence[float] | None = None,
         posture_kp: float | Sequence[float] = 100.0,
         posture_kd: float | Sequence[float] | None = None,
-        omega_reg: float | Sequence[float] = 1e-6,
+        omega_reg: float | Sequence[float] = 1e-9,
         reg_kd: float | Sequence[float] = 0.0,
         limit_damper: float | Sequence[float] = 0.05,
         *,

@@ -26,7 +26,12 @@ def test_step_cost_benchmark_runs_and_reports_every_figure():
         "step_cost.py", "--nsim", "4", "--steps", "30", "--repeat", "1", "--naive-episodes", "1"
     )
     assert figures["bare_us_per_env_step"] > 0 and figures["naive_us_per_env_step"] > 0
-    assert set(figures["controlled_us_per_env_step"]) == {"joint_ct", "cartesian_ct", "jacobian_transpose"}
+    assert set(figures["controlled_us_per_env_step"]) == {
+        "joint_ct",
+        "cartesian_ct",
+        "jacobian_transpose",
+        "cartesian_qp",
+    }
     assert all(v > 0 for v in figures["ratio_controlled_over_bare"].values())
     assert figures["ratio_naive_over_controlled"] > 0
     assert figures["nsim"] == 4 and figures["nthread"] == 1 and figures["mujoco_version"]

@@ -17,7 +17,12 @@ def test_the_shipped_scenarios_load():
     assert paper.n_configs == 1000 and smoke.n_configs < paper.n_configs
     assert paper.forces == smoke.forces and paper.timing == smoke.timing
     assert paper.forces.steps() == [(a, m) for a in "xyz" for m in (20.0, -20.0)]
-    assert [c.name for c in paper.controllers] == ["joint_ct", "cartesian_ct", "jacobian_transpose"]
+    assert [c.name for c in paper.controllers] == [
+        "joint_ct",
+        "cartesian_ct",
+        "jacobian_transpose",
+        "cartesian_qp",
+    ]
     assert paper.controllers == smoke.controllers
 
 
