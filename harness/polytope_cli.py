@@ -12,6 +12,8 @@ a scenario's, or the default scenario's), it prints:
 - with ``--tolerance``, the smallest diagonal gains that keep the whole deviation polytope in
   the tolerance box (:mod:`harness.prediction.gains`), and the polytope they give, which the
   rest of the output then describes;
+- with ``--exact``, the exact deviations at the box's vertices: the controlled robot's static
+  equilibrium under each vertex load (:mod:`harness.prediction.exact`);
 - with ``--simulate``, the settled deviations that MuJoCo simulates for the box's vertex
   forces with those gains, beside the predicted vertices.
 
@@ -101,6 +103,7 @@ class Request:
         margin: the polytope is fitted scaled by (1 + margin) [dimensionless].
         min_gain: a floor on computed gains (0: none).
         simulate: simulate the vertex forces.
+        exact: solve the controlled robot's equilibrium under each vertex force.
         gains: each controller's gains, as a scenario sets them.
         scenario: the scenario the robot, default gains, timing and criteria come from.
     """
@@ -115,6 +118,7 @@ class Request:
     simulate: bool
     gains: dict[str, dict[str, Any]]
     scenario: Any
+    exact: bool = False
 
 
 @dataclass(frozen=True)
@@ -224,6 +228,12 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
         help="simulate the box's vertex forces in MuJoCo with these gains (the scenario's timeline) "
         "and print the settled deviations",
     )
+    parser.add_argument(
+        "--exact",
+        action="store_true",
+        help="also the exact deviations at the box's vertices: the controlled robot's static "
+        "equilibrium under each vertex load, solved with Pinocchio",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     parser.add_argument("--plot", type=Path, help="write a 3-D picture of the polytope(s) to this PNG")
     args = parser.parse_args(argv)
@@ -289,6 +299,7 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
         simulate=bool(args.simulate),
         gains=gains,
         scenario=scenario,
+        exact=bool(args.exact),
     )
     return request, args
 
@@ -343,6 +354,8 @@ def analyse(request: Request) -> list[ControllerAnalysis]:
         analysis.vertex_deviations["predicted"] = polytope.vertex_points[0]
         if request.max_deviation is not None:
             analysis.admissible = _admissible(controller, M, J, request, name)
+        if request.exact:
+            analysis.vertex_deviations["exact"] = _exact(robot, controller, request)
         if request.simulate:
             analysis.simulation = _simulate(robot, controller, dynamics, request, polytope)
             analysis.vertex_deviations["simulated"] = analysis.simulation.dev_sim
@@ -371,6 +384,20 @@ def _admissible(
             f"--max-deviation: the compliance H of {name} at q = [{q}] is singular (condition number "
             f"{exc.cond[0]:.3g}): no admissible-force polytope (eq. 20)"
         ) from None
+
+
+def _exact(robot: Any, controller: Controller, request: Request) -> np.ndarray:
+    """The tool deviations [m] (V, 3) at the equilibria under the box's vertex loads; NaN
+    where no rest was found."""
+    from harness.prediction.exact import predict_exact
+    from harness.prediction.pinocchio_kinematics import PinocchioKinematics
+
+    loads = request.load_box.vertices()
+    q_star = np.broadcast_to(request.q, (len(loads), robot.nv)).copy()
+    prediction = predict_exact(
+        controller, PinocchioKinematics(robot), q_star, loads, dt=request.scenario.timing.dt
+    )
+    return prediction.dev_world
 
 
 def _simulate(

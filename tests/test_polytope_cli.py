@@ -275,3 +275,22 @@ def test_paper_fig1(capsys, tmp_path):
     for panel in fig1.fig1_panels():
         H = panel.polytope.H[0]
         assert panel.polytope.volume[0] == pytest.approx(8.0 * abs(np.linalg.det(H)), rel=1e-12)
+
+
+def test_exact_gives_the_equilibrium_deviations_at_the_vertices(capsys):
+    """--exact adds the deviations at the controlled robot's static equilibria under the vertex
+    forces: for jacobian_transpose they are the linear polytope's vertices (eq. 18 is exact);
+    for cartesian_ct they differ from them by the change of Λ over the deviation, millimetres
+    to centimetres at these 35 N vertex forces, while keeping their size within a factor of 2."""
+    exact = {}
+    for name in ("jacobian_transpose", "cartesian_ct"):
+        doc = _json(capsys, "--controller", name, "--q", Q1, "--force-box", "20,20,20", "--exact")
+        vertices = np.array(doc["vertex_deviations"]["predicted"])
+        exact[name] = np.array(doc["vertex_deviations"]["exact"])
+        assert exact[name].shape == (8, 3) and np.isfinite(exact[name]).all()
+        if name == "jacobian_transpose":
+            np.testing.assert_allclose(exact[name], vertices, atol=1e-9)
+        else:
+            gap = np.linalg.norm(exact[name] - vertices, axis=1)
+            ratio = np.linalg.norm(exact[name], axis=1) / np.linalg.norm(vertices, axis=1)
+            assert gap.min() > 1e-3 and (ratio > 0.5).all() and (ratio < 2.0).all()
