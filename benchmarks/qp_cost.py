@@ -28,15 +28,13 @@ import statistics
 import sys
 import time
 
-import mujoco
-import mujoco.batch
 import numpy as np
 import proxsuite
 
 from controllers import CartesianComputedTorque, CartesianQP
 from controllers.cartesian_qp import qp_problem
-from harness.robot.kinematics import KinematicsReader
-from harness.robot.model import TCP_SITE, load_robot
+from harness.robot.kinematics import kinematics_at
+from harness.robot.model import load_robot
 
 EPS = 1e-6  # proxsuite's absolute tolerance (the harness's solver is exact to 1e-9 on C u − d)
 
@@ -54,15 +52,6 @@ def _states(robot, n: int, near: bool, rng: np.random.Generator):
         v[:, 3] = rng.uniform(0.2, 0.6, n)
         target[:, 3] = limits.q_upper[3] + 0.3
     return q, v, target
-
-
-def _kinematics(model, q, v):
-    batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
-    reader = KinematicsReader(model, batch, TCP_SITE)
-    batch.bind("qpos")[:] = q
-    batch.bind("qvel")[:] = v
-    batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-    return reader.update()
 
 
 def _time(call, repeat: int, per: int) -> float:
@@ -135,15 +124,15 @@ def main(argv: list[str] | None = None) -> int:
     for case in ("far", "near"):
         q, v, target = _states(robot, args.nsim, case == "near", rng)
         controller = CartesianQP(robot.nv, 500.0, posture_kp=100.0, limits=robot.joint_limits(), dt=0.001)
-        controller.reset(target, _kinematics(model, target, np.zeros_like(q)))
-        kin = _kinematics(model, q, v)
+        controller.reset(target, kinematics_at(model, target, np.zeros_like(q)))
+        kin = kinematics_at(model, q, v)
         tau = controller.torque(kin, q, v).copy()  # compiles, and warms the active sets
         law[case] = (
             _time(lambda c=controller, k=kin, q=q, v=v: c.torque(k, q, v), args.repeat, args.nsim) * 1e6
         )
         if case == "far":
             reference = CartesianComputedTorque(robot.nv, 500.0, posture_kp=100.0)
-            reference.reset(target, _kinematics(model, target, np.zeros_like(q)))
+            reference.reset(target, kinematics_at(model, target, np.zeros_like(q)))
             reference.torque(kin, q, v)
             law["cartesian_ct_far"] = (
                 _time(lambda r=reference, k=kin, q=q, v=v: r.torque(k, q, v), args.repeat, args.nsim) * 1e6

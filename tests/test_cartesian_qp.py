@@ -10,7 +10,7 @@ import proxsuite
 import pytest
 
 from controllers import CartesianComputedTorque, CartesianQP
-from harness.robot.kinematics import KinematicsReader
+from harness.robot.kinematics import KinematicsReader, kinematics_at
 from harness.robot.model import TCP_SITE, JointLimits
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
 from harness.simulation.small_linalg import jit
@@ -86,23 +86,14 @@ def test_contradictory_constraints_are_reported_infeasible():
     assert status[0] == QP_INFEASIBLE
 
 
-def _kinematics(model, q, v):
-    batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
-    reader = KinematicsReader(model, batch, TCP_SITE)
-    batch.bind("qpos")[:] = q
-    batch.bind("qvel")[:] = v
-    batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-    return reader.update()
-
-
 def test_without_an_active_limit_the_qp_gives_cartesian_ct_torques(mj_model, panda, rng):
     """Far from every limit and with ω_reg → 0, the QP's torque is cartesian_ct's (the
     regularisation is weighted by M⁻¹, so the null-space posture is the same), to 10⁻⁶ N·m."""
     q_star = random_configurations(mj_model, rng, 12, margin=0.6)
     q = q_star + rng.normal(scale=0.01, size=q_star.shape)
     v = rng.normal(scale=0.05, size=q_star.shape)
-    kin_star = _kinematics(mj_model, q_star, np.zeros_like(q_star))
-    kin = _kinematics(mj_model, q, v)
+    kin_star = kinematics_at(mj_model, q_star, np.zeros_like(q_star))
+    kin = kinematics_at(mj_model, q, v)
     reference = CartesianComputedTorque(7, 500.0, posture_kp=100.0)
     qp = CartesianQP(7, 500.0, posture_kp=100.0, omega_reg=1e-10, limits=panda.joint_limits(), dt=0.001)
     for controller in (reference, qp):
@@ -191,8 +182,8 @@ def test_with_active_limits_the_kernel_solves_the_qp_proxsuite_solves(mj_model, 
     target = q.copy()
     target[:, 3] = limits.q_upper[3] + 0.3
     controller = CartesianQP(7, 500.0, posture_kp=100.0, limits=limits, dt=0.001)
-    controller.reset(target, _kinematics(mj_model, target, np.zeros_like(q)))
-    kin = _kinematics(mj_model, q, v)
+    controller.reset(target, kinematics_at(mj_model, target, np.zeros_like(q)))
+    kin = kinematics_at(mj_model, q, v)
     tau = controller.torque(kin, q, v).copy()
     assert not controller.failed.any() and (controller._n_active[:, 0] > 0).all()
     H, g, C, d = qp_problem(controller, kin, q, v)

@@ -9,8 +9,6 @@ singularities, joint limits and beyond reach the solver reports what it found as
 
 from __future__ import annotations
 
-import mujoco
-import mujoco.batch
 import numpy as np
 import pytest
 
@@ -21,8 +19,7 @@ from harness.prediction.linear import predict_deviation
 from harness.prediction.newton import solve_newton
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.prediction.stability import linear_stability
-from harness.robot.kinematics import KinematicsReader
-from harness.robot.model import TCP_SITE
+from harness.robot.kinematics import kinematics_at
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
 from tests.conftest import random_configurations
 
@@ -51,14 +48,6 @@ def _axis_forces(magnitude: float, configs: np.ndarray = CONFIGS) -> tuple[np.nd
     return np.repeat(configs, 3, axis=0), np.tile(np.eye(3) * magnitude, (len(configs), 1))
 
 
-def _mujoco_kinematics(model, q):
-    batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
-    reader = KinematicsReader(model, batch, TCP_SITE)
-    batch.bind("qpos")[:] = q
-    batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-    return reader.update()
-
-
 def _simulate(model, controller, q, force, force_s=2.0):
     timeline = Timeline.from_seconds(DT, 0.05, force_s, 0.02, 50, 0.1)
     return simulate_episodes(model, controller, q, force, timeline, settle_tol=1e-8, max_joint_speed=20.0)
@@ -70,10 +59,10 @@ def test_pinocchio_kinematics_are_the_simulators(mj_model, kinematics, rng):
     at configurations away from q*."""
     q_star = random_configurations(mj_model, rng, 4)
     q = q_star + rng.normal(scale=0.03, size=q_star.shape)
-    mine, theirs = kinematics.at_rest(q), _mujoco_kinematics(mj_model, q)
+    mine, theirs = kinematics.at_rest(q), kinematics_at(mj_model, q)
     for name in ("p_world_tcp", "R_world_tcp", "J_world_tcp", "M", "gravity", "bias"):
         np.testing.assert_allclose(getattr(mine, name), getattr(theirs, name), atol=1e-11, err_msg=name)
-    star_mine, star_theirs = kinematics.at_rest(q_star), _mujoco_kinematics(mj_model, q_star)
+    star_mine, star_theirs = kinematics.at_rest(q_star), kinematics_at(mj_model, q_star)
     for a, b in zip(_controllers(), _controllers(), strict=True):
         a.reset(q_star, star_mine)
         b.reset(q_star, star_theirs)

@@ -6,18 +6,9 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.robot.kinematics import KinematicsReader, rotation_log
+from harness.robot.kinematics import kinematics_at, rotation_log
 from harness.robot.model import TCP_SITE
 from tests.conftest import random_configurations
-
-
-def _batch_at(model, q, v):
-    batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
-    reader = KinematicsReader(model, batch, TCP_SITE)
-    batch.bind("qpos")[:] = q
-    batch.bind("qvel")[:] = v
-    batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-    return reader.update()
 
 
 def _site_jacobian(model, q):
@@ -32,7 +23,7 @@ def _site_jacobian(model, q):
 def test_jacobian_mass_matrix_and_gravity_match_mujoco(mj_model, rng):
     """J, M and g of the batch equal mj_jacSite, mj_fullM and qfrc_bias at rest."""
     q = random_configurations(mj_model, rng, 5, margin=0.0)
-    kin = _batch_at(mj_model, q, np.zeros_like(q))
+    kin = kinematics_at(mj_model, q, np.zeros_like(q))
     for i in range(len(q)):
         J, data = _site_jacobian(mj_model, q[i])
         M = np.zeros((mj_model.nv, mj_model.nv))
@@ -46,7 +37,7 @@ def test_jdot_qdot_matches_finite_differences(mj_model, rng):
     """J̇q̇ equals the central finite difference of J along q̇, times q̇."""
     q = random_configurations(mj_model, rng, 3)
     v = rng.normal(size=q.shape)
-    kin = _batch_at(mj_model, q, v)
+    kin = kinematics_at(mj_model, q, v)
     h = 1e-6
     for i in range(len(q)):
         J_plus, _ = _site_jacobian(mj_model, q[i] + h * v[i])

@@ -3,16 +3,14 @@ space, so the posture task has nothing to act on, and the static laws still hold
 
 from __future__ import annotations
 
-import mujoco
-import mujoco.batch
 import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque, JacobianTranspose
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.linear import predict_deviation
-from harness.robot.kinematics import KinematicsReader, pose_error
-from harness.robot.model import TCP_SITE, RobotDescription, load_robot
+from harness.robot.kinematics import kinematics_at, pose_error
+from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
 
 # Elbow bent, wrist away from its singularity (wrist 2 far from 0 and ±π).
@@ -24,24 +22,15 @@ def ur5():
     return load_robot(RobotDescription.shipped("ur5"))
 
 
-def _kinematics(model, q, v):
-    batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
-    reader = KinematicsReader(model, batch, TCP_SITE)
-    batch.bind("qpos")[:] = q
-    batch.bind("qvel")[:] = v
-    batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-    return reader.update()
-
-
 def test_cartesian_ct_is_plain_task_space_inverse_dynamics(ur5, rng):
     """With a square, invertible J the law is τ = M J⁻¹ (ẍ_d − J̇q̇) + h + g, whatever the
     posture gains: they are ignored."""
     model = ur5.mujoco_model(0.001)
     q_star = UR5_CONFIGS
-    kin_star = _kinematics(model, q_star, np.zeros_like(q_star))
+    kin_star = kinematics_at(model, q_star, np.zeros_like(q_star))
     q = q_star + rng.normal(scale=0.02, size=q_star.shape)
     v = rng.normal(scale=0.1, size=q_star.shape)
-    kin = _kinematics(model, q, v)
+    kin = kinematics_at(model, q, v)
     torques = []
     for posture_kp in (100.0, 0.0, 5000.0):
         controller = CartesianComputedTorque(6, 500.0, posture_kp=posture_kp)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from harness.simulation.small_linalg import jit, kernel_cache
@@ -143,6 +144,20 @@ class KinematicsReader:
             s.gravity,
         )
         return s
+
+
+def kinematics_at(
+    model: mujoco.MjModel, q: np.ndarray, qdot: np.ndarray | None = None, site: str = "tcp"
+) -> BatchKinematics:
+    """The kinematics of configurations q [rad] (n, nv) at velocities ``qdot`` [rad/s] (at
+    rest when None), every field, read through a batch of their own (for checks and
+    benchmarks; a simulation reads its own batch)."""
+    batch = mujoco.batch.Batch(model, len(q), 1, persistent=True)
+    reader = KinematicsReader(model, batch, site)
+    batch.bind("qpos")[:] = q
+    batch.bind("qvel")[:] = 0.0 if qdot is None else qdot
+    batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    return reader.update()
 
 
 @kernel_cache
