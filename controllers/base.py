@@ -37,6 +37,22 @@ def gain_vector(values: float | Sequence[float], length: int, name: str) -> np.n
     return array.copy()
 
 
+def gain_matrix(values: object, size: int, name: str) -> np.ndarray:
+    """A full gain matrix, ``size`` × ``size``, or one per simulation, (k, size, size).
+
+    Raises:
+        ValueError: the gain has another shape, or is not finite.
+    """
+    array = np.asarray(values, dtype=float)
+    if array.ndim not in (2, 3) or array.shape[-2:] != (size, size):
+        raise ValueError(
+            f"gain {name} as a matrix needs {size} × {size} values (or k of them), got shape {array.shape}"
+        )
+    if not np.isfinite(array).all():
+        raise ValueError(f"gain {name} must be finite")
+    return array.copy()
+
+
 class Controller(ABC):
     """A torque controller holding a batch of episodes at their commanded configurations.
 
@@ -127,6 +143,22 @@ class Controller(ABC):
         """
         raise NotImplementedError(f"controller {self.name!r} gives no wrench compliance")
 
+    def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """Static compliance of the whole tool pose to a whole wrench, (k, 6, 6).
+
+        Args:
+            M: joint-space inertia [kg·m²], (k, nv, nv).
+            J_world_tcp: world-aligned tool Jacobian, linear rows first, (k, 6, nv).
+
+        Returns:
+            H such that the static deviation of the tool pose, δx = (p − p*; log(R R*ᵀ))
+            [m; rad] in world axes, is ``H w`` for a wrench ``w = (f, τ)`` [N; N·m] applied at
+            the tool point in world axes. Its first three rows are :meth:`wrench_compliance`.
+            Its inverse is the tool's 6-D stiffness, the ``K_i`` that several arms holding
+            one object sum (eq. 21), once moved to a common point.
+        """
+        raise NotImplementedError(f"controller {self.name!r} gives no pose compliance")
+
 
 @dataclass(frozen=True)
 class ToolPoseTarget:
@@ -149,3 +181,24 @@ class ToolPoseTarget:
 def critical_damping(kp: np.ndarray) -> np.ndarray:
     """Damping 2√kp [1/s] that makes ë + kd ė + kp e = 0 critically damped, kp in [1/s²]."""
     return 2.0 * np.sqrt(kp)
+
+
+def critical_damping_full(K: np.ndarray) -> np.ndarray:
+    """Damping 2 K^½ [1/s] that makes every mode of ë + D ė + K e = 0 critically damped, for
+    full matrices K [1/s²], (m, m) or (k, m, m), with real positive eigenvalues: the principal
+    square root V Σ^½ V⁻¹ of K = V Σ V⁻¹, which commutes with K and has the square roots of its
+    eigenvalues, so that each eigenvector of K is a critically damped mode. (A diagonal K gives
+    V = I and D = 2√K exactly.)
+
+    Raises:
+        ValueError: some K has a complex or non-positive eigenvalue (no real square root damps
+            it critically), or cannot be diagonalised.
+    """
+    w, V = np.linalg.eig(K)
+    scale = np.abs(w).max(axis=-1, keepdims=True)
+    if np.any(np.abs(w.imag) > 1e-9 * scale) or np.any(w.real <= 0):
+        raise ValueError(f"a full gain matrix needs real positive eigenvalues for critical damping, got {w}")
+    V = V.real
+    if np.any(np.linalg.cond(V) > 1e8):
+        raise ValueError("a full gain matrix that cannot be diagonalised has no critical damping")
+    return 2.0 * np.matmul(V * np.sqrt(w.real)[..., None, :], np.linalg.inv(V))

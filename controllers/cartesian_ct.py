@@ -15,6 +15,10 @@ the posture task the null space drifts under the force and most episodes end on 
 An arm of six joints or fewer has no null space left by the 6-D task: M⁻¹Jᵀ Λ J = I, the
 posture term cancels exactly, and the law is plain task-space inverse dynamics. The posture is
 then not computed at all (it would only add round-off), and its gains are ignored.
+
+K_Px is diagonal as a rule (six gains); it may also be a full 6 × 6 matrix, as the gains of an
+arm that compensates another's loss of stiffness (eq. 23) are. Eq. 13 holds as it is:
+ε̂ = K_Px⁻¹ J M⁻¹ Jᵀ f, the task error obeying ë + K_Dx ė + K_Px e = J M⁻¹ Jᵀ f.
 """
 
 from __future__ import annotations
@@ -25,7 +29,17 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, critical_damping, gain_vector
+from controllers.base import (
+    JOINT,
+    TASK,
+    TASK_DIM,
+    Controller,
+    ToolPoseTarget,
+    critical_damping,
+    critical_damping_full,
+    gain_matrix,
+    gain_vector,
+)
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 from harness.simulation.small_linalg import (
     cholesky,
@@ -42,8 +56,14 @@ class CartesianComputedTorque(Controller):
 
     Args:
         n_joints: the robot's joints.
-        kp: pose stiffness K_Px [1/s²], (6,) or a scalar: translation x, y, z, then rotation.
-        kd: pose damping K_Dx [1/s], (6,) or a scalar; critical when None.
+        kp: pose stiffness K_Px [1/s²], (6,) or a scalar: translation x, y, z, then rotation;
+            or a full (6, 6) matrix (row i: the task acceleration of coordinate i per unit
+            error of each coordinate), whose eigenvalues must be real and positive; or one
+            such matrix per simulation, (n, 6, 6), in the order of the batch.
+        kd: pose damping K_Dx [1/s], (6,) or a scalar, or (6, 6) or (n, 6, 6) with a full
+            ``kp``; critical when None: 2√kp, or with a full ``kp`` its principal square root
+            2 K_Px^½, so that every mode of ë + K_Dx ė + K_Px e = 0 is critically damped (for
+            per-simulation gains, computed when the batch starts).
         posture_kp: posture stiffness [1/s²], (n_joints,) or a scalar.
         posture_kd: posture damping [1/s], (n_joints,) or a scalar; critical when None.
     """
@@ -57,14 +77,26 @@ class CartesianComputedTorque(Controller):
     def __init__(
         self,
         n_joints: int,
-        kp: float | Sequence[float],
-        kd: float | Sequence[float] | None = None,
+        kp: float | Sequence[float] | Sequence[Sequence[float]] | np.ndarray,
+        kd: float | Sequence[float] | Sequence[Sequence[float]] | np.ndarray | None = None,
         posture_kp: float | Sequence[float] = 100.0,
         posture_kd: float | Sequence[float] | None = None,
     ) -> None:
         super().__init__(n_joints)
-        self.kp = gain_vector(kp, TASK_DIM, "kp")
-        self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, TASK_DIM, "kd")
+        self.full_gains = np.ndim(kp) >= 2
+        if self.full_gains:
+            self.kp = gain_matrix(kp, TASK_DIM, "kp")
+            if kd is not None:
+                self.kd = gain_matrix(kd, TASK_DIM, "kd")
+            elif self.kp.ndim == 2:
+                self.kd = critical_damping_full(self.kp)
+            else:
+                self.kd = np.zeros(0)  # per simulation: computed by reset
+            self._kd_critical = kd is None
+            self._gain_rows = (np.zeros((0, 6, 6)), np.zeros((0, 6, 6)))
+        else:
+            self.kp = gain_vector(kp, TASK_DIM, "kp")  # type: ignore[arg-type]
+            self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, TASK_DIM, "kd")  # type: ignore[arg-type]
         self.posture_kp = gain_vector(posture_kp, n_joints, "posture_kp")
         self.posture_kd = (
             critical_damping(self.posture_kp)
@@ -77,7 +109,7 @@ class CartesianComputedTorque(Controller):
     def resolved_gains(self) -> dict[str, object]:
         return {
             "kp": self.kp.tolist(),
-            "kd": self.kd.tolist(),
+            "kd": self.kd.tolist() if len(self.kd) else "critical: 2 K_Px^½ per simulation",
             "posture_kp": self.posture_kp.tolist(),
             "posture_kd": self.posture_kd.tolist(),
         }
@@ -85,11 +117,22 @@ class CartesianComputedTorque(Controller):
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
         self._start(q_star)
         self._target = ToolPoseTarget.hold(kin)
+        if self.full_gains:
+            n = len(q_star)
+            if self.kp.ndim == 3 and len(self.kp) != n:
+                raise ValueError(f"{len(self.kp)} gain matrices for a batch of {n} simulations")
+            if self.kp.ndim == 3 and self._kd_critical and len(self.kd) != n:
+                self.kd = critical_damping_full(self.kp)
+            self._gain_rows = (
+                np.broadcast_to(self.kp, (n, 6, 6)),
+                np.broadcast_to(self.kd, (n, 6, 6)),
+            )
 
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
     ) -> np.ndarray:
-        _cartesian_kernel(self.n_joints)(
+        kernel = _cartesian_kernel_full_gains if self.full_gains else _cartesian_kernel
+        kernel(self.n_joints)(
             self._rows(ids),
             kin.J_world_tcp,
             kin.twist,
@@ -103,8 +146,7 @@ class CartesianComputedTorque(Controller):
             qpos,
             qvel,
             self._q_star,
-            self.kp,
-            self.kd,
+            *(self._gain_rows if self.full_gains else (self.kp, self.kd)),
             self.posture_kp,
             self.posture_kd,
             self._tau,
@@ -112,6 +154,8 @@ class CartesianComputedTorque(Controller):
         return self._tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        if self.full_gains:
+            return self.pose_compliance(M, J_world_tcp)[:, :3, :3]
         J = J_world_tcp[:, :3, :]
         A = np.matmul(J, np.linalg.solve(M, J.transpose(0, 2, 1)))  # J M⁻¹ Jᵀ, position block
         return A / self.kp[:3, None]
@@ -119,9 +163,22 @@ class CartesianComputedTorque(Controller):
     def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         """The position rows of eq. 13 on the whole wrench, (K_Px⁻¹ J M⁻¹ Jᵀ)_{1:3, :}: the
         6-D task couples a tool torque into the position through Λ⁻¹."""
+        if self.full_gains:
+            return self.pose_compliance(M, J_world_tcp)[:, :3, :]
         J = J_world_tcp
         A = np.matmul(J[:, :3, :], np.linalg.solve(M, J.transpose(0, 2, 1)))  # (J M⁻¹ Jᵀ)_{1:3, :}
         return A / self.kp[:3, None]
+
+    def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """Eq. 13 on the whole pose and wrench, K_Px⁻¹ Λ⁻¹ = K_Px⁻¹ J M⁻¹ Jᵀ; its inverse, the
+        tool's 6-D stiffness, is Λ K_Px (eq. 22's term for this arm). With one gain matrix per
+        simulation, row i of ``M`` and ``J_world_tcp`` goes with gain matrix i."""
+        J = J_world_tcp
+        A = np.matmul(J, np.linalg.solve(M, J.transpose(0, 2, 1)))  # Λ⁻¹ = J M⁻¹ Jᵀ
+        if self.full_gains:
+            return np.linalg.solve(np.broadcast_to(self.kp, A.shape), A)
+        return A / self.kp[:, None]
+
 
 @kernel_cache
 def _cartesian_kernel(nv: int):
@@ -132,6 +189,18 @@ def _cartesian_kernel(nv: int):
     X = M⁻¹ Jᵀ and Λ⁻¹ = J X by Cholesky; y = Λ b; τ = M q̈_p + Jᵀ y + h + g (since
     M q̈_d = M q̈_p + M M⁻¹ Jᵀ y).
     """
+    return _build_cartesian_kernel(nv, full_gains=False)
+
+
+@kernel_cache
+def _cartesian_kernel_full_gains(nv: int):
+    """:func:`_cartesian_kernel` with full 6 × 6 matrices K_Px and K_Dx, one per simulation."""
+    return _build_cartesian_kernel(nv, full_gains=True)
+
+
+def _build_cartesian_kernel(nv: int, full_gains: bool):
+    """The kernel of :func:`_cartesian_kernel`; ``full_gains`` is a constant of the compiled
+    code, so the diagonal law compiles to exactly what it was."""
     null_space = nv > TASK_DIM
 
     @jit
@@ -151,7 +220,12 @@ def _cartesian_kernel(nv: int):
                 for j in range(nv):
                     qdd[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
             for i in range(6):
-                acc = kp[i] * e[i] - kd[i] * twist[s, i] - jdq[s, i]
+                if full_gains:
+                    acc = -jdq[s, i]
+                    for k in range(6):
+                        acc += kp[s, i, k] * e[k] - kd[s, i, k] * twist[s, k]
+                else:
+                    acc = kp[i] * e[i] - kd[i] * twist[s, i] - jdq[s, i]
                 if null_space:
                     for j in range(nv):
                         acc -= J[s, i, j] * qdd[j]

@@ -121,6 +121,10 @@ class JacobianTranspose(Controller):
         H[:, :3] = np.diag(1.0 / self.kp[:3])
         return np.broadcast_to(H, (len(M), 3, 6)).copy()
 
+    def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """Eq. 18 on the whole pose, K_Px⁻¹: at rest K (x* ⊖ x) = −w coordinate by coordinate."""
+        return np.broadcast_to(np.diag(1.0 / self.kp), (len(M), 6, 6)).copy()
+
 
 def _sqrtm_spd(A: np.ndarray) -> np.ndarray:
     """Square roots of symmetric positive-definite matrices, (n, k, k)."""

@@ -66,6 +66,12 @@ class JointComputedTorque(Controller):
         dq_per_w = np.linalg.solve(M, J_world_tcp.transpose(0, 2, 1)) / self.kp[:, None]
         return np.matmul(J_world_tcp[:, :3, :], dq_per_w)
 
+    def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
+        """Eq. 8 on the whole pose, J K_Pq⁻¹ M⁻¹ Jᵀ (first order in the joint deviation)."""
+        dq_per_w = np.linalg.solve(M, J_world_tcp.transpose(0, 2, 1)) / self.kp[:, None]
+        return np.matmul(J_world_tcp, dq_per_w)
+
+
 @kernel_cache
 def _joint_kernel(nv: int):
     """τ = M (K_Pq (q* − q) − K_Dq q̇) + h + g for each simulation of ``ids``."""

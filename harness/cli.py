@@ -71,7 +71,8 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
     from harness.campaign.executors import EXECUTORS
     from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
-    from harness.campaign.scenario import load_scenario
+    from harness.campaign.scenario import load_campaign_scenario
+    from harness.campaign.two_arm_scenario import TwoArmScenario
 
     parser = argparse.ArgumentParser(
         prog="run-campaign",
@@ -121,14 +122,20 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         print(message, file=sys.stderr, flush=True)
 
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_campaign_scenario(args.scenario)
         out_dir = args.out if args.out is not None else Path("results") / scenario.name
         start = time.perf_counter()
-        log(
-            f"campaign {scenario.name}: {scenario.n_configs} configurations, "
-            f"{len(scenario.forces.steps())} force steps, "
-            f"{len(scenario.controllers)} controllers -> {out_dir} ({executor} executor)"
-        )
+        if isinstance(scenario, TwoArmScenario):
+            log(
+                f"two-arm campaign {scenario.name}: {scenario.n_configs} configurations, "
+                f"{len(scenario.variants())} gain variants -> {out_dir} ({executor} executor)"
+            )
+        else:
+            log(
+                f"campaign {scenario.name}: {scenario.n_configs} configurations, "
+                f"{len(scenario.forces.steps())} force steps, "
+                f"{len(scenario.controllers)} controllers -> {out_dir} ({executor} executor)"
+            )
         summary = run_campaign(
             scenario,
             out_dir,
@@ -146,7 +153,12 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     except HarnessError as exc:
         print(f"run-campaign: error: {exc}", file=sys.stderr)
         return 2
-    print(summary_table(summary))
+    if summary.get("kind") == "two_arms":
+        from harness.analysis.report_two_arms import summary_table as two_arm_table
+
+        print(two_arm_table(summary))
+    else:
+        print(summary_table(summary))
     print(f"wall time {time.perf_counter() - start:.1f} s; results in {out_dir}")
     return 0
 

@@ -13,7 +13,7 @@ import signal
 import threading
 from collections.abc import Iterable, Iterator
 
-from harness.campaign.shard import ShardOutput, ShardTask, run_shard
+from harness.campaign.shard import AnyTask, ShardOutput, run_shard
 from harness.errors import HarnessError
 
 EXECUTORS = ("local", "dask")
@@ -33,7 +33,7 @@ def _ignore_sigint() -> None:
 
 
 def run_local(
-    tasks: Iterable[ShardTask], workers: int, interrupted: threading.Event | None = None
+    tasks: Iterable[AnyTask], workers: int, interrupted: threading.Event | None = None
 ) -> Iterator[ShardOutput]:
     """Run the tasks on ``workers`` processes of this machine (in this process for 1).
 
@@ -81,7 +81,7 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 
 
 def run_dask(
-    tasks: Iterable[ShardTask],
+    tasks: Iterable[AnyTask],
     *,
     scheduler: str | None = None,
     workers: int = 1,

@@ -27,7 +27,8 @@ from harness.analysis import containment, statistics
 from harness.campaign import store
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
-from harness.campaign.shard import Shard, ShardOutput, ShardTask
+from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
+from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.errors import CampaignInterruptedError, OutputError
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.collision import SelfCollisionChecker
@@ -94,7 +95,11 @@ def prepare_output(out_dir: Path) -> None:
 
 
 def open_output(
-    scenario: Scenario, out_dir: Path, shard_configs: int, overwrite: bool, log: Callable[[str], None]
+    scenario: Scenario | TwoArmScenario,
+    out_dir: Path,
+    shard_configs: int,
+    overwrite: bool,
+    log: Callable[[str], None],
 ) -> dict[str, Any]:
     """Check that ``out_dir`` may receive this campaign; return the manifest to run under.
 
@@ -136,7 +141,7 @@ def open_output(
 
 
 def run_campaign(
-    scenario: Scenario,
+    scenario: Scenario | TwoArmScenario,
     out_dir: Path,
     *,
     executor: str = "local",
@@ -150,7 +155,7 @@ def run_campaign(
     """Run every shard not yet done, then write configs, profile, summary and manifest.
 
     Args:
-        scenario: the campaign.
+        scenario: the campaign, of one arm or of two (:mod:`harness.campaign.two_arm_campaign`).
         out_dir: its output directory.
         executor: ``local`` (this machine's processes) or ``dask``.
         workers: worker processes (``local``, or ``dask`` without ``scheduler``).
@@ -169,8 +174,14 @@ def run_campaign(
     """
     start = time.perf_counter()
     manifest = open_output(scenario, out_dir, shard_configs, overwrite, log)
-    plan = plan_campaign(scenario, manifest["shard_configs"])
-    tasks = shard_tasks(scenario, plan)
+    tasks: list[AnyTask]
+    if isinstance(scenario, TwoArmScenario):
+        from harness.campaign import two_arm_campaign
+
+        tasks = list(two_arm_campaign.shard_tasks(scenario, manifest["shard_configs"]))
+    else:
+        plan = plan_campaign(scenario, manifest["shard_configs"])
+        tasks = list(shard_tasks(scenario, plan))
     removed = store.remove_temporary_files(out_dir)
     if removed:
         log(f"removed {removed} partly written files of an interrupted run")
@@ -201,7 +212,10 @@ def run_campaign(
                 raise KeyboardInterrupt
         except KeyboardInterrupt:
             raise CampaignInterruptedError(done, len(tasks), out_dir) from None
-    summary = finalize(scenario, plan, out_dir)
+    if isinstance(scenario, TwoArmScenario):
+        summary = two_arm_campaign.finalize(scenario, out_dir)
+    else:
+        summary = finalize(scenario, plan, out_dir)
     manifest["complete"] = True
     manifest["wall_time_s"] = time.perf_counter() - start
     store.write_json(manifest, out_dir / store.MANIFEST)
@@ -209,7 +223,7 @@ def run_campaign(
 
 
 def _execute(
-    tasks: list[ShardTask], executor: str, workers: int, scheduler: str | None, interrupted: threading.Event
+    tasks: list[AnyTask], executor: str, workers: int, scheduler: str | None, interrupted: threading.Event
 ) -> Iterator[ShardOutput]:
     if executor == "dask":
         return run_dask(tasks, scheduler=scheduler, workers=workers, interrupted=interrupted)
@@ -299,7 +313,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     return summary
 
 
-def _new_manifest(scenario: Scenario, shard_configs: int) -> dict[str, Any]:
+def _new_manifest(scenario: Scenario | TwoArmScenario, shard_configs: int) -> dict[str, Any]:
     versions: dict[str, str | None] = {}
     for name in _VERSIONED:
         try:

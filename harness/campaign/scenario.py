@@ -19,7 +19,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from harness.errors import RobotModelError, ScenarioError
 from harness.prediction.polytopes import Box
 from harness.robot import catalog
 from harness.robot.model import DEFAULT_ROBOT, RobotDescription, load_robot
+
+if TYPE_CHECKING:
+    from harness.campaign.two_arm_scenario import TwoArmScenario
 
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
@@ -233,6 +236,40 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: the file is unreadable or any key is unknown, mistyped or out of range.
     """
     path = Path(path)
+    data = read_toml(path)
+    if TWO_ARMS in data:
+        raise ScenarioError(
+            path, TWO_ARMS, "is a two-arm scenario: run it with run-campaign; this command takes one arm"
+        )
+    return _Parser(path).scenario(data)
+
+
+# The table that makes a scenario a two-arm one (see harness.campaign.two_arm_scenario).
+TWO_ARMS = "two_arms"
+
+
+def load_campaign_scenario(path: str | Path) -> Scenario | TwoArmScenario:
+    """Read and validate a scenario file of either kind: one arm, or two arms holding a load
+    (a ``[two_arms]`` table).
+
+    Raises:
+        ScenarioError: as :func:`load_scenario`, for either kind.
+    """
+    path = Path(path)
+    data = read_toml(path)
+    if TWO_ARMS in data:
+        from harness.campaign.two_arm_scenario import parse_two_arm_scenario
+
+        return parse_two_arm_scenario(path, data)
+    return _Parser(path).scenario(data)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """The TOML document of a scenario file.
+
+    Raises:
+        ScenarioError: the file is missing, unreadable or not valid TOML.
+    """
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -240,10 +277,9 @@ def load_scenario(path: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(path, None, f"cannot be read ({exc})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(path, None, f"is not valid TOML ({exc})") from None
-    return _Parser(path).scenario(data)
 
 
 class _Parser:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -18,7 +19,7 @@ import pyarrow as pa
 
 from controllers import Controller
 from harness.campaign import store
-from harness.campaign.scenario import AXES, Scenario
+from harness.campaign.scenario import AXES, Criteria, Scenario, Timing
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.linear import predict_deviation
 from harness.robot.model import RobotDescription, load_robot
@@ -86,7 +87,17 @@ class ShardOutput:
     wall_s: float
 
 
-def timeline_of(scenario: Scenario) -> Timeline:
+class _Timed(Protocol):
+    """A scenario's timeline settings: a single-arm or a two-arm one."""
+
+    @property
+    def timing(self) -> Timing: ...
+
+    @property
+    def criteria(self) -> Criteria: ...
+
+
+def timeline_of(scenario: _Timed) -> Timeline:
     """The episode timeline of a scenario."""
     t = scenario.timing
     return Timeline.from_seconds(
@@ -111,8 +122,25 @@ def episode_ids(
     return (controller_index * scenario.n_configs + config_ids) * n_forces + force_index
 
 
-def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
+class SelfRunningTask(Protocol):
+    """A shard task of another kind of campaign (two arms), which runs itself."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def expected_rows(self) -> tuple[int, int]: ...
+
+    def run(self, nthread: int = 1) -> ShardOutput: ...
+
+
+AnyTask = ShardTask | SelfRunningTask
+
+
+def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     """Simulate a shard's episodes and predict their deviations; return its two tables."""
+    if not isinstance(task, ShardTask):
+        return task.run(nthread)
     start = time.perf_counter()
     scenario, shard = task.scenario, task.shard
     spec = scenario.controllers[shard.controller_index]

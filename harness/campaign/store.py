@@ -167,6 +167,13 @@ def read_episodes(out_dir: Path) -> pd.DataFrame:
     return frame
 
 
+def read_episodes_table(out_dir: Path) -> pd.DataFrame:
+    """Every episode of a campaign as written, sorted by ``episode_id`` (a two-arm campaign's,
+    which has no single-arm ``force``)."""
+    frame = pd.read_parquet(out_dir / EPISODES)
+    return frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
+
+
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 

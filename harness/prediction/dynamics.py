@@ -33,6 +33,15 @@ class PinocchioDynamics:
         M[:, lower[0], lower[1]] = M[:, lower[1], lower[0]]
         return M, J
 
+    def tool_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tool frame's world position [m], (k, 3), and orientation, (k, 3, 3), at q (k, nv)."""
+        p, R = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
+        for i, qi in enumerate(self.robot.pin_configuration(q)):
+            pinocchio.framesForwardKinematics(self._model, self._data, qi)
+            T = self._data.oMf[self._frame]
+            p[i], R[i] = T.translation, T.rotation
+        return p, R
+
 
 @dataclass(frozen=True)
 class Conditioning:

@@ -1,4 +1,5 @@
-"""Self-collision of a configuration, with the URDF's collision meshes and the SRDF's pairs."""
+"""Self-collision of a configuration, with the URDF's collision meshes and the SRDF's pairs;
+and collisions in a scene of two arms holding one object."""
 
 from __future__ import annotations
 
@@ -8,7 +9,40 @@ import numpy as np
 from harness.robot.model import Robot
 
 
-class SelfCollisionChecker:
+class ContactChecker:
+    """Finds the pairs of named parts in contact in a MuJoCo model with contacts on.
+
+    Args:
+        model: the model, collision detection on.
+        parts: the part each geom belongs to (a URDF link, or a link of one arm of a scene),
+            (ngeom,).
+        counts: whether a contact between geoms i and j counts, (ngeom, ngeom).
+    """
+
+    def __init__(self, model: mujoco.MjModel, parts: list[str], counts: np.ndarray) -> None:
+        self._model = model
+        self._data = mujoco.MjData(model)
+        self._parts = parts
+        self._counts = counts
+
+    def colliding_pairs(self, qpos: np.ndarray) -> list[tuple[str, str]]:
+        """Pairs of parts in contact at ``qpos`` (nq,)."""
+        d = self._data
+        d.qpos[:] = qpos
+        mujoco.mj_forward(self._model, d)
+        pairs = []
+        for contact in d.contact[: d.ncon]:
+            g1, g2 = contact.geom
+            if contact.dist < 0 and self._counts[g1, g2]:
+                pairs.append((self._parts[g1], self._parts[g2]))
+        return pairs
+
+    def collides(self, q: np.ndarray) -> np.ndarray:
+        """Whether each configuration has a contact that counts, (n, nq) -> (n,) bool."""
+        return np.array([bool(self.colliding_pairs(qi)) for qi in np.atleast_2d(q)])
+
+
+class SelfCollisionChecker(ContactChecker):
     """Finds configurations where two links touch, ignoring the pairs the SRDF disables.
 
     Uses the URDF's collision meshes through a MuJoCo model with contacts on (MuJoCo collides
@@ -18,32 +52,18 @@ class SelfCollisionChecker:
     """
 
     def __init__(self, robot: Robot) -> None:
-        self._model = robot.mujoco_model(dt=0.001, contacts=True)
-        self._data = mujoco.MjData(self._model)
-        self._links = [self._model.geom(i).name.split("/")[0] for i in range(self._model.ngeom)]
-        disabled = robot.disabled_collision_pairs()
-        ngeom = self._model.ngeom
-        self._counts = np.ones((ngeom, ngeom), dtype=bool)
-        for i in range(ngeom):
-            for j in range(ngeom):
-                if (
-                    self._links[i] == self._links[j]
-                    or frozenset((self._links[i], self._links[j])) in disabled
-                ):
-                    self._counts[i, j] = False
+        model = robot.mujoco_model(dt=0.001, contacts=True)
+        links = [model.geom(i).name.split("/")[0] for i in range(model.ngeom)]
+        super().__init__(model, links, link_pairs_count(links, robot.disabled_collision_pairs()))
 
-    def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
-        """Pairs of URDF links in contact at configuration ``q`` [rad], (nv,)."""
-        d = self._data
-        d.qpos[:] = q
-        mujoco.mj_forward(self._model, d)
-        pairs = []
-        for contact in d.contact[: d.ncon]:
-            g1, g2 = contact.geom
-            if contact.dist < 0 and self._counts[g1, g2]:
-                pairs.append((self._links[g1], self._links[g2]))
-        return pairs
 
-    def collides(self, q: np.ndarray) -> np.ndarray:
-        """Whether each configuration collides with itself, (n, nv) -> (n,) bool."""
-        return np.array([bool(self.colliding_pairs(qi)) for qi in np.atleast_2d(q)])
+def link_pairs_count(links: list[str], disabled: frozenset[frozenset[str]]) -> np.ndarray:
+    """Whether a contact between two geoms counts, from their links: not between geoms of one
+    link, nor between the pairs the SRDF disables, (ngeom, ngeom)."""
+    ngeom = len(links)
+    counts = np.ones((ngeom, ngeom), dtype=bool)
+    for i in range(ngeom):
+        for j in range(ngeom):
+            if links[i] == links[j] or frozenset((links[i], links[j])) in disabled:
+                counts[i, j] = False
+    return counts

@@ -4,9 +4,14 @@ Everything here is vectorised over the simulations of a ``mujoco.batch.Batch`` (
 ``n``) and assumes a serial chain: dof ``j`` moves body ``j + 1`` and every dof is an
 ancestor of the tool site. MuJoCo expresses the motion axes ``cdof`` (angular; linear) at the
 subtree centre of mass of the chain's root body, ``O`` below; the Jacobian of a world point
-``p`` is then ``[cdof_lin + cdof_ang x (p - O); cdof_ang]``. The reading runs in one compiled
-loop over the simulations (:mod:`harness.simulation.small_linalg`), over all of them or over
-the ones still running.
+``p`` is then ``[cdof_lin + cdof_ang x (p - O); cdof_ang]``. A model of several arms (a scene
+whose trees are the arms and the objects they hold) is read one arm at a time: the reader is
+given the arm's dof range, whose dof ``j`` moves the arm's body ``b0 + j``, and reads that
+block of every field, with ``O`` at the subtree centre of mass of the arm's own root body. The
+arms' trees are separate, so the mass matrix is block-diagonal and the block is the arm's own;
+the forces that close a chain (equality constraints) are in none of the fields read here.
+The reading runs in one compiled loop over the simulations
+(:mod:`harness.simulation.small_linalg`), over all of them or over the ones still running.
 """
 
 from __future__ import annotations
@@ -77,14 +82,30 @@ class KinematicsReader:
         batch: the batch whose fields are read.
         site: the tool site.
         needs: the optional fields to compute (see :data:`NEEDS`).
+        dofs: the arm's dofs in a model of several trees, consecutive; all of the model's when
+            None (a model of one arm).
     """
 
     def __init__(
-        self, model: mujoco.MjModel, batch: mujoco.batch.Batch, site: str, needs: frozenset[str] = NEEDS
+        self,
+        model: mujoco.MjModel,
+        batch: mujoco.batch.Batch,
+        site: str,
+        needs: frozenset[str] = NEEDS,
+        *,
+        dofs: range | None = None,
     ) -> None:
-        n, nv = batch.nsim, model.nv
-        if not np.array_equal(model.dof_bodyid, np.arange(1, nv + 1)):
+        n = batch.nsim
+        dofs = range(model.nv) if dofs is None else dofs
+        nv, dof0 = len(dofs), dofs.start
+        body0 = int(model.dof_bodyid[dof0]) if nv else 1
+        if dofs.step != 1 or not np.array_equal(
+            model.dof_bodyid[dofs.start : dofs.stop], np.arange(body0, body0 + nv)
+        ):
             raise ValueError("KinematicsReader expects a serial chain with one dof per body")
+        if np.any(model.body_parentid[body0 + 1 : body0 + nv] != np.arange(body0, body0 + nv - 1)):
+            raise ValueError("KinematicsReader expects a serial chain: each dof's body the child of the last")
+        self._blocks = np.array([dof0, body0, model.body_rootid[body0]], dtype=np.int64)
         unknown = set(needs) - NEEDS
         if unknown:
             raise ValueError(f"unknown kinematics fields {sorted(unknown)}; available: {sorted(NEEDS)}")
@@ -100,14 +121,16 @@ class KinematicsReader:
         self._site_xpos = batch.bind("site_xpos")
         self._site_xmat = batch.bind("site_xmat")
         # Bind only what is needed: every bound output is copied out after each step.
-        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else np.zeros((n, nv, 6))
+        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else np.zeros((n, model.nv, 6))
         self._qM = batch.bind("M") if MASS_MATRIX in needs else np.zeros((n, model.nM))
-        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else np.zeros((n, nv))
-        # Sparse lower-triangular M: (row, col) of each stored value.
-        self._M_rows = np.repeat(np.arange(nv), model.M_rownnz)
-        self._M_cols = model.M_colind.copy()
+        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else np.zeros((n, model.nv))
+        # Sparse lower-triangular M: (row, col) of each stored value, the arm's block only.
+        rows = np.repeat(np.arange(model.nv), model.M_rownnz)
+        self._M_index = np.flatnonzero((rows >= dofs.start) & (rows < dofs.stop))
+        self._M_rows = rows[self._M_index] - dof0
+        self._M_cols = model.M_colind[self._M_index] - dof0
         # Gravity torque of dof j: the weight of the subtree it carries, vertical [N].
-        self._subtree_weight = model.body_subtreemass[1:] * -model.opt.gravity[2]
+        self._subtree_weight = model.body_subtreemass[body0 : body0 + nv] * -model.opt.gravity[2]
         self._kernel = _reader_kernel(nv)
         self.state = BatchKinematics.zeros(n, nv)
 
@@ -121,6 +144,7 @@ class KinematicsReader:
         self._kernel(
             self._all if ids is None else ids,
             self._flags,
+            self._blocks,
             self._site,
             self._qvel,
             self._cdof,
@@ -129,6 +153,7 @@ class KinematicsReader:
             self._site_xpos,
             self._site_xmat,
             self._qM,
+            self._M_index,
             self._M_rows,
             self._M_cols,
             self._qfrc_bias,
@@ -147,13 +172,15 @@ class KinematicsReader:
 
 @kernel_cache
 def _reader_kernel(nv: int):
-    """The reading loop for an arm of ``nv`` joints (see :class:`KinematicsReader`)."""
+    """The reading loop for an arm of ``nv`` joints (see :class:`KinematicsReader`): ``blocks``
+    holds the arm's first dof, first body and root body."""
 
     @jit
     def kernel(
-        ids, flags, site, qvel, cdof, cdof_dot, subtree_com, site_xpos, site_xmat, qM, M_rows, M_cols,
-        qfrc_bias, subtree_weight, p, R, J, twist, jdq, M, bias, gravity,
+        ids, flags, blocks, site, qvel, cdof, cdof_dot, subtree_com, site_xpos, site_xmat, qM, M_index,
+        M_rows, M_cols, qfrc_bias, subtree_weight, p, R, J, twist, jdq, M, bias, gravity,
     ):  # fmt: skip
+        d0, b0, root = blocks[0], blocks[1], blocks[2]
         want_twist, want_jdq, want_M, want_bias, want_gravity = (
             flags[0],
             flags[1],
@@ -166,14 +193,14 @@ def _reader_kernel(nv: int):
         for s in ids:
             for i in range(3):
                 p[s, i] = site_xpos[s, site, i]
-                r[i] = p[s, i] - subtree_com[s, 1, i]  # the tool point from O
+                r[i] = p[s, i] - subtree_com[s, root, i]  # the tool point from O
                 for j in range(3):
                     R[s, i, j] = site_xmat[s, site, 3 * i + j]
             for j in range(nv):
-                wx, wy, wz = cdof[s, j, 0], cdof[s, j, 1], cdof[s, j, 2]
-                J[s, 0, j] = cdof[s, j, 3] + wy * r[2] - wz * r[1]
-                J[s, 1, j] = cdof[s, j, 4] + wz * r[0] - wx * r[2]
-                J[s, 2, j] = cdof[s, j, 5] + wx * r[1] - wy * r[0]
+                wx, wy, wz = cdof[s, d0 + j, 0], cdof[s, d0 + j, 1], cdof[s, d0 + j, 2]
+                J[s, 0, j] = cdof[s, d0 + j, 3] + wy * r[2] - wz * r[1]
+                J[s, 1, j] = cdof[s, d0 + j, 4] + wz * r[0] - wx * r[2]
+                J[s, 2, j] = cdof[s, d0 + j, 5] + wx * r[1] - wy * r[0]
                 J[s, 3, j] = wx
                 J[s, 4, j] = wy
                 J[s, 5, j] = wz
@@ -181,7 +208,7 @@ def _reader_kernel(nv: int):
                 for i in range(6):
                     acc = 0.0
                     for j in range(nv):
-                        acc += J[s, i, j] * qvel[s, j]
+                        acc += J[s, i, j] * qvel[s, d0 + j]
                     twist[s, i] = acc
             if want_jdq:
                 # Spatial acceleration at O from cdof_dot, moved to the tool point, plus the
@@ -189,7 +216,7 @@ def _reader_kernel(nv: int):
                 for i in range(6):
                     acc = 0.0
                     for j in range(nv):
-                        acc += cdof_dot[s, j, i] * qvel[s, j]
+                        acc += cdof_dot[s, d0 + j, i] * qvel[s, d0 + j]
                     a[i] = acc
                 w0, w1, w2 = twist[s, 3], twist[s, 4], twist[s, 5]
                 v0, v1, v2 = twist[s, 0], twist[s, 1], twist[s, 2]
@@ -201,18 +228,18 @@ def _reader_kernel(nv: int):
                 jdq[s, 5] = a[2]
             if want_M:
                 for k in range(len(M_rows)):
-                    M[s, M_rows[k], M_cols[k]] = qM[s, k]
-                    M[s, M_cols[k], M_rows[k]] = qM[s, k]
+                    M[s, M_rows[k], M_cols[k]] = qM[s, M_index[k]]
+                    M[s, M_cols[k], M_rows[k]] = qM[s, M_index[k]]
             if want_bias:
                 for j in range(nv):
-                    bias[s, j] = qfrc_bias[s, j]
+                    bias[s, j] = qfrc_bias[s, d0 + j]
             if want_gravity:
                 # z-component of column j of the Jacobian at subtree j's centre of mass.
                 for j in range(nv):
-                    rx = subtree_com[s, j + 1, 0] - subtree_com[s, 1, 0]
-                    ry = subtree_com[s, j + 1, 1] - subtree_com[s, 1, 1]
+                    rx = subtree_com[s, b0 + j, 0] - subtree_com[s, root, 0]
+                    ry = subtree_com[s, b0 + j, 1] - subtree_com[s, root, 1]
                     gravity[s, j] = (
-                        cdof[s, j, 5] + cdof[s, j, 0] * ry - cdof[s, j, 1] * rx
+                        cdof[s, d0 + j, 5] + cdof[s, d0 + j, 0] * ry - cdof[s, d0 + j, 1] * rx
                     ) * subtree_weight[j]
 
     return kernel

@@ -269,6 +269,24 @@ class Robot:
         return self._mujoco_models[key]
 
     def _build_mujoco(self, dt: float, contacts: bool) -> mujoco.MjModel:
+        spec = self.mujoco_spec(dt, contacts=contacts)
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise RobotModelError(f"MuJoCo cannot build {self._urdf.name}: {exc}", key="urdf") from None
+        names = tuple(model.joint(i).name for i in range(model.njnt))
+        if names != self.joint_names:
+            raise RobotModelError(f"MuJoCo's joints {names} differ from Pinocchio's {self.joint_names}")
+        return model
+
+    def mujoco_spec(self, dt: float, *, contacts: bool = False) -> mujoco.MjSpec:
+        """A fresh, uncompiled ``MjSpec`` of the arm, as :meth:`mujoco_model` compiles it: the
+        steps a scene of several arms repeats for each (see :mod:`harness.robot.two_arms`).
+
+        Args:
+            dt: time step [s].
+            contacts: keep collision detection and joint limits on.
+        """
         spec = mujoco.MjSpec.from_string(self._urdf_for_mujoco())
         locked = dict(self.description.locked_joints)
         # A URDF's equalities are its mimic tags: those of locked joints go first.
@@ -305,14 +323,7 @@ class Robot:
         disabled = mujoco.mjtDisableBit
         if not contacts:
             spec.option.disableflags |= disabled.mjDSBL_CONTACT | disabled.mjDSBL_LIMIT
-        try:
-            model = spec.compile()
-        except ValueError as exc:
-            raise RobotModelError(f"MuJoCo cannot build {self._urdf.name}: {exc}", key="urdf") from None
-        names = tuple(model.joint(i).name for i in range(model.njnt))
-        if names != self.joint_names:
-            raise RobotModelError(f"MuJoCo's joints {names} differ from Pinocchio's {self.joint_names}")
-        return model
+        return spec
 
     def _urdf_for_mujoco(self) -> str:
         """The URDF text with mesh paths made absolute and MuJoCo's compiler told to keep them."""

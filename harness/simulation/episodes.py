@@ -21,6 +21,12 @@ left out of its trace, and given in ``force_s``.
 
 An episode that diverges, or whose joints leave their range, is marked and no longer stepped;
 the others run on. No Python loop runs over episodes.
+
+The lockstep loop (:func:`run_lockstep`) is the same for every scene: it drives a *plant*
+(:class:`LockstepPlant`), which says which point is watched, which configuration is recorded,
+and how the controls and the external force enter the simulation. :func:`simulate_episodes` runs
+it on one arm with the force at its tool point; a scene of two arms holding one object
+(:mod:`harness.simulation.two_arms`) runs it with the load on the object.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from __future__ import annotations
 import enum
 import functools
 from dataclasses import dataclass
+from typing import Protocol
 
 import mujoco
 import mujoco.batch
@@ -144,6 +151,11 @@ class EpisodeResults:
         trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
             ending at the static state (norm of the per-axis range) [m], (n,).
+        q_before: configuration at the force onset, the state the deviation is measured from
+            [rad], (n, nv); NaN where the episode failed before.
+        hold_spread: the same spread over the settle window ending at the force onset (or
+            since the start, for a hold shorter than the window) [m], (n,): whether the state
+            the deviation is measured from was still.
     """
 
     status: np.ndarray
@@ -153,6 +165,8 @@ class EpisodeResults:
     trace_dev: np.ndarray
     trace_q: np.ndarray
     settle_spread: np.ndarray
+    q_before: np.ndarray
+    hold_spread: np.ndarray
 
 
 @functools.lru_cache(maxsize=2)
@@ -194,42 +208,156 @@ def simulate_episodes(
         max_joint_speed: joint speed above which an episode counts as diverged [rad/s].
         nthread: MuJoCo threads stepping the batch.
     """
-    n, nv = q_star.shape
-    tl = timeline
+    n = len(q_star)
     batch = _batch(model, n, nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-    qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
-    qfrc_applied = batch.bind("qfrc_applied")
-    # A joint without limits (continuous) never leaves its range.
-    limited = model.jnt_limited.astype(bool)
-    q_lower = np.where(limited, model.jnt_range[:, 0], -np.inf)
-    q_upper = np.where(limited, model.jnt_range[:, 1], np.inf)
-    reader = KinematicsReader(model, batch, TCP_SITE, controller.needs)
-    vel_stage = mujoco.mjtStage.mjSTAGE_VEL
+    plant = ToolForcePlant(model, batch, controller, q_star)
+    return run_lockstep(
+        model, batch, plant, force_world, timeline, settle_tol=settle_tol, max_joint_speed=max_joint_speed
+    )
 
-    qpos[:] = q_star
-    qvel[:] = 0.0
-    batch.forward(stage=vel_stage)
-    kin = reader.update()
-    controller.reset(q_star, kin)
+
+class LockstepPlant(Protocol):
+    """What :func:`run_lockstep` drives: a batch set at its initial state, with its controllers.
+
+    Attributes:
+        point: the watched point's world position [m], (n, 3), a live array refreshed by
+            :meth:`update`: its displacement is the deviation, its stillness ends the force.
+        q_record: the configuration recorded in the traces and as the static state [rad],
+            (n, k), a live view of the batch's ``qpos``.
+    """
+
+    point: np.ndarray
+    q_record: np.ndarray
+
+    def apply(self, ids: np.ndarray | None, active: np.ndarray, force_active: np.ndarray) -> None:
+        """Write this step's controls and external force into the batch.
+
+        Args:
+            ids: the simulations stepped now, None for all.
+            active: their indices (all of them when ``ids`` is None).
+            force_active: the external force acting now, (n, d), zero outside the force phase.
+        """
+
+    def update(self, ids: np.ndarray | None) -> None:
+        """Refresh the kinematics (and ``point``) of ``ids`` (all when None) after a step."""
+
+    def on_onset(self, rows: np.ndarray) -> None:
+        """Record what the plant needs of the state just before the force step of ``rows``."""
+
+    def on_static(self, rows: np.ndarray) -> None:
+        """Record what the plant needs of the static state of ``rows``, being released now."""
+
+
+class ToolForcePlant:
+    """One arm, one controller, the force at the tool point as the joint torques Jᵀ f.
+
+    Args:
+        model: the arm.
+        batch: its batch, reset; the episodes start at rest at ``q_star``.
+        controller: the control law of every episode.
+        q_star: commanded configurations [rad], (n, nv).
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, batch: mujoco.batch.Batch, controller: Controller, q_star: np.ndarray
+    ) -> None:
+        n, nv = q_star.shape
+        self._controller = controller
+        self._qpos, self._qvel = batch.bind("qpos"), batch.bind("qvel")
+        self._qfrc_applied = batch.bind("qfrc_applied")
+        self._reader = KinematicsReader(model, batch, TCP_SITE, controller.needs)
+        self._qpos[:] = q_star
+        self._qvel[:] = 0.0
+        batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+        self._kin = self._reader.update()
+        controller.reset(q_star, self._kin)
+        self._force_torque = np.zeros((n, nv))
+        self.point = self._kin.p_world_tcp
+        self.q_record = self._qpos
+
+    def apply(self, ids: np.ndarray | None, active: np.ndarray, force_active: np.ndarray) -> None:
+        tau = self._controller.torque(self._kin, self._qpos, self._qvel, ids)
+        # The external force at the tool point, as joint torques: Jᵀ f.
+        force_torque = self._force_torque
+        np.matmul(force_active[:, None, :], self._kin.J_world_tcp[:, :3, :], out=force_torque[:, None, :])
+        if ids is None:
+            self._qfrc_applied[:] = tau + force_torque
+        else:
+            self._qfrc_applied[active] = tau[active] + force_torque[active]
+
+    def update(self, ids: np.ndarray | None) -> None:
+        self._kin = self._reader.update(ids)
+
+    def on_onset(self, rows: np.ndarray) -> None:
+        pass
+
+    def on_static(self, rows: np.ndarray) -> None:
+        pass
+
+
+def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The range of every ``qpos`` coordinate [rad or m], (nq,) each: a limited hinge's or
+    slide's range, ±inf for the others (continuous joints, free and ball joints' poses)."""
+    lower, upper = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
+    one_dof = (model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE) | (
+        model.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE
+    )
+    limited = model.jnt_limited.astype(bool) & one_dof
+    address = model.jnt_qposadr[limited]
+    lower[address], upper[address] = model.jnt_range[limited, 0], model.jnt_range[limited, 1]
+    return lower, upper
+
+
+def run_lockstep(
+    model: mujoco.MjModel,
+    batch: mujoco.batch.Batch,
+    plant: LockstepPlant,
+    force_world: np.ndarray,
+    timeline: Timeline,
+    *,
+    settle_tol: float,
+    max_joint_speed: float,
+) -> EpisodeResults:
+    """The lockstep loop of force-step episodes (see the module's docstring), for any plant.
+
+    Args:
+        model: the simulated model, whose time step is ``timeline.dt``.
+        batch: its batch, set at the episodes' initial states by ``plant``.
+        plant: the scene's controls, watched point and recorded configuration.
+        force_world: the external force of each episode during its force phase, (n, d), in
+            the plant's convention (a tool force [N], a wrench [N; N·m]...).
+        timeline: the episode timeline.
+        settle_tol: largest spread of the watched point over the settle window that still
+            counts as at rest [m].
+        max_joint_speed: speed of any dof above which an episode counts as diverged [rad/s].
+    """
+    tl = timeline
+    point, q_record = plant.point, plant.q_record
+    n, nv = q_record.shape
+    qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
+    # A joint without limits (continuous) never leaves its range.
+    q_lower, q_upper = qpos_bounds(model)
+    vel_stage = mujoco.mjtStage.mjSTAGE_VEL
 
     status = np.zeros(n, dtype=np.int8)
     phase = np.full(n, _HOLD, dtype=np.int8)
     n_samples = len(tl.sample_steps)
     trace_p = np.full((n, n_samples, 3), np.nan)
     trace_q = np.full((n, n_samples, nv), np.nan)
-    p_before = kin.p_world_tcp.copy()
+    p_before = point.copy()
+    q_before = np.full((n, nv), np.nan)
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
     spread = np.full(n, np.nan)
+    hold_spread = np.full(n, np.nan)
     # Step at which each episode's force was released; its clock then runs late by
     # delay = released - force_off on the fixed timeline of the trace.
     released = np.full(n, -1, dtype=np.int64)
     delay = np.zeros(n, dtype=np.int64)
     window = tl.settle_steps + 1  # positions over the settle window, a ring buffer
-    recent_p = np.zeros((n, window, 3))
-    force_active = np.zeros((n, 3))
-    force_torque = np.zeros((n, nv))
+    recent_p = np.repeat(point[:, None, :], window, axis=1)
+    force_active = np.zeros_like(force_world, dtype=float)
     active = np.arange(n)
 
     for step in range(tl.force_off_max + tl.release_steps + 1):
@@ -241,15 +369,17 @@ def simulate_episodes(
         if sampling.any():
             rows = np.flatnonzero(sampling)
             sample = nominal[rows] // tl.record_every
-            trace_p[rows, sample] = kin.p_world_tcp[rows]
-            trace_q[rows, sample] = qpos[rows]
+            trace_p[rows, sample] = point[rows]
+            trace_q[rows, sample] = q_record[rows]
+        recent_p[:, step % window] = point
         if step == tl.force_on:
             starting = phase == _HOLD
-            p_before[starting] = kin.p_world_tcp[starting]
+            p_before[starting] = point[starting]
+            q_before[starting] = q_record[starting]
+            hold_spread[starting] = _spread(recent_p[starting])
             force_active[starting] = force_world[starting]
             phase[starting] = _FORCE
-        if step >= tl.force_on:
-            recent_p[:, step % window] = kin.p_world_tcp
+            plant.on_onset(np.flatnonzero(starting))
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
         if step >= tl.static_step and checking.any():
@@ -257,17 +387,17 @@ def simulate_episodes(
             due = (step - tl.static_step) % tl.check_every == 0
             if due or last:
                 rows = np.flatnonzero(checking)
-                window_p = recent_p[rows]
-                spread_now = np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)
+                spread_now = _spread(recent_p[rows])
                 still = spread_now <= settle_tol
                 going = rows[still | last]
                 spread[going] = spread_now[still | last]
-                q_final[going] = qpos[going]
-                p_final[going] = kin.p_world_tcp[going]
+                q_final[going] = q_record[going]
+                p_final[going] = point[going]
                 status[rows[~still & last]] = Status.not_settled
                 released[going] = step + 1
                 delay[going] = step + 1 - tl.force_off
                 phase[going] = _RELEASE
+                plant.on_static(going)
         # This step's force acts on the episodes in their force phase, the last step of it
         # included for those released now.
         force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
@@ -279,13 +409,7 @@ def simulate_episodes(
 
         everyone = len(active) == n
         ids = None if everyone else active
-        tau = controller.torque(kin, qpos, qvel, ids)
-        # The external force at the tool point, as joint torques: Jᵀ f.
-        np.matmul(force_active[:, None, :], kin.J_world_tcp[:, :3, :], out=force_torque[:, None, :])
-        if everyone:
-            qfrc_applied[:] = tau + force_torque
-        else:
-            qfrc_applied[active] = tau[active] + force_torque[active]
+        plant.apply(ids, active, force_active)
         failed = np.zeros(n, dtype=bool)
         try:
             batch.step(ids=ids, stage=vel_stage)
@@ -306,7 +430,7 @@ def simulate_episodes(
                 trace_p[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
                 trace_q[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
             active = np.flatnonzero(phase != _DONE)
-        kin = reader.update(None if len(active) == n else active)
+        plant.update(None if len(active) == n else active)
 
     dev_sim = p_final - p_before
     trace_dev = trace_p - p_before[:, None, :]
@@ -323,4 +447,12 @@ def simulate_episodes(
         trace_dev=trace_dev,
         trace_q=trace_q,
         settle_spread=spread,
+        q_before=q_before,
+        hold_spread=hold_spread,
     )
+
+
+def _spread(window_p: np.ndarray) -> np.ndarray:
+    """Largest displacement between two instants of each window: the norm of the per-axis
+    range of positions (k, window, 3) [m] -> (k,)."""
+    return np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)

@@ -1,0 +1,588 @@
+"""Two-arm scenarios: two copies of one arm carrying a load through a rigid interface.
+
+A scenario with a ``[two_arms]`` table describes the paper's section V-C experiment: where the
+two arms stand, the interface they hold (``[interface]``) and how stiff the welds closing the
+chain are (``[weld]``), the configurations (``[[configurations]]``, each an interface pose; and
+``[random]``, random feasible ones), the load at the hook (``[load]``), the controller both arms
+run (``[controller]``) with the gain pairs to try (``[gains]``), the compensation of arm 1's loss
+of stiffness by arm 2 (``[compensation]``, eq. 23–24), and the timeline and criteria of a
+single-arm scenario. Every key is checked as in :mod:`harness.campaign.scenario`, whose parser
+this one extends; every configuration is solved by inverse kinematics when the file is read, so
+that an unreachable interface pose or a collision is refused at once, naming the key.
+``scenarios/README.md`` documents every key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers import CONTROLLERS, CartesianComputedTorque
+from controllers.base import TASK, gain_length
+from harness.campaign.scenario import _NAME, TWO_ARMS, Criteria, Timing, _Parser
+from harness.errors import RobotModelError, ScenarioError
+from harness.robot.closed_chain import (
+    ClosedChainChecker,
+    ClosedChainConfiguration,
+    InfeasibleConfigurationError,
+    sample_configurations,
+    solve_configuration,
+)
+from harness.robot.model import RobotDescription
+from harness.robot.two_arms import InterfaceGeometry, TwoArmDescription, WeldParameters, load_scene
+
+KIND = "two_arms"
+STANDARD_GRAVITY = 9.81  # [m/s²], MuJoCo's default gravity, for a load given as a mass
+COMPENSATIONS = ("paper", "adjoint")
+NONE = "none"
+# Where the compensation's apparent masses and lever arms are evaluated: at q*, before anything
+# acts, or at the state the reference pair settles in under the load (the arms carrying it when
+# arm 1 tires).
+COMPENSATION_POINTS = ("q_star", "loaded")
+# The random closed-chain configurations are drawn from their own stream of the seed.
+RANDOM_CONFIGS_STREAM = 2
+
+
+@dataclass(frozen=True)
+class NamedPose:
+    """A configuration as the scenario gives it.
+
+    Attributes:
+        name: its label.
+        interface_pose: the interface's pose in the world, (x, y, z [m], roll, pitch, yaw [rad]).
+        q_preferred: each arm's preferred configuration for IK [rad], or None for the
+            scenario's.
+    """
+
+    name: str
+    interface_pose: tuple[float, ...]
+    q_preferred: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+
+
+@dataclass(frozen=True)
+class RandomConfigurations:
+    """Random feasible closed-chain configurations, for statistics.
+
+    Attributes:
+        n_configs: how many.
+        center_pose: the interface pose they are drawn about (x, y, z [m], roll, pitch, yaw
+            [rad]).
+        half_ranges: the half-widths of the uniform draw of each of the six numbers.
+        max_tries: interface poses drawn at most.
+    """
+
+    n_configs: int
+    center_pose: tuple[float, ...]
+    half_ranges: tuple[float, ...]
+    max_tries: int
+
+
+@dataclass(frozen=True)
+class Compensation:
+    """Arm 1 loses stiffness, arm 2 makes it up (eq. 23–24).
+
+    Attributes:
+        reference: the gain pair before the loss [1/s²], (arm 1, arm 2).
+        arm_1_to: arm 1's gain after it [1/s²].
+        variants: ``paper`` (position blocks at the tool points) and/or ``adjoint`` (6-D
+            stiffnesses moved to the hook).
+        at: where Λ_i and the lever arms are evaluated, each of :data:`COMPENSATION_POINTS`:
+            ``q_star`` (a priori), ``loaded`` (the reference pair's settled state under the
+            load, from its simulated episode).
+    """
+
+    reference: tuple[float, float]
+    arm_1_to: float
+    variants: tuple[str, ...]
+    at: tuple[str, ...] = ("loaded",)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """The gains of one episode of a configuration.
+
+    Attributes:
+        kp_1, kp_2: each arm's gain (scalar × identity) [the controller's kp unit]; for a
+            compensated variant, arm 2's before compensation.
+        compensation: ``none``, ``paper`` or ``adjoint``.
+        at: where a compensation is evaluated (``q_star`` or ``loaded``), "" without one.
+    """
+
+    kp_1: float
+    kp_2: float
+    compensation: str = NONE
+    at: str = ""
+
+    @property
+    def label(self) -> str:
+        """``500/250``, or ``250/500+adjoint@loaded``."""
+        text = f"{self.kp_1:g}/{self.kp_2:g}"
+        return text if self.compensation == NONE else f"{text}+{self.compensation}@{self.at}"
+
+
+@dataclass(frozen=True)
+class TwoArmScenario:
+    """A whole two-arm campaign (see the module's docstring).
+
+    Attributes:
+        name: the campaign's name, also its output folder's.
+        seed: seed of the random configurations.
+        scene: the arms, their base poses, the interface and the welds.
+        limit_margin: the distance every joint keeps from its limits at q* [rad or m].
+        q_preferred: each arm's preferred configuration for IK [rad].
+        named: the configurations the scenario names.
+        random: the random ones, or None.
+        wrench: the load at the hook, (force [N]; torque [N·m]) in world axes.
+        load_mass_kg: the mass whose weight the load is, or None for a wrench given as such.
+        controller: the controller of both arms.
+        controller_gains: its other gains, (name, values) pairs, the same for both arms.
+        gain_pairs: the (arm 1, arm 2) gains to run.
+        compensation: the compensated pair, or None.
+        timing: the episode timeline.
+        criteria: the exclusion criteria.
+        description: free text.
+        configurations: every configuration, solved: the named ones, then the random ones.
+        random_tries: interface poses drawn to find the random ones.
+    """
+
+    name: str
+    seed: int
+    scene: TwoArmDescription
+    limit_margin: float
+    q_preferred: tuple[float, ...]
+    named: tuple[NamedPose, ...]
+    random: RandomConfigurations | None
+    wrench: tuple[float, ...]
+    load_mass_kg: float | None
+    controller: str
+    controller_gains: tuple[tuple[str, tuple[float, ...]], ...]
+    gain_pairs: tuple[tuple[float, float], ...]
+    compensation: Compensation | None
+    timing: Timing = field(default_factory=Timing)
+    criteria: Criteria = field(default_factory=Criteria)
+    description: str = ""
+    configurations: tuple[ClosedChainConfiguration, ...] = field(default=(), compare=False)
+    random_tries: int = 0
+
+    @property
+    def robot(self) -> RobotDescription:
+        """The arm (both copies), at the identity base pose."""
+        return self.scene.arm
+
+    @property
+    def n_configs(self) -> int:
+        """Configurations, named and random."""
+        return len(self.configurations)
+
+    def variants(self) -> list[Variant]:
+        """The episodes of each configuration, in order: every gain pair, then each
+        compensation variant at each of its evaluation points."""
+        out = [Variant(a, b) for a, b in self.gain_pairs]
+        if self.compensation is not None:
+            c = self.compensation
+            out += [Variant(c.arm_1_to, c.reference[1], v, at) for at in c.at for v in c.variants]
+        return out
+
+    def resolved(self) -> dict[str, Any]:
+        """Every setting in force (JSON-ready); the solved configurations are not settings."""
+        out: dict[str, Any] = {
+            "kind": KIND,
+            "name": self.name,
+            "seed": self.seed,
+            "robot": self.robot.resolved(),
+            "two_arms": self.scene.resolved()
+            | {"limit_margin": self.limit_margin, "q_preferred": list(self.q_preferred)},
+            "configurations": [
+                {"name": p.name, "interface_pose": list(p.interface_pose)}
+                | ({"q_preferred": [list(q) for q in p.q_preferred]} if p.q_preferred else {})
+                for p in self.named
+            ],
+            "load": {"wrench": list(self.wrench)}
+            | ({"mass_kg": self.load_mass_kg} if self.load_mass_kg is not None else {}),
+            "controller": {"name": self.controller, **{k: list(v) for k, v in self.controller_gains}},
+            "gains": {"pairs": [list(p) for p in self.gain_pairs]},
+            "timing": self.timing.resolved(),
+            "criteria": vars(self.criteria),
+        }
+        if self.random is not None:
+            r = self.random
+            out["random"] = {
+                "n_configs": r.n_configs,
+                "center_pose": list(r.center_pose),
+                "half_ranges": list(r.half_ranges),
+                "max_tries": r.max_tries,
+            }
+        if self.compensation is not None:
+            c = self.compensation
+            out["compensation"] = {
+                "reference": list(c.reference),
+                "arm_1_to": c.arm_1_to,
+                "variants": list(c.variants),
+                "at": list(c.at),
+            }
+        return out
+
+    def digest(self) -> str:
+        """SHA-256 of the resolved scenario."""
+        return hashlib.sha256(json.dumps(self.resolved(), sort_keys=True).encode()).hexdigest()
+
+
+_TOP_KEYS = (
+    "name",
+    "seed",
+    "description",
+    "robot",
+    TWO_ARMS,
+    "interface",
+    "weld",
+    "configurations",
+    "random",
+    "load",
+    "controller",
+    "gains",
+    "compensation",
+    "timing",
+    "criteria",
+)
+
+
+def parse_two_arm_scenario(path: Path, data: dict[str, Any]) -> TwoArmScenario:
+    """Validate a two-arm scenario's TOML document and solve its configurations.
+
+    Raises:
+        ScenarioError: a key is unknown, mistyped or out of range, or a configuration cannot be
+            held (unreachable, too near a joint limit, colliding).
+    """
+    return _TwoArmParser(path).scenario(data)
+
+
+class _TwoArmParser(_Parser):
+    """The single-arm parser's checks, and the two-arm tables."""
+
+    def numbers(
+        self, data: dict[str, Any], key: str, full: str, length: int, default: Any = None
+    ) -> tuple[float, ...]:
+        value = data.get(key, default)
+        if value is None:
+            raise self.error(full, "is required")
+        if (
+            not isinstance(value, list)
+            or len(value) != length
+            or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
+            )
+        ):
+            raise self.error(full, f"must be a list of {length} numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def pose(self, data: dict[str, Any], key: str, full: str, default: Any = None) -> tuple[float, ...]:
+        try:
+            return self.numbers(data, key, full, 6, default)
+        except ScenarioError:
+            raise self.error(full, "must be 6 numbers: x, y, z [m], roll, pitch, yaw [rad]") from None
+
+    def scenario(self, data: dict[str, Any]) -> TwoArmScenario:  # type: ignore[override]
+        self.only(data, "", _TOP_KEYS)
+        name = data.get("name")
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise self.error("description", f"must be a string, got {description!r}")
+        seed = self.integer(data, "seed", "seed", minimum=0)
+        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
+        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
+        if criteria.settle_window >= timing.force:
+            raise self.error(
+                "criteria.settle_window", f"must be shorter than the load step ({timing.force:g} s)"
+            )
+        robot_table = self.table(data, "robot", ("model", "urdf", "srdf", "tcp_frame", "locked_joints"))
+        arm = self.robot(robot_table)
+        arms = self.table(data, TWO_ARMS, ("base_pose_1", "base_pose_2", "limit_margin", "q_preferred"))
+        defaults = TwoArmDescription(arm)
+        scene_description = TwoArmDescription(
+            arm=arm,
+            base_pose_1=self.pose(arms, "base_pose_1", f"{TWO_ARMS}.base_pose_1", list(defaults.base_pose_1)),
+            base_pose_2=self.pose(arms, "base_pose_2", f"{TWO_ARMS}.base_pose_2", list(defaults.base_pose_2)),
+            interface=self.interface(self.table(data, "interface", tuple(vars(InterfaceGeometry())))),
+            weld=self.weld(self.table(data, "weld", ("solref", "solimp"))),
+        )
+        try:
+            scene = load_scene(scene_description)
+            scene.mujoco_model(timing.dt)
+        except RobotModelError as exc:
+            raise self.error(f"robot.{exc.key}" if exc.key else "robot", str(exc)) from None
+        except ValueError as exc:
+            raise self.error("interface", f"MuJoCo cannot build the two-arm scene: {exc}") from None
+        nv = scene.nv_arm
+        limit_margin = self.number(arms, "limit_margin", f"{TWO_ARMS}.limit_margin", 0.1, positive=False)
+        if limit_margin < 0:
+            raise self.error(f"{TWO_ARMS}.limit_margin", f"must be >= 0 [rad], got {limit_margin!r}")
+        robot = scene.arms[0]
+        neutral = np.where(robot.limited, 0.5 * (robot.q_lower + robot.q_upper), 0.0)
+        q_preferred = self.numbers(arms, "q_preferred", f"{TWO_ARMS}.q_preferred", nv, neutral.tolist())
+        named = self.named(data.get("configurations"), nv)
+        random = self.random(data)
+        if not named and random is None:
+            raise self.error("configurations", "needs at least one [[configurations]] table, or [random]")
+        wrench, mass = self.load(self.table(data, "load", ("mass_kg", "wrench")))
+        controller_table = data.get("controller", {})
+        if not isinstance(controller_table, dict):
+            raise self.error("controller", f"must be a table, got {type(controller_table).__name__}")
+        controller, controller_gains = self.arm_controller(controller_table, nv)
+        gain_pairs = self.gain_pairs(self.table(data, "gains", ("pairs",)))
+        compensation = None
+        if "compensation" in data:
+            compensation = self.compensation(
+                self.table(data, "compensation", ("reference", "arm_1_to", "variants", "at"))
+            )
+            if controller != CartesianComputedTorque.name:
+                raise self.error(
+                    "compensation",
+                    f"eq. 23-24 compensate Λ K_Px: the controller must be {CartesianComputedTorque.name!r}",
+                )
+        if (
+            compensation is not None
+            and "loaded" in compensation.at
+            and compensation.reference not in gain_pairs
+        ):
+            raise self.error(
+                "compensation.reference",
+                f"{list(compensation.reference)} must be one of gains.pairs: the 'loaded' compensation is "
+                "evaluated where that pair's episode settles",
+            )
+        configurations = self.solve(scene, named, random, tuple(q_preferred), limit_margin, seed)
+        return TwoArmScenario(
+            name=name,
+            seed=seed,
+            scene=scene_description,
+            limit_margin=limit_margin,
+            q_preferred=tuple(q_preferred),
+            named=named,
+            random=random,
+            wrench=wrench,
+            load_mass_kg=mass,
+            controller=controller,
+            controller_gains=controller_gains,
+            gain_pairs=gain_pairs,
+            compensation=compensation,
+            timing=timing,
+            criteria=criteria,
+            description=description,
+            configurations=configurations[0],
+            random_tries=configurations[1],
+        )
+
+    def interface(self, data: dict[str, Any]) -> InterfaceGeometry:
+        d = InterfaceGeometry()
+        size = self.numbers(data, "size_m", "interface.size_m", 3, list(d.size_m))
+        if min(size) <= 0:
+            raise self.error("interface.size_m", f"must be 3 lengths > 0 [m], got {list(size)}")
+        return InterfaceGeometry(
+            mass_kg=self.number(data, "mass_kg", "interface.mass_kg", d.mass_kg),
+            size_m=(size[0], size[1], size[2]),
+            tcp_1=self.pose(data, "tcp_1", "interface.tcp_1", list(d.tcp_1)),
+            tcp_2=self.pose(data, "tcp_2", "interface.tcp_2", list(d.tcp_2)),
+            hook_m=tuple(self.numbers(data, "hook_m", "interface.hook_m", 3, list(d.hook_m))),  # type: ignore[arg-type]
+        )
+
+    def weld(self, data: dict[str, Any]) -> WeldParameters:
+        d = WeldParameters()
+        solref = self.numbers(data, "solref", "weld.solref", 2, list(d.solref))
+        solimp = self.numbers(data, "solimp", "weld.solimp", 5, list(d.solimp))
+        if not (0 < solimp[0] < 1 and 0 < solimp[1] < 1 and solimp[2] > 0):
+            raise self.error("weld.solimp", f"needs 0 < d0, dwidth < 1 and width > 0, got {list(solimp)}")
+        if (solref[0] > 0) != (solref[1] > 0) or solref[0] == 0:
+            raise self.error(
+                "weld.solref",
+                "must be (time constant [s], damping ratio), both > 0, or (-stiffness, -damping), both < 0",
+            )
+        return WeldParameters(solref=(solref[0], solref[1]), solimp=solimp)  # type: ignore[arg-type]
+
+    def named(self, tables: Any, nv: int) -> tuple[NamedPose, ...]:
+        if tables is None:
+            return ()
+        if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+            raise self.error("configurations", "must be [[configurations]] tables")
+        out: list[NamedPose] = []
+        for i, table in enumerate(tables):
+            key = f"configurations[{i}]"
+            self.only(table, key, ("name", "interface_pose", "q_preferred_1", "q_preferred_2"))
+            label = table.get("name", f"config-{i}")
+            if not isinstance(label, str) or not label:
+                raise self.error(f"{key}.name", f"must be a non-empty string, got {label!r}")
+            if label in {p.name for p in out}:
+                raise self.error(f"{key}.name", f"repeats the name {label!r}")
+            preferred = None
+            if "q_preferred_1" in table or "q_preferred_2" in table:
+                preferred = (
+                    self.numbers(table, "q_preferred_1", f"{key}.q_preferred_1", nv),
+                    self.numbers(table, "q_preferred_2", f"{key}.q_preferred_2", nv),
+                )
+            out.append(
+                NamedPose(label, self.pose(table, "interface_pose", f"{key}.interface_pose"), preferred)
+            )
+        return tuple(out)
+
+    def random(self, data: dict[str, Any]) -> RandomConfigurations | None:
+        if "random" not in data:
+            return None
+        table = self.table(data, "random", ("n_configs", "center_pose", "half_ranges", "max_tries"))
+        n = self.integer(table, "n_configs", "random.n_configs", minimum=1)
+        half = self.numbers(table, "half_ranges", "random.half_ranges", 6)
+        if min(half) < 0:
+            raise self.error("random.half_ranges", f"must be >= 0, got {list(half)}")
+        tries = self.integer(
+            table | {"max_tries": table.get("max_tries", 100 * n)}, "max_tries", "random.max_tries", minimum=n
+        )
+        return RandomConfigurations(n, self.pose(table, "center_pose", "random.center_pose"), half, tries)
+
+    def load(self, data: dict[str, Any]) -> tuple[tuple[float, ...], float | None]:
+        if ("mass_kg" in data) == ("wrench" in data):
+            raise self.error(
+                "load", "give either mass_kg (a weight at the hook) or wrench (6 numbers), one of them"
+            )
+        if "mass_kg" in data:
+            mass = self.number(data, "mass_kg", "load.mass_kg", 0.0)
+            return (0.0, 0.0, -mass * STANDARD_GRAVITY, 0.0, 0.0, 0.0), mass
+        wrench = self.numbers(data, "wrench", "load.wrench", 6)
+        if not any(wrench):
+            raise self.error("load.wrench", "must not be zero")
+        return wrench, None
+
+    def arm_controller(
+        self, table: dict[str, Any], nv: int
+    ) -> tuple[str, tuple[tuple[str, tuple[float, ...]], ...]]:
+        name = table.get("name", CartesianComputedTorque.name)
+        if name not in CONTROLLERS:
+            raise self.error(
+                "controller.name", f"unknown controller {name!r}; available: {', '.join(CONTROLLERS)}"
+            )
+        kinds = CONTROLLERS[name].gains
+        allowed = tuple(k for k in kinds if k != "kp")
+        self.only({k: v for k, v in table.items() if k != "name"}, "controller", ("name", *allowed))
+        notes = {TASK: "x, y, z, then rotation"}
+        gains = tuple(
+            (
+                key,
+                self.gain(
+                    table[key],
+                    f"controller.{key}",
+                    gain_length(kinds[key], nv),
+                    notes.get(kinds[key], f"one per joint: {nv}"),
+                ),
+            )
+            for key in allowed
+            if key in table
+        )
+        if "kd" in dict(gains):
+            raise self.error("controller.kd", "is critical damping for each gain pair: leave it out")
+        return name, gains
+
+    def gain_pairs(self, table: dict[str, Any]) -> tuple[tuple[float, float], ...]:
+        pairs = table.get("pairs")
+        if (
+            not isinstance(pairs, list)
+            or not pairs
+            or any(
+                not isinstance(p, list)
+                or len(p) != 2
+                or any(
+                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
+                    for v in p
+                )
+                for p in pairs
+            )
+        ):
+            raise self.error(
+                "gains.pairs", f"must be a non-empty list of [arm 1, arm 2] gains > 0, got {pairs!r}"
+            )
+        out = tuple((float(a), float(b)) for a, b in pairs)
+        if len(set(out)) != len(out):
+            raise self.error("gains.pairs", "must not repeat a pair")
+        return out
+
+    def compensation(self, table: dict[str, Any]) -> Compensation:
+        reference = self.numbers(table, "reference", "compensation.reference", 2)
+        if min(reference) <= 0:
+            raise self.error("compensation.reference", f"must be two gains > 0, got {list(reference)}")
+        to = self.number(table, "arm_1_to", "compensation.arm_1_to", 0.0)
+        variants = table.get("variants", list(COMPENSATIONS))
+        if not isinstance(variants, list) or not variants or any(v not in COMPENSATIONS for v in variants):
+            raise self.error(
+                "compensation.variants",
+                f"must be a non-empty list among {list(COMPENSATIONS)}, got {variants!r}",
+            )
+        if len(set(variants)) != len(variants):
+            raise self.error("compensation.variants", "must not repeat a variant")
+        at = table.get("at", ["loaded"])
+        if (
+            not isinstance(at, list)
+            or not at
+            or any(v not in COMPENSATION_POINTS for v in at)
+            or len(set(at)) != len(at)
+        ):
+            raise self.error(
+                "compensation.at", f"must be a non-empty list among {list(COMPENSATION_POINTS)}, got {at!r}"
+            )
+        return Compensation(
+            reference=(reference[0], reference[1]), arm_1_to=to, variants=tuple(variants), at=tuple(at)
+        )
+
+    def solve(
+        self,
+        scene: Any,
+        named: tuple[NamedPose, ...],
+        random: RandomConfigurations | None,
+        q_preferred: tuple[float, ...],
+        limit_margin: float,
+        seed: int,
+    ) -> tuple[tuple[ClosedChainConfiguration, ...], int]:
+        checker = ClosedChainChecker(scene)
+        preferred = (np.asarray(q_preferred), np.asarray(q_preferred))
+        out = []
+        for i, pose in enumerate(named):
+            try:
+                out.append(
+                    solve_configuration(
+                        scene,
+                        pose.name,
+                        pose.interface_pose,
+                        preferred
+                        if pose.q_preferred is None
+                        else tuple(np.asarray(q) for q in pose.q_preferred),  # type: ignore[arg-type]
+                        limit_margin=limit_margin,
+                        checker=checker,
+                    )
+                )
+            except InfeasibleConfigurationError as exc:
+                raise self.error(
+                    f"configurations[{i}].interface_pose",
+                    f"configuration {pose.name!r} cannot be held: {exc}",
+                ) from None
+        tries = 0
+        if random is not None:
+            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(RANDOM_CONFIGS_STREAM,)))
+            try:
+                drawn, tries = sample_configurations(
+                    scene,
+                    rng,
+                    random.n_configs,
+                    random.center_pose,
+                    random.half_ranges,
+                    preferred,
+                    limit_margin=limit_margin,
+                    max_tries=random.max_tries,
+                )
+            except InfeasibleConfigurationError as exc:
+                raise self.error(
+                    "random", f"{exc}: widen the poses' ranges or allow more tries (max_tries)"
+                ) from None
+            out += drawn
+        return tuple(out), tries
