@@ -668,6 +668,17 @@ Padois and Daney (hal-04410256). Data in <code>{_e(campaign.out_dir.resolve())}<
     return index
 
 
+def is_two_arm_campaign(out_dir: Path) -> bool:
+    """Whether ``out_dir`` holds a two-arm campaign (its manifest says so); False when the
+    manifest cannot be read, which :func:`load_campaign` then reports."""
+    try:
+        manifest = store.read_json(out_dir / store.MANIFEST)
+    except (OSError, ValueError):
+        return False
+    scenario = manifest.get("scenario") if isinstance(manifest, dict) else None
+    return isinstance(scenario, dict) and scenario.get("kind") == "two_arms"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``campaign-report DIR``: write ``DIR/report/index.html`` and print its path.
 
@@ -682,6 +693,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dir", type=Path, help="a campaign's output directory (run-campaign --out)")
     args = parser.parse_args(argv)
     try:
+        if is_two_arm_campaign(args.dir):
+            from harness.analysis.report_two_arms import render_two_arm_report
+
+            index = render_two_arm_report(args.dir, args.dir / REPORT_DIR)
+            print(index)
+            return 0
         campaign = load_campaign(args.dir)
         index = render_report(campaign, args.dir / REPORT_DIR)
     except HarnessError as exc:

@@ -120,6 +120,8 @@ def _figures(kept: pd.DataFrame, n: int) -> dict[str, Any]:
     out["load_share_error_n"] = described(share_error)
     out["load_share_error_over_load"] = described(share_error / np.where(load > 0, load, np.nan))
     out["load_share_1_vertical_fraction"] = described(share_fraction)
+    residual = kept["weld_residual_m"].to_numpy() if len(kept) else np.zeros(0)
+    out["weld_residual_max_m"] = float(np.nanmax(residual)) if np.isfinite(residual).any() else None
     poles = kept["max_pole_real"].to_numpy() if len(kept) else np.zeros(0)
     out["max_pole_real"] = float(np.nanmax(poles)) if np.isfinite(poles).any() else None
     return out

@@ -379,7 +379,8 @@ def run_lockstep(
             hold_spread[starting] = _spread(recent_p[starting])
             force_active[starting] = force_world[starting]
             phase[starting] = _FORCE
-            plant.on_onset(np.flatnonzero(starting))
+            if starting.any():
+                plant.on_onset(np.flatnonzero(starting))
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
         if step >= tl.static_step and checking.any():
@@ -397,7 +398,8 @@ def run_lockstep(
                 released[going] = step + 1
                 delay[going] = step + 1 - tl.force_off
                 phase[going] = _RELEASE
-                plant.on_static(going)
+                if len(going):
+                    plant.on_static(going)
         # This step's force acts on the episodes in their force phase, the last step of it
         # included for those released now.
         force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
