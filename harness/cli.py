@@ -72,6 +72,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     from harness.campaign.executors import EXECUTORS
     from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
     from harness.campaign.scenario import load_campaign_scenario
+    from harness.campaign.two_arm_campaign import TWO_ARM_SHARD_CONFIGS
     from harness.campaign.two_arm_scenario import TwoArmScenario
 
     parser = argparse.ArgumentParser(
@@ -103,8 +104,9 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--shard-configs",
         type=int,
-        default=DEFAULT_SHARD_CONFIGS,
-        help="configurations per shard (default: %(default)s)",
+        default=None,
+        help=f"configurations per shard (default: {DEFAULT_SHARD_CONFIGS}; {TWO_ARM_SHARD_CONFIGS} for a "
+        "two-arm campaign, whose configurations have an episode per gain variant)",
     )
     parser.add_argument(
         "--overwrite", action="store_true", help="delete what the output directory holds, start afresh"
@@ -112,7 +114,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error("--workers must be at least 1")
-    if args.shard_configs < 1:
+    if args.shard_configs is not None and args.shard_configs < 1:
         parser.error("--shard-configs must be at least 1")
     executor = args.executor or ("dask" if args.scheduler else "local")
     if args.scheduler and executor != "dask":
@@ -142,7 +144,8 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             executor=executor,
             workers=args.workers,
             scheduler=args.scheduler,
-            shard_configs=args.shard_configs,
+            shard_configs=args.shard_configs
+            or (TWO_ARM_SHARD_CONFIGS if isinstance(scenario, TwoArmScenario) else DEFAULT_SHARD_CONFIGS),
             overwrite=args.overwrite,
             progress=_progress(start),
             log=log,

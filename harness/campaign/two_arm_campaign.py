@@ -22,6 +22,10 @@ from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.two_arms import load_scene
 
+# Configurations per shard by default: each has an episode per gain variant (ten in the paper's
+# scenario), so that 16 make batches of about 160 simulations, and a few shards for the workers.
+TWO_ARM_SHARD_CONFIGS = 16
+
 
 def shard_tasks(scenario: TwoArmScenario, shard_configs: int) -> list[TwoArmShardTask]:
     """The shards: every variant of at most ``shard_configs`` configurations each."""

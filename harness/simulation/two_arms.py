@@ -133,8 +133,11 @@ class TwoArmPlant:
         # its moment (p_hook − p_com) × f added to the torque.
         wrench = self._wrench
         wrench[:] = force_active
-        arm = self.point - self._xipos[:, self._body]
-        wrench[:, 3:] += np.cross(arm, force_active[:, :3])
+        a = self.point - self._xipos[:, self._body]
+        f = force_active
+        wrench[:, 3] += a[:, 1] * f[:, 2] - a[:, 2] * f[:, 1]
+        wrench[:, 4] += a[:, 2] * f[:, 0] - a[:, 0] * f[:, 2]
+        wrench[:, 5] += a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0]
         self._xfrc_applied[rows, self._body] = wrench[rows]
 
     def update(self, ids: np.ndarray | None) -> None:
