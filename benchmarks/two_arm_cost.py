@@ -9,6 +9,11 @@ Prints one JSON object on stdout:
   constraint solver, the load at the hook, the welds' residuals) likewise;
 - ``ratio_two_over_single``: the median over the repetitions of the ratio of the two,
   measured back to back (this shared machine's speed drifts by tens of percent in minutes);
+- where the time goes, ``bare_us_per_env_step``: MuJoCo's step alone with zero torques, of the
+  single arm (``single``), of the closed chain (``two_arms``) and of the same scene with its
+  welds switched off (``two_arms_no_welds``, the two arms and the free interface), with
+  ``bare_ratio_two_over_single`` and ``bare_ratio_welds``, the closed chain over the same
+  scene without welds, back to back as well;
 - ``nsim``, ``steps``, ``repeats``, ``mujoco_version``.
 
 Both run the same number of simulations and steps, from the scenario's gains: the single arm
@@ -22,12 +27,14 @@ configurations repeated.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import statistics
 import sys
 import time
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from controllers import CartesianComputedTorque
@@ -102,6 +109,31 @@ def two_arms(scenario: TwoArmScenario, nsim: int, steps: int) -> float:
     return (time.perf_counter() - start) / (nsim * timeline.end)
 
 
+def bare(model: mujoco.MjModel, qpos: np.ndarray, steps: int) -> float:
+    """Seconds per env-step of MuJoCo's batch step alone, zero torques, from ``qpos``."""
+    batch = mujoco.batch.Batch(model, len(qpos), 1, persistent=True)
+    batch.bind("qpos")[:] = qpos
+    batch.forward()
+    stage = mujoco.mjtStage.mjSTAGE_VEL
+    start = time.perf_counter()
+    for _ in range(steps):
+        batch.step(stage=stage)
+    return (time.perf_counter() - start) / (len(qpos) * steps)
+
+
+def bare_models(scenario: TwoArmScenario, nsim: int) -> dict[str, tuple[mujoco.MjModel, np.ndarray]]:
+    """The three models of the bare steps, each with its initial ``qpos`` (nsim, nq)."""
+    scene = load_scene(scenario.scene)
+    configurations = [scenario.configurations[i % scenario.n_configs] for i in range(nsim)]
+    q_1, q_2 = np.stack([c.q_1 for c in configurations]), np.stack([c.q_2 for c in configurations])
+    qpos = scene.qpos(q_1, q_2, [c.T_world_I for c in configurations])
+    two = scene.mujoco_model(scenario.timing.dt)
+    no_welds = copy.copy(two)
+    no_welds.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
+    single = load_robot(scenario.robot).mujoco_model(scenario.timing.dt)
+    return {"single": (single, q_1), "two_arms": (two, qpos), "two_arms_no_welds": (no_welds, qpos)}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="scenarios/paper-two-arms.toml", help="a two-arm scenario")
@@ -115,17 +147,28 @@ def main(argv: list[str] | None = None) -> int:
     # One untimed run of each compiles (or loads) the kernels and builds the batches.
     single_arm(scenario, args.nsim, 12)
     two_arms(scenario, args.nsim, 12)
+    models = bare_models(scenario, args.nsim)
     single, double, ratios = [], [], []
+    bare_times: dict[str, list[float]] = {name: [] for name in models}
+    bare_ratios: dict[str, list[float]] = {"two_over_single": [], "welds": []}
     for _ in range(args.repeat):
         s = single_arm(scenario, args.nsim, args.steps)
         d = two_arms(scenario, args.nsim, args.steps)
         single.append(s)
         double.append(d)
         ratios.append(d / s)
+        times = {name: bare(model, qpos, args.steps) for name, (model, qpos) in models.items()}
+        for name, value in times.items():
+            bare_times[name].append(value)
+        bare_ratios["two_over_single"].append(times["two_arms"] / times["single"])
+        bare_ratios["welds"].append(times["two_arms"] / times["two_arms_no_welds"])
     result = {
         "single_arm_us_per_env_step": statistics.median(single) * 1e6,
         "two_arm_us_per_env_step": statistics.median(double) * 1e6,
         "ratio_two_over_single": statistics.median(ratios),
+        "bare_us_per_env_step": {name: statistics.median(v) * 1e6 for name, v in bare_times.items()},
+        "bare_ratio_two_over_single": statistics.median(bare_ratios["two_over_single"]),
+        "bare_ratio_welds": statistics.median(bare_ratios["welds"]),
         "nsim": args.nsim,
         "steps": args.steps,
         "repeats": args.repeat,
