@@ -68,8 +68,8 @@ class InterfaceGeometry:
         hook_m: the hook, where the load acts, in I [m].
     """
 
-    mass_kg: float = 0.4
-    size_m: tuple[float, float, float] = (0.3, 0.03, 0.03)
+    mass_kg: float = 0.5
+    size_m: tuple[float, float, float] = (0.3, 0.06, 0.06)
     tcp_1: tuple[float, ...] = (-0.15, 0.0, 0.0, np.pi, 0.0, 0.0)
     tcp_2: tuple[float, ...] = (0.15, 0.0, 0.0, np.pi, 0.0, np.pi)
     hook_m: tuple[float, float, float] = (0.0, 0.0, -0.05)
@@ -127,8 +127,8 @@ class TwoArmDescription:
     """
 
     arm: RobotDescription
-    base_pose_1: tuple[float, ...] = (-0.457, 0.0, 0.0, 0.0, 0.0, 0.0)
-    base_pose_2: tuple[float, ...] = (0.457, 0.0, 0.0, 0.0, 0.0, np.pi)
+    base_pose_1: tuple[float, ...] = (-0.725, 0.0, 0.0, 0.0, 0.0, 0.0)
+    base_pose_2: tuple[float, ...] = (0.725, 0.0, 0.0, 0.0, 0.0, np.pi)
     interface: InterfaceGeometry = field(default_factory=InterfaceGeometry)
     weld: WeldParameters = field(default_factory=WeldParameters)
 
