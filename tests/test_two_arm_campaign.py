@@ -17,6 +17,7 @@ from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_campaign_scenario, load_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
+from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.cli import run_campaign_main
 from harness.errors import ScenarioError
 from tests.conftest import write_scenario
@@ -295,3 +296,20 @@ def test_the_regression_gate_says_it_covers_single_arm_campaigns(campaign, capsy
     assert regression_main([str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "two-arm campaign" in err and "\n" not in err
+
+
+def test_any_controller_of_the_harness_holds_the_chain(tmp_path):
+    """With the Jacobian transpose on both arms (one batch per gain pair, merged back in order),
+    every episode settles, and the 6-D law predicts the hook to nanometres: for this controller
+    K_i = K_Px does not depend on the configuration."""
+    text = TINY.replace('name = "cartesian_ct"\nposture_kp = 100.0', 'name = "jacobian_transpose"')
+    text = text.replace("pairs = [[500, 500], [250, 500]]", "pairs = [[5000, 5000], [2500, 5000]]")
+    text = text.split("[compensation]")[0] + "[timing]" + text.split("[timing]")[1]
+    scenario = load_campaign_scenario(write_scenario(tmp_path, text))
+    assert isinstance(scenario, TwoArmScenario)
+    output = TwoArmShardTask(scenario, 0, scenario.n_configs).run()
+    episodes = output.episodes.to_pandas()
+    assert episodes["variant"].tolist() == ["5000/5000", "2500/5000"] * 2
+    assert (episodes["status"] == "ok").all()
+    assert (episodes["err_6d_vector"] < 1e-7).all()
+    assert episodes["kp_1"].tolist() == [5000.0, 2500.0] * 2

@@ -35,6 +35,7 @@ from harness.campaign import store
 from harness.errors import HarnessError, OutputError
 
 KIND = "two_arms"
+_ARM_NAMES = {"panda": "Franka Pandas", "ur5": "UR5s", "xarm7": "xArm7s", "kinova": "Kinova Jaco 2s"}
 
 
 class TwoArmReportError(HarnessError):
@@ -179,7 +180,8 @@ def render_two_arm_report(out_dir: Path, report_dir: Path) -> Path:
 <style>{_CSS}</style></head>
 <body>
 <h1>Two-arm campaign <code>{_e(scenario["name"])}</code>: two arms carrying one load</h1>
-<p class="sub">Two {_e(scenario["robot"]["model"] or "arms")} holding a rigid interface, a load at its hook,
+<p class="sub">Two {_e(_ARM_NAMES.get(scenario["robot"]["model"], scenario["robot"]["model"] or "arms"))}
+holding a rigid interface, a load at its hook,
 each arm its own <code>{_e(scenario["controller"]["name"])}</code>; MuJoCo against Pinocchio's predictions
 after Fortineau, Padois and Daney (hal-04410256), sections III-B/C and VI-B. Data in
 <code>{_e(out_dir.resolve())}</code>; report written {_e(time.strftime("%Y-%m-%d %H:%M"))}. Errors are

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import pyarrow as pa
@@ -27,9 +27,15 @@ from harness.campaign.scenario import AXES
 from harness.campaign.shard import TRACE_SCHEMA, ShardOutput, timeline_of
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.multi_arm import closed_loop_poles, compensation_adjoint, compensation_paper
-from harness.prediction.two_arm import ChainPredictor, ChainState, gravity_torques, tool_wrench_from_torques
+from harness.prediction.two_arm import (
+    ChainPredictor,
+    ChainState,
+    PoseCompliance,
+    gravity_torques,
+    tool_wrench_from_torques,
+)
 from harness.robot.two_arms import TwoArmScene, load_scene
-from harness.simulation.episodes import Status
+from harness.simulation.episodes import EpisodeResults, Status, Timeline
 from harness.simulation.two_arms import TwoArmResults, simulate_two_arm_episodes
 
 
@@ -215,7 +221,6 @@ def run_two_arm_shard(task: TwoArmShardTask, nthread: int = 1) -> ShardOutput:
     laws = laws_now()
     e = results.episodes
     status = e.status.astype(np.int8)
-    ok = status == Status.ok
     settled = np.isfinite(e.q_final).all(axis=1)
 
     def compliance6(arm: int, r: np.ndarray, M: np.ndarray, J: np.ndarray) -> np.ndarray:
@@ -327,9 +332,8 @@ def run_two_arm_shard(task: TwoArmShardTask, nthread: int = 1) -> ShardOutput:
             "force_s": pa.array(e.force_s, pa.float64()),
         }
     )
-    traces = _trace_table(predictor, laws, ids, star, wrench, timeline, e, compliance6)
+    traces = _trace_table(predictor, ids, star, wrench, timeline, e, compliance6)
     counts = {s.name: int((status == s).sum()) for s in Status}
-    del ok
     return ShardOutput(
         name=task.name,
         episodes=episodes,
@@ -366,7 +370,7 @@ def _simulate(
     kp: np.ndarray,
     qpos: np.ndarray,
     wrench: np.ndarray,
-    timeline,
+    timeline: Timeline,
     nthread: int,
     rows: np.ndarray,
 ) -> TwoArmResults:
@@ -409,10 +413,6 @@ def _merge(parts: list[tuple[np.ndarray, TwoArmResults]], n: int) -> TwoArmResul
             out[rows] = get(part)
         return out
 
-    from dataclasses import fields
-
-    from harness.simulation.episodes import EpisodeResults
-
     episodes = EpisodeResults(
         **{f.name: gather(lambda r, name=f.name: getattr(r.episodes, name)) for f in fields(EpisodeResults)}
     )
@@ -445,13 +445,12 @@ def _stability(predictor: ChainPredictor, star: ChainState, K: np.ndarray | None
 
 def _trace_table(
     predictor: ChainPredictor,
-    laws: tuple[ArmLaws, ArmLaws],
     ids: np.ndarray,
     star: ChainState,
     wrench: np.ndarray,
-    timeline,
-    results,
-    compliance6,
+    timeline: Timeline,
+    results: EpisodeResults,
+    compliance6: PoseCompliance,
     chunk: int = 2048,
 ) -> pa.Table:
     """Long table of the recorded samples, as a single-arm campaign's: the hook's simulated
