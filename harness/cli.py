@@ -111,7 +111,9 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
     from harness.campaign.executors import EXECUTORS
     from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
-    from harness.campaign.scenario import load_scenario
+    from harness.campaign.scenario import load_campaign_scenario
+    from harness.campaign.two_arm_campaign import TWO_ARM_SHARD_CONFIGS
+    from harness.campaign.two_arm_scenario import TwoArmScenario
 
     parser = argparse.ArgumentParser(
         prog="run-campaign",
@@ -142,8 +144,9 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--shard-configs",
         type=int,
-        default=DEFAULT_SHARD_CONFIGS,
-        help="configurations per shard (default: %(default)s)",
+        default=None,
+        help=f"configurations per shard (default: {DEFAULT_SHARD_CONFIGS}; {TWO_ARM_SHARD_CONFIGS} for a "
+        "two-arm campaign, whose configurations have an episode per gain variant)",
     )
     parser.add_argument(
         "--overwrite", action="store_true", help="delete what the output directory holds, start afresh"
@@ -151,7 +154,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error("--workers must be at least 1")
-    if args.shard_configs < 1:
+    if args.shard_configs is not None and args.shard_configs < 1:
         parser.error("--shard-configs must be at least 1")
     executor = args.executor or ("dask" if args.scheduler else "local")
     if args.scheduler and executor != "dask":
@@ -161,21 +164,28 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         print(message, file=sys.stderr, flush=True)
 
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_campaign_scenario(args.scenario)
         out_dir = args.out if args.out is not None else Path("results") / scenario.name
         start = time.perf_counter()
-        log(
-            f"campaign {scenario.name}: {scenario.n_configs} configurations, "
-            f"{len(scenario.forces.steps())} force steps, "
-            f"{len(scenario.controllers)} controllers -> {out_dir} ({executor} executor)"
-        )
+        if isinstance(scenario, TwoArmScenario):
+            log(
+                f"two-arm campaign {scenario.name}: {scenario.n_configs} configurations, "
+                f"{len(scenario.variants())} gain variants -> {out_dir} ({executor} executor)"
+            )
+        else:
+            log(
+                f"campaign {scenario.name}: {scenario.n_configs} configurations, "
+                f"{len(scenario.forces.steps())} force steps, "
+                f"{len(scenario.controllers)} controllers -> {out_dir} ({executor} executor)"
+            )
         summary = run_campaign(
             scenario,
             out_dir,
             executor=executor,
             workers=args.workers,
             scheduler=args.scheduler,
-            shard_configs=args.shard_configs,
+            shard_configs=args.shard_configs
+            or (TWO_ARM_SHARD_CONFIGS if isinstance(scenario, TwoArmScenario) else DEFAULT_SHARD_CONFIGS),
             overwrite=args.overwrite,
             progress=_progress(start),
             log=log,
@@ -186,7 +196,12 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     except HarnessError as exc:
         print(f"run-campaign: error: {exc}", file=sys.stderr)
         return 2
-    print(summary_table(summary))
+    if summary.get("kind") == "two_arms":
+        from harness.analysis.report_two_arms import summary_table as two_arm_table
+
+        print(two_arm_table(summary))
+    else:
+        print(summary_table(summary))
     print(f"wall time {time.perf_counter() - start:.1f} s; results in {out_dir}")
     return 0
 

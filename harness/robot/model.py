@@ -310,6 +310,25 @@ class Robot:
         return self._mujoco_models[key]
 
     def _build_mujoco(self, dt: float, contacts: bool, stops: bool = False) -> mujoco.MjModel:
+        spec = self.mujoco_spec(dt, contacts=contacts, stops=stops)
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise RobotModelError(f"MuJoCo cannot build {self._urdf.name}: {exc}", key="urdf") from None
+        names = tuple(model.joint(i).name for i in range(model.njnt))
+        if names != self.joint_names:
+            raise RobotModelError(f"MuJoCo's joints {names} differ from Pinocchio's {self.joint_names}")
+        return model
+
+    def mujoco_spec(self, dt: float, *, contacts: bool = False, stops: bool = False) -> mujoco.MjSpec:
+        """A fresh, uncompiled ``MjSpec`` of the arm, as :meth:`mujoco_model` compiles it: the
+        steps a scene of several arms repeats for each (see :mod:`harness.robot.two_arms`).
+
+        Args:
+            dt: time step [s].
+            contacts: keep collision detection and joint limits on.
+            stops: keep the (stiff) joint limits on, contacts off.
+        """
         spec = mujoco.MjSpec.from_string(self._urdf_for_mujoco())
         locked = dict(self.description.locked_joints)
         # A URDF's equalities are its mimic tags: those of locked joints go first.
@@ -352,14 +371,7 @@ class Robot:
             spec.option.disableflags |= disabled.mjDSBL_CONTACT
         if not contacts and not stops:
             spec.option.disableflags |= disabled.mjDSBL_LIMIT
-        try:
-            model = spec.compile()
-        except ValueError as exc:
-            raise RobotModelError(f"MuJoCo cannot build {self._urdf.name}: {exc}", key="urdf") from None
-        names = tuple(model.joint(i).name for i in range(model.njnt))
-        if names != self.joint_names:
-            raise RobotModelError(f"MuJoCo's joints {names} differ from Pinocchio's {self.joint_names}")
-        return model
+        return spec
 
     def _urdf_for_mujoco(self) -> str:
         """The URDF text with mesh paths made absolute and MuJoCo's compiler told to keep them."""
