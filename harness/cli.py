@@ -54,9 +54,24 @@ def summary_table(summary: dict[str, Any]) -> str:
         lines.append(f"{'':<20}excluded episodes: {excluded or 'none'}")
         if "exact_prediction" in entry:
             lines.append(f"{'':<20}{exact_prediction_line(entry['exact_prediction'])}")
+        if entry.get("limits", {}).get("with_active_limit"):
+            lines.append(f"{'':<20}{limits_line(entry['limits'])}")
     if "linearity" in summary:
         lines += linearity_lines(summary["linearity"])
     return "\n".join(lines)
+
+
+def limits_line(limits: dict[str, Any]) -> str:
+    """The episodes that ended with a joint at its limit, and the predictions' median errors
+    on them [µm], in one line."""
+    medians = ", ".join(
+        f"{name} {stats['median'] * 1e6:.3g}" if stats else f"{name} —"
+        for name, stats in limits["limited"].items()
+    )
+    return (
+        f"joint at a limit: {limits['with_active_limit']} of {limits['episodes']} kept episodes; "
+        f"median error there [µm]: {medians}"
+    )
 
 
 def exact_prediction_line(stats: dict[str, Any]) -> str:

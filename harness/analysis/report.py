@@ -694,6 +694,78 @@ def _exact_section(campaign: Campaign) -> str:
     )
 
 
+def _has_limits_section(campaign: Campaign) -> bool:
+    """Whether the campaign's plant holds joints at their limits, or some episode ended at one."""
+    stops = campaign.scenario.get("plant", {}).get("joint_limits") == "stop"
+    entries = [e["limits"] for e in campaign.summary["controllers"].values() if "limits" in e]
+    return bool(entries) and (stops or any(e["with_active_limit"] for e in entries))
+
+
+def _limits_section(campaign: Campaign) -> str:
+    if not _has_limits_section(campaign):
+        return ""
+
+    def stats(entry: dict[str, Any] | None) -> list[str]:
+        if entry is None:
+            return ["—", "—"]
+        return [figures.si_length(entry[key], trailing_zeros=True) for key in ("median", "iqr")]
+
+    rows = []
+    for controller in campaign.controllers:
+        entry = campaign.summary["controllers"].get(controller, {})
+        limits = entry.get("limits")
+        if limits is None:
+            continue
+        fraction, predicted = limits["active_fraction"], limits["lock_set_predicted"]
+        rows.append(
+            [
+                f"<code>{_e(controller)}</code>",
+                str(entry["kept_configs"]),
+                str(limits["episodes"]),
+                str(limits["with_active_limit"]),
+                "—" if fraction is None else f"{100 * fraction:.3g} %",
+                "—" if predicted is None else f"{100 * predicted:.3g} %",
+                *stats(limits["free"]["apriori"]),
+                *(cell for name in statistics.LIMIT_PREDICTIONS for cell in stats(limits["limited"][name])),
+            ]
+        )
+    pair = campaign.summary.get("qp_against_cartesian_ct")
+    same = (
+        f"<p>On the {pair['episodes']} episodes that both <code>cartesian_ct</code> and "
+        "<code>cartesian_qp</code> keep with no joint at a limit, their eq. 13 a-priori errors differ "
+        f"by {figures.si_length(pair['max_abs'])} at most: without an active constraint the QP is "
+        "<code>cartesian_ct</code>.</p>"
+        if pair and pair["max_abs"] is not None
+        else ""
+    )
+    header = ["controller", "kept configs", "kept episodes", "at a limit", "fraction", "lock set predicted"]
+    header += ["median", "IQR"] * (1 + len(statistics.LIMIT_PREDICTIONS))
+    groups = [
+        ("", 6),
+        ("no joint at a limit: eq. 8/13/18 a priori", 2),
+        ("a joint at a limit: eq. 8/13/18 a priori", 2),
+        ("limit-aware, a priori (exact)", 2),
+        ("limit-aware, online (exact)", 2),
+        ("limit-aware, linear (H_L f + G_L δq_l)", 2),
+    ]
+    return (
+        '<section id="limits"><h2>Joints at their limits</h2>'
+        "<p>Episodes whose rest has a joint at its limit (within 1 µrad, or beyond), held there by "
+        'the plant\'s stops (<code>[plant] joint_limits = "stop"</code>) or by '
+        "<code>cartesian_qp</code>'s position bounds. The paper's formula knows nothing of the limit; "
+        "the limit-aware predictions solve the equilibrium with the locked joints fixed at their "
+        "limits and their stop torques as unknowns: <b>a priori</b>, from q* and the force alone, its "
+        "lock set found by an active set; <b>online</b>, with the lock set the simulation ended with, "
+        "from its rest; <b>linear</b>, the compliance with the locked joints removed plus the motion "
+        "while they travelled to their stops, at the simulated rest. Errors are ‖ε̂‖ − ‖ε_s‖ over the "
+        'kept episodes; "lock set predicted": the a-priori prediction locked exactly the joints the '
+        "simulation ended at their limits.</p>"
+        + _table(header, rows, numeric_from=1, groups=groups)
+        + same
+        + "</section>"
+    )
+
+
 def _linearity_section(campaign: Campaign, report_dir: Path) -> str:
     linearity = campaign.summary.get("linearity")
     if linearity is None:
@@ -792,6 +864,7 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
         _distribution_section(campaign, report_dir),
         _deviation_section(campaign, report_dir),
         _exact_section(campaign),
+        _limits_section(campaign),
         _linearity_section(campaign, report_dir),
     ]
     if campaign.polytopes is not None:
@@ -807,6 +880,7 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
             ("distribution", "Distribution"),
             ("deviation", "Error vs deviation"),
             *((("exact", "Exact prediction"),) if "exact_prediction" in _any_entry(campaign) else ()),
+            *((("limits", "Joint limits"),) if _has_limits_section(campaign) else ()),
             *((("linearity", "Linearity"),) if "linearity" in campaign.summary else ()),
         )
     )

@@ -67,10 +67,72 @@ def summarize(episodes: pd.DataFrame, n_configs: int) -> dict[str, Any]:
                 entry["axes"][axis]["exact"] = describe(rows["err_exact"].to_numpy())
         if "q_pred" in group:
             entry["exact_prediction"] = exact_prediction_summary(group)
+        if "limit_active" in group:
+            entry["limits"] = limits_summary(group[group_kept])
         summary["controllers"][controller] = entry
     if "dev_pred_exact" in episodes:
         summary["linearity"] = linearity(episodes)
+    if "limit_active" in episodes and {"cartesian_ct", "cartesian_qp"} <= set(summary["controllers"]):
+        summary["qp_against_cartesian_ct"] = qp_against_cartesian_ct(episodes[kept])
     return summary
+
+
+# The predictions compared on episodes that end with a joint at its limit: the paper's
+# formula (eq. 8, 13 or 18 at q*), and the limit-aware ones (harness.prediction.limits).
+LIMIT_PREDICTIONS = {
+    "apriori": "err_apriori",
+    "limits": "err_limits",
+    "limits_online": "err_limits_online",
+    "limits_linear": "err_limits_linear",
+}
+
+
+def limits_summary(kept: pd.DataFrame) -> dict[str, Any]:
+    """Joints at their limits in one controller's kept episodes.
+
+    Returns:
+        ``episodes`` and ``with_active_limit`` (kept episodes, and those that ended with a
+        joint at a limit), ``active_fraction``, ``lock_set_predicted`` (the fraction of the
+        latter whose locked joints the a-priori prediction named), ``free`` (error statistics
+        of eq. 8/13/18 a priori on the episodes with no joint at a limit) and ``limited``
+        (those of every prediction of :data:`LIMIT_PREDICTIONS` on the others), in m; None
+        where there is no episode to describe.
+    """
+    active = np.array([bool(np.any(flags)) for flags in kept["limit_active"]], dtype=bool)
+    limited = kept[active]
+    same_set = [
+        predicted is not None and np.array_equal(predicted, measured)
+        for predicted, measured in zip(limited["pred_limit_active"], limited["limit_active"], strict=True)
+    ]
+    return {
+        "episodes": len(kept),
+        "with_active_limit": int(active.sum()),
+        "active_fraction": float(active.mean()) if len(kept) else None,
+        "lock_set_predicted": float(np.mean(same_set)) if same_set else None,
+        "free": {"apriori": _describe_any(kept.loc[~active, "err_apriori"].to_numpy())},
+        "limited": {
+            name: _describe_any(limited[column].to_numpy()) for name, column in LIMIT_PREDICTIONS.items()
+        },
+    }
+
+
+def _describe_any(values: np.ndarray) -> dict[str, float | int] | None:
+    """:func:`describe`, or None for a sample without a finite value (JSON has no NaN)."""
+    return describe(values) if np.isfinite(values).any() else None
+
+
+def qp_against_cartesian_ct(kept: pd.DataFrame) -> dict[str, Any]:
+    """eq. 13's a-priori error of ``cartesian_qp`` minus that of ``cartesian_ct`` on the same
+    episodes (configuration, force), where both are kept with no joint at a limit [m]: the QP
+    without an active constraint is ``cartesian_ct``."""
+    free = kept[[not np.any(flags) for flags in kept["limit_active"]]]
+    key = ["config_id", "axis", "force_n"]
+    pair = free[free["controller"] == "cartesian_qp"].merge(
+        free[free["controller"] == "cartesian_ct"], on=key, suffixes=("_qp", "_ct")
+    )
+    gap = (pair["err_apriori_qp"] - pair["err_apriori_ct"]).to_numpy()
+    gap = gap[np.isfinite(gap)]
+    return {"episodes": len(gap), "max_abs": float(np.abs(gap).max()) if len(gap) else None}
 
 
 def exact_prediction_summary(episodes: pd.DataFrame) -> dict[str, Any]:

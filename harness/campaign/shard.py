@@ -22,6 +22,7 @@ from harness.campaign import store
 from harness.campaign.scenario import AXES, Criteria, Scenario, Timing
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.exact import ExactPrediction, predict_exact
+from harness.prediction.limits import locked_deviation, predict_with_limits, solve_locked_equilibrium
 from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
@@ -233,6 +234,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
                 np.where(collision_free, results.settle_spread_rad, np.nan), pa.float64()
             ),
             **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
+            **_limit_columns(scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact),
         }
     )
     traces = _trace_table(
@@ -282,6 +284,53 @@ def _exact_columns(exact: ExactPrediction, dev_sim: np.ndarray, rot_sim: np.ndar
         "pred_iterations": pa.array(exact.iterations, pa.int32()),
         "pred_time_constant": pa.array(exact.time_constant, pa.float64()),
     }
+
+
+def _limit_columns(
+    scenario: Scenario,
+    controller: Controller,
+    q_star: np.ndarray,
+    force_world: np.ndarray,
+    q_final: np.ndarray,
+    dev_sim: np.ndarray,
+    exact: ExactPrediction,
+) -> dict[str, pa.Array]:
+    """The episodes table's columns of joints at their limits (see
+    :mod:`harness.prediction.limits`): which joints the simulation left at a limit
+    (``limit_active``, null where there is no static state) and which the a-priori prediction
+    locks (``pred_limit_active``), and the limit-aware predictions: a priori (exact, lock set
+    predicted), online (exact, lock set measured, from the simulated rest) and linear (H_L f +
+    G_L δq_l at the simulated rest, where a joint is at a limit)."""
+    kinematics = _pinocchio_kinematics(scenario.robot)
+    sim_locked = kinematics.robot.limit_side(q_final)
+    settled = np.isfinite(q_final).all(axis=1)
+    held = settled & (sim_locked != 0).any(axis=1)
+    apriori = predict_with_limits(controller, kinematics, q_star, force_world, exact)
+    # Online: where nothing was held, the lock set is empty and the equilibrium the exact one.
+    online = np.where(held[:, None], np.nan, exact.dev_world)
+    solve = np.flatnonzero(held | (settled & ~np.isfinite(online).all(axis=1)))
+    if len(solve):
+        q_online, _ = solve_locked_equilibrium(
+            controller, kinematics, q_star[solve], force_world[solve], sim_locked[solve], q_final[solve]
+        )
+        online[solve] = (
+            kinematics.at_rest(q_online).p_world_tcp - kinematics.at_rest(q_star[solve]).p_world_tcp
+        )
+    linear = np.full_like(online, np.nan)
+    rows = np.flatnonzero(held)
+    if len(rows):
+        linear[rows] = locked_deviation(
+            controller, kinematics, q_star[rows], q_final[rows], sim_locked[rows], force_world[rows]
+        )
+    norm_sim = np.linalg.norm(dev_sim, axis=1)
+    columns = {
+        "limit_active": store.flags(sim_locked != 0, valid=settled),
+        "pred_limit_active": store.flags(apriori.locked != 0, valid=np.isfinite(apriori.q).all(axis=1)),
+    }
+    for suffix, dev in (("", apriori.dev_world), ("_online", online), ("_linear", linear)):
+        columns[f"dev_pred_limits{suffix}"] = store.vectors(dev)
+        columns[f"err_limits{suffix}"] = pa.array(np.linalg.norm(dev, axis=1) - norm_sim, pa.float64())
+    return columns
 
 
 TRACE_SCHEMA = pa.schema(

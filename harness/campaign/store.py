@@ -157,6 +157,13 @@ def vectors(array: np.ndarray) -> pa.FixedSizeListArray:
     return pa.FixedSizeListArray.from_arrays(pa.array(array.reshape(-1)), array.shape[1])
 
 
+def flags(array: np.ndarray, valid: np.ndarray) -> pa.FixedSizeListArray:
+    """A (n, k) boolean array as a Parquet column of k booleans per row, null where not
+    ``valid`` (n,)."""
+    values = pa.array(np.ascontiguousarray(array, dtype=bool).reshape(-1))
+    return pa.FixedSizeListArray.from_arrays(values, array.shape[1], mask=pa.array(~valid))
+
+
 def read_episodes(out_dir: Path) -> pd.DataFrame:
     """Every episode of a campaign, sorted by ``episode_id``; the ``force`` of episodes written
     before that column existed is rebuilt from their ``axis`` and ``force_n``."""

@@ -17,29 +17,38 @@ the joints q̂ puts beyond a limit lock at it; (1) is solved again; a locked joi
 would have to pull (λ of the wrong sign) is released, a free one that passes its limit locks;
 until the set holds.
 
-The linear form (:func:`locked_compliance`), the paper's compliance with the locked joints
-removed: linearising (1) at a configuration q with the lock set fixed, K_ff δq_f + J_p,fᵀ f = 0
-(δq_l = 0; K = ∂r/∂q the closed loop's joint stiffness, the controller's own law
-differentiated at q with no wrench), so that the tool moves by
-δx = J_p,f δq_f = H_L f with
+The linear form, the paper's compliance with the locked joints removed. Linearising (1) at a
+configuration q, with K = ∂r/∂q the closed loop's joint stiffness there (the controller's own
+law differentiated at q, holding q*, with no wrench) and the lock set fixed, the rest
+q* + δq under a force f at the tool point solves
 
-    H_L = J_p,f (−K_ff)⁻¹ J_p,fᵀ,
+    K_ff δq_f + K_fl δq_l + J_p,fᵀ f = 0,    δq_l = q_lim,l − q*_l,
 
-J_p,f the position rows of the tool Jacobian restricted to the free joints' columns. Without
-locked joints it is the closed loop's tangent compliance: at q* with no force, J (−K)⁻¹ Jᵀ is
-eq. 8 for ``joint_ct`` (K = −M K_Pq there) and eq. 13 and eq. 18 for the Cartesian laws; it is
-exact to first order in the force, not beyond.
+(J_p,f the position rows of the tool Jacobian restricted to the free joints' columns), so that
+the tool moves by δx = J_p,f δq_f + J_p,l δq_l:
+
+    δx = H_L f + G_L δq_l,    H_L = J_p,f (−K_ff)⁻¹ J_p,fᵀ,    G_L = J_p,l + J_p,f (−K_ff)⁻¹ K_fl.
+
+H_L (:func:`locked_compliance`) is the compliance of the robot once its joints are held: how
+far a further force moves the tool; G_L δq_l the tool's motion while the locked joints travelled
+to their stops, and the other joints with them. Without a locked joint, δx = H f, H the closed
+loop's tangent compliance J (−K)⁻¹ Jᵀ: at q* it is eq. 8 for ``joint_ct`` (K = −M K_Pq there),
+eq. 13 and eq. 18 for the Cartesian laws. Evaluated at q* this is exact to first order in the
+force; :func:`locked_deviation` evaluates it at the simulated rest (the *online* prediction, as
+the paper's eq. 8, 13 and 18 are evaluated online at the measured configuration).
 """
 
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from controllers import Controller
 from harness.prediction.equilibrium import ClosedLoopStatics, solve_equilibrium
+from harness.prediction.exact import ExactPrediction
 from harness.prediction.newton import solve_newton
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 
@@ -75,6 +84,7 @@ def solve_limited_equilibrium(
     q_star: np.ndarray,
     wrench_world: np.ndarray,
     *,
+    free_rest: np.ndarray | None = None,
     max_rounds: int | None = None,
 ) -> LimitedEquilibrium:
     """The rest configurations of a batch of episodes whose joints may stop at their limits.
@@ -85,16 +95,24 @@ def solve_limited_equilibrium(
         q_star: commanded configurations [rad], (k, nv); within the limits.
         wrench_world: wrench applied to the robot at the tool point, world axes: (k, 6) force
             [N] then moment [N·m], or (k, 3) a force [N].
+        free_rest: the unconstrained rest q̂ [rad], (k, nv), NaN where there is none, when
+            already solved (:func:`~harness.prediction.exact.predict_exact`).
         max_rounds: active-set rounds at most (default: twice the joints, plus one).
     """
     robot = kinematics.robot
     k, nv = q_star.shape
     lower = np.where(robot.limited, robot.q_lower, -np.inf)
     upper = np.where(robot.limited, robot.q_upper, np.inf)
-    free_rest = solve_equilibrium(controller, kinematics, q_star, wrench_world)
+    if free_rest is None:
+        free_rest = solve_equilibrium(controller, kinematics, q_star, wrench_world).q
     problem = ClosedLoopStatics(controller, kinematics, q_star, wrench_world)
-    q = free_rest.q.copy()
-    converged = free_rest.converged.copy()
+    q = free_rest.copy()
+    converged = np.isfinite(q).all(axis=1)
+    # Where the unconstrained rest was not found (it may lie far past a limit, where a law
+    # with limits of its own, cartesian_qp's, saturates), start from the linear rest instead.
+    seeded = ~converged
+    q[seeded] = _linear_rest(problem, np.flatnonzero(seeded), q_star[seeded])
+    seeded &= np.isfinite(q).all(axis=1)
     locked = np.zeros((k, nv), dtype=np.int8)
     stop_torque = np.zeros((k, nv))
     rounds = np.zeros(k, dtype=np.int32)
@@ -103,7 +121,8 @@ def solve_limited_equilibrium(
             over = (q > upper + LOCK_TOL) & (locked == 0)
             under = (q < lower - LOCK_TOL) & (locked == 0)
         pulling = ((locked > 0) & (stop_torque > 0)) | ((locked < 0) & (stop_torque < 0))
-        changing = converged & (over | under | pulling).any(axis=1)
+        changing = (converged & (over | under | pulling).any(axis=1)) | seeded
+        seeded[:] = False
         rows = np.flatnonzero(changing)
         if len(rows) == 0:
             break
@@ -123,6 +142,49 @@ def solve_limited_equilibrium(
     q[~converged] = np.nan
     stop_torque[~converged] = np.nan
     return LimitedEquilibrium(q=q, converged=converged, locked=locked, stop_torque=stop_torque, rounds=rounds)
+
+
+def solve_locked_equilibrium(
+    controller: Controller,
+    kinematics: PinocchioKinematics,
+    q_star: np.ndarray,
+    wrench_world: np.ndarray,
+    locked: np.ndarray,
+    start: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rests of (1) with a given lock set ``locked`` (+1 at the upper limit, −1 at the
+    lower one, 0 free, (k, nv)), by Newton from configurations ``start`` [rad] (k, nv): the
+    rest [rad] (k, nv), NaN where not converged, and whether it converged (k,)."""
+    robot = kinematics.robot
+    lower = np.where(robot.limited, robot.q_lower, -np.inf)
+    upper = np.where(robot.limited, robot.q_upper, np.inf)
+    q = np.full_like(start, np.nan)
+    converged = np.zeros(len(start), dtype=bool)
+    rows = np.flatnonzero(np.isfinite(start).all(axis=1) & np.isfinite(wrench_world).all(axis=1))
+    if len(rows):
+        problem = ClosedLoopStatics(controller, kinematics, q_star[rows], wrench_world[rows])
+        local = np.arange(len(rows))
+        rest, ok, _ = _solve_locked(
+            problem, local, np.clip(start[rows], lower, upper), locked[rows], lower, upper
+        )
+        q[rows[ok]] = rest[ok]
+        converged[rows] = ok
+    return q, converged
+
+
+def _linear_rest(problem: ClosedLoopStatics, rows: np.ndarray, q_star: np.ndarray) -> np.ndarray:
+    """q* + (−K)⁻¹ J(q*)ᵀ w of rows ``rows`` [rad]: the rest to first order; NaN if K is
+    singular."""
+    out = np.full_like(q_star, np.nan)
+    if len(rows) == 0:
+        return out
+    K = problem.stiffness(rows, q_star)
+    load = problem.residual(rows, q_star)  # τ_ctrl(q*) − g(q*) = 0: the wrench's torque Jᵀ w
+    with np.errstate(all="ignore"):
+        for i in range(len(rows)):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                out[i] = q_star[i] + np.linalg.solve(-K[i], load[i])
+    return out
 
 
 def _solve_locked(
@@ -156,6 +218,45 @@ def _solve_locked(
     return q, result.converged, stop
 
 
+@dataclass(frozen=True)
+class LimitAwarePrediction:
+    """The a-priori prediction of episodes whose joints may stop at their limits, (k, ...) each.
+
+    Attributes:
+        q: the rest configuration [rad], (k, nv); NaN where there is none.
+        dev_world: tool-point deviation fk(q) - fk(q*), world frame [m], (k, 3).
+        locked: +1 for a joint held at its upper limit, −1 at its lower one, 0 free, (k, nv).
+    """
+
+    q: np.ndarray
+    dev_world: np.ndarray
+    locked: np.ndarray
+
+
+def predict_with_limits(
+    controller: Controller,
+    kinematics: PinocchioKinematics,
+    q_star: np.ndarray,
+    force_world: np.ndarray,
+    exact: ExactPrediction,
+) -> LimitAwarePrediction:
+    """The exact prediction ``exact`` of these episodes, with the rests it puts beyond a joint
+    limit, or could not find, replaced by the equilibrium with joints locked at their limits
+    (forces [N], (k, 3))."""
+    q = exact.q.copy()
+    dev = exact.dev_world.copy()
+    locked = np.zeros(q.shape, dtype=np.int8)
+    rows = np.flatnonzero(exact.attempted & (exact.joint_limit | ~exact.converged))
+    if len(rows):
+        limited = solve_limited_equilibrium(
+            controller, kinematics, q_star[rows], force_world[rows], free_rest=exact.q[rows]
+        )
+        q[rows] = limited.q
+        locked[rows] = limited.locked
+        dev[rows] = kinematics.at_rest(limited.q).p_world_tcp - kinematics.at_rest(q_star[rows]).p_world_tcp
+    return LimitAwarePrediction(q=q, dev_world=dev, locked=locked)
+
+
 def locked_compliance(
     controller: Controller,
     kinematics: PinocchioKinematics,
@@ -168,19 +269,54 @@ def locked_compliance(
 
     Rows with a non-finite configuration give NaN.
     """
-    k = len(q)
-    H = np.full((k, 3, 3), np.nan)
+    H = np.full((len(q), 3, 3), np.nan)
+    for row, K, J_p in _loop_matrices(controller, kinematics, q_star, q):
+        free = locked[row] == 0
+        Jf = J_p[:, free]
+        with np.errstate(all="ignore"), contextlib.suppress(np.linalg.LinAlgError):
+            H[row] = Jf @ np.linalg.solve(-K[np.ix_(free, free)], Jf.T)
+    return H
+
+
+def locked_deviation(
+    controller: Controller,
+    kinematics: PinocchioKinematics,
+    q_star: np.ndarray,
+    q: np.ndarray,
+    locked: np.ndarray,
+    force_world: np.ndarray,
+) -> np.ndarray:
+    """δx = H_L f + G_L δq_l [m], (k, 3): the linear deviation of the tool under forces f [N]
+    (k, 3), the loop's matrices taken at configurations q [rad] (k, nv), the joints ``locked``
+    (k, nv, nonzero = locked) having travelled from q* to their values in q.
+
+    Rows with a non-finite configuration or force give NaN.
+    """
+    dev = np.full((len(q), 3), np.nan)
+    for row, K, J_p in _loop_matrices(controller, kinematics, q_star, q):
+        free = locked[row] == 0
+        travel = np.where(free, 0.0, q[row] - q_star[row])
+        # K_ff δq_f = −(J_p,fᵀ f + K_fl δq_l): the locked columns of K carry the travel.
+        rhs = -(J_p[:, free].T @ force_world[row] + K[free] @ travel)
+        step = travel.copy()
+        with np.errstate(all="ignore"), contextlib.suppress(np.linalg.LinAlgError):
+            step[free] = np.linalg.solve(K[np.ix_(free, free)], rhs)
+            dev[row] = J_p @ step
+    return dev
+
+
+def _loop_matrices(
+    controller: Controller, kinematics: PinocchioKinematics, q_star: np.ndarray, q: np.ndarray
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """(row, K [N·m/rad] (nv, nv), J_p [m/rad] (3, nv)) at q of each row with a finite q and q*:
+    the loop's joint stiffness holding q* with no wrench, and the tool's position Jacobian."""
     rows = np.flatnonzero(np.isfinite(q).all(axis=1) & np.isfinite(q_star).all(axis=1))
     if len(rows) == 0:
-        return H
+        return
     problem = ClosedLoopStatics(controller, kinematics, q_star[rows], np.zeros((len(rows), 3)))
     local = np.arange(len(rows))
     K = problem.stiffness(local, q[rows])
     problem.residual(local, q[rows])  # the kinematics at q
     J_p = problem.kin.J_world_tcp[:, :3, :]
     for i, row in enumerate(rows):
-        free = locked[row] == 0
-        Jf = J_p[i][:, free]
-        with np.errstate(all="ignore"), contextlib.suppress(np.linalg.LinAlgError):
-            H[row] = Jf @ np.linalg.solve(-K[i][np.ix_(free, free)], Jf.T)
-    return H
+        yield int(row), K[i], J_p[i]

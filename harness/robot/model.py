@@ -42,6 +42,9 @@ TCP_SITE = "tcp"
 # a 1 ms step) and an impedance of 0.9999 at once, instead of 20 ms and 0.9-0.95.
 STOP_SOLREF = (0.002, 1.0)
 STOP_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+# [rad or m]: a joint this close to its limit is at it. Stops hold a joint at or micro-radians
+# beyond its limit; a joint at rest this close to one by chance is unlikely.
+AT_LIMIT_TOL = 1e-6
 _IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -257,6 +260,15 @@ class Robot:
             velocity=tuple(np.asarray(model.velocityLimit, dtype=float).tolist()),
             effort=tuple(np.asarray(model.effortLimit, dtype=float).tolist()),
         )
+
+    def limit_side(self, q: np.ndarray, tol: float = AT_LIMIT_TOL) -> np.ndarray:
+        """Which joints of configurations q [rad or m], (..., nv), are at a limit (within
+        ``tol`` of it, or beyond): +1 at the upper one, −1 at the lower one, 0 for neither or
+        where q is NaN, (..., nv) int8."""
+        with np.errstate(invalid="ignore"):
+            upper = self.limited & (q >= self.q_upper - tol)
+            lower = self.limited & (q <= self.q_lower + tol)
+        return upper.astype(np.int8) - lower.astype(np.int8)
 
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vectors of joint configurations q [rad or m], (..., nv)
