@@ -105,7 +105,7 @@ def test_the_linear_form_carries_the_locked_joints_travel_to_first_order(panda, 
     locked[0, 3] = 1
     f = np.array([[3.0, -2.0, 1.0]])
     np.testing.assert_allclose(
-        locked_deviation(controller, kinematics, q_star, q_star, locked, f)[0],
+        locked_deviation(controller, kinematics, q_star, locked, q_star, f)[0],
         locked_compliance(controller, kinematics, q_star, q_star, locked)[0] @ f[0],
         rtol=1e-12,
         atol=1e-15,
@@ -114,9 +114,8 @@ def test_the_linear_form_carries_the_locked_joints_travel_to_first_order(panda, 
     for delta in (2e-3, 1e-3):
         rest = _locked_at_q_star(controller, kinematics, q_star, np.zeros((1, 3)), joint=3, offset=delta)
         dev = _tool(kinematics, rest) - _tool(kinematics, q_star)
-        linear = locked_deviation(
-            controller, kinematics, q_star, q_star + delta * (locked != 0), locked, 0 * f
-        )
+        lock_at = q_star + delta * (locked != 0)
+        linear = locked_deviation(controller, kinematics, q_star, locked, lock_at, 0 * f)
         assert np.linalg.norm(dev) > 1e-4 * delta  # the travel moves the tool
         errors.append(np.abs(dev - linear[0]).max())
     assert 3.0 < errors[0] / errors[1] < 5.0

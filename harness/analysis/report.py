@@ -746,7 +746,7 @@ def _limits_section(campaign: Campaign) -> str:
         ("a joint at a limit: eq. 8/13/18 a priori", 2),
         ("limit-aware, a priori (exact)", 2),
         ("limit-aware, online (exact)", 2),
-        ("limit-aware, linear (H_L f + G_L δq_l)", 2),
+        ("limit-aware, linear a priori", 2),
     ]
     return (
         '<section id="limits"><h2>Joints at their limits</h2>'
@@ -756,8 +756,9 @@ def _limits_section(campaign: Campaign) -> str:
         "the limit-aware predictions solve the equilibrium with the locked joints fixed at their "
         "limits and their stop torques as unknowns: <b>a priori</b>, from q* and the force alone, its "
         "lock set found by an active set; <b>online</b>, with the lock set the simulation ended with, "
-        "from its rest; <b>linear</b>, the compliance with the locked joints removed plus the motion "
-        "while they travelled to their stops, at the simulated rest. Errors are ‖ε̂‖ − ‖ε_s‖ over the "
+        "from its rest; <b>linear</b>, a priori at q* with the predicted lock set, the compliance with "
+        "the locked joints removed, H_L f, plus the motion while they travel to their limits, G_L δq_l "
+        "(eq. 8/13/18 where nothing locks). Errors are ‖ε̂‖ − ‖ε_s‖ over the "
         'kept episodes; "lock set predicted": the a-priori prediction locked exactly the joints the '
         "simulation ended at their limits.</p>"
         + _table(header, rows, numeric_from=1, groups=groups)

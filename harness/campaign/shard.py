@@ -234,7 +234,9 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
                 np.where(collision_free, results.settle_spread_rad, np.nan), pa.float64()
             ),
             **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
-            **_limit_columns(scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact),
+            **_limit_columns(
+                scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
+            ),
         }
     )
     traces = _trace_table(
@@ -294,6 +296,7 @@ def _limit_columns(
     q_final: np.ndarray,
     dev_sim: np.ndarray,
     exact: ExactPrediction,
+    apriori_linear: np.ndarray,
 ) -> dict[str, pa.Array]:
     """The episodes table's columns of joints at their limits (see
     :mod:`harness.prediction.limits`): which joints the simulation left at a limit
@@ -316,11 +319,14 @@ def _limit_columns(
         online[solve] = (
             kinematics.at_rest(q_online).p_world_tcp - kinematics.at_rest(q_star[solve]).p_world_tcp
         )
-    linear = np.full_like(online, np.nan)
-    rows = np.flatnonzero(held)
+    # Linear, a priori: eq. 8/13/18 where nothing locks, the locked joints removed elsewhere.
+    linear = apriori_linear.copy()
+    rows = np.flatnonzero((apriori.locked != 0).any(axis=1))
     if len(rows):
+        robot = kinematics.robot
+        lock_at = np.where(apriori.locked[rows] > 0, robot.q_upper, robot.q_lower)
         linear[rows] = locked_deviation(
-            controller, kinematics, q_star[rows], q_final[rows], sim_locked[rows], force_world[rows]
+            controller, kinematics, q_star[rows], apriori.locked[rows], lock_at, force_world[rows]
         )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
     columns = {

@@ -33,9 +33,9 @@ H_L (:func:`locked_compliance`) is the compliance of the robot once its joints a
 far a further force moves the tool; G_L δq_l the tool's motion while the locked joints travelled
 to their stops, and the other joints with them. Without a locked joint, δx = H f, H the closed
 loop's tangent compliance J (−K)⁻¹ Jᵀ: at q* it is eq. 8 for ``joint_ct`` (K = −M K_Pq there),
-eq. 13 and eq. 18 for the Cartesian laws. Evaluated at q* this is exact to first order in the
-force; :func:`locked_deviation` evaluates it at the simulated rest (the *online* prediction, as
-the paper's eq. 8, 13 and 18 are evaluated online at the measured configuration).
+eq. 13 and eq. 18 for the Cartesian laws. :func:`locked_deviation` evaluates it at q*, where
+it is exact to first order in the force and in the locked joints' travel: the paper's a-priori
+formula with the limits in it.
 """
 
 from __future__ import annotations
@@ -282,20 +282,20 @@ def locked_deviation(
     controller: Controller,
     kinematics: PinocchioKinematics,
     q_star: np.ndarray,
-    q: np.ndarray,
     locked: np.ndarray,
+    lock_at: np.ndarray,
     force_world: np.ndarray,
 ) -> np.ndarray:
-    """δx = H_L f + G_L δq_l [m], (k, 3): the linear deviation of the tool under forces f [N]
-    (k, 3), the loop's matrices taken at configurations q [rad] (k, nv), the joints ``locked``
-    (k, nv, nonzero = locked) having travelled from q* to their values in q.
+    """δx = H_L f + G_L δq_l [m], (k, 3), at q* [rad] (k, nv): the linear deviation of the
+    tool under forces f [N] (k, 3) with the joints ``locked`` (k, nv, nonzero = locked) held at
+    their values in ``lock_at`` [rad] (k, nv; their limits), δq_l = lock_at_l − q*_l.
 
     Rows with a non-finite configuration or force give NaN.
     """
-    dev = np.full((len(q), 3), np.nan)
-    for row, K, J_p in _loop_matrices(controller, kinematics, q_star, q):
+    dev = np.full((len(q_star), 3), np.nan)
+    for row, K, J_p in _loop_matrices(controller, kinematics, q_star, q_star):
         free = locked[row] == 0
-        travel = np.where(free, 0.0, q[row] - q_star[row])
+        travel = np.where(free, 0.0, lock_at[row] - q_star[row])
         # K_ff δq_f = −(J_p,fᵀ f + K_fl δq_l): the locked columns of K carry the travel.
         rhs = -(J_p[:, free].T @ force_world[row] + K[free] @ travel)
         step = travel.copy()
