@@ -59,12 +59,20 @@ class Controller(ABC):
         self._q_star = np.zeros((0, n_joints))
         self._tau = np.zeros((0, n_joints))
         self._all = np.zeros(0, dtype=np.int64)
+        self._reference: Reference | None = None
 
     def _start(self, q_star: np.ndarray) -> None:
         """Hold ``q_star`` (n, nv): the commanded configurations and the torque buffer."""
         self._q_star = np.ascontiguousarray(q_star, dtype=float).copy()
         self._tau = np.zeros_like(self._q_star)
         self._all = np.arange(len(q_star))
+
+    def track(self, reference: Reference | None) -> None:
+        """Follow a moving reference from now on (its arrays are read at every torque call,
+        so the caller refreshes them in place), or hold the targets of :meth:`reset` again
+        (None). Holding is the tracking law with a constant reference and zero feed-forward,
+        computed without the zero terms."""
+        self._reference = reference
 
     def _rows(self, ids: np.ndarray | None) -> np.ndarray:
         """The simulations a torque call computes: ``ids``, or all of them."""
@@ -126,6 +134,47 @@ class Controller(ABC):
             torque [N·m], both in world axes. Its first three columns are :meth:`compliance`.
         """
         raise NotImplementedError(f"controller {self.name!r} gives no wrench compliance")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A moving target, one per simulation, refreshed in place by whoever moves it.
+
+    Attributes:
+        q: joint positions q*(t) [rad], (n, nv): the joint controller's target and the
+            Cartesian controllers' posture.
+        qd: joint velocities q̇*(t) [rad/s], (n, nv).
+        qdd: joint accelerations q̈*(t) [rad/s²], (n, nv).
+        p_world: tool positions x*(t) [m], (n, 3).
+        R_world: tool orientations, (n, 3, 3).
+        twist: tool twists ẋ*(t) [m/s; rad/s], (n, 6).
+        acc: tool accelerations ẍ*(t) [m/s²; rad/s²], (n, 6).
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    p_world: np.ndarray
+    R_world: np.ndarray
+    twist: np.ndarray
+    acc: np.ndarray
+
+    @classmethod
+    def zeros(cls, n: int, nv: int) -> Reference:
+        """Arrays for ``n`` simulations of an arm of ``nv`` joints."""
+        return cls(
+            q=np.zeros((n, nv)),
+            qd=np.zeros((n, nv)),
+            qdd=np.zeros((n, nv)),
+            p_world=np.zeros((n, 3)),
+            R_world=np.zeros((n, 3, 3)),
+            twist=np.zeros((n, 6)),
+            acc=np.zeros((n, 6)),
+        )
+
+
+# Stand-ins for the feed-forward arrays of a kernel compiled without tracking (never read).
+NO_VECTORS = np.zeros((0, 0))
 
 
 @dataclass(frozen=True)

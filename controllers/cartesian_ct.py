@@ -7,6 +7,10 @@ Control law, holding the tool pose x* = fk(q*) (ẍ* = ẋ* = 0), with a null-sp
     q̈_d = q̈_p + M⁻¹Jᵀ Λ (ẍ_d - J̇q̇ - J q̈_p),  Λ = (J M⁻¹ Jᵀ)⁻¹
     τ   = M q̈_d + h + g
 
+Following a moving reference (:meth:`Controller.track`: x*(t), ẋ*(t), ẍ*(t) and the posture
+q*(t), q̇*(t), q̈*(t)), the task and the posture take their feed-forward and velocity errors:
+ẍ_d = ẍ* + K_Px (x* ⊖ x) + K_Dx (ẋ* − J q̇), q̈_p = q̈* + k_p (q* − q) + k_d (q̇* − q̇).
+
 The posture acceleration is projected into the dynamically consistent null space of the task,
 so that the task sees ë = J M⁻¹ Jᵀ f - K_Dx ė - K_Px e (eq. 12) and the static deviation is
 eq. 13, ε̂ = K_Px⁻¹ J M⁻¹ Jᵀ f, exactly at the configuration where the robot settles. Without
@@ -25,7 +29,16 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, critical_damping, gain_vector
+from controllers.base import (
+    JOINT,
+    NO_VECTORS,
+    TASK,
+    TASK_DIM,
+    Controller,
+    ToolPoseTarget,
+    critical_damping,
+    gain_vector,
+)
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 from harness.simulation.small_linalg import (
     cholesky,
@@ -89,7 +102,8 @@ class CartesianComputedTorque(Controller):
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
     ) -> np.ndarray:
-        _cartesian_kernel(self.n_joints)(
+        ref = self._reference
+        _cartesian_kernel(self.n_joints, ref is not None)(
             self._rows(ids),
             kin.J_world_tcp,
             kin.twist,
@@ -98,16 +112,20 @@ class CartesianComputedTorque(Controller):
             kin.bias,
             kin.p_world_tcp,
             kin.R_world_tcp,
-            self._target.p_world,
-            self._target.R_world,
+            self._target.p_world if ref is None else ref.p_world,
+            self._target.R_world if ref is None else ref.R_world,
             qpos,
             qvel,
-            self._q_star,
+            self._q_star if ref is None else ref.q,
             self.kp,
             self.kd,
             self.posture_kp,
             self.posture_kd,
             self._tau,
+            NO_VECTORS if ref is None else ref.twist,
+            NO_VECTORS if ref is None else ref.acc,
+            NO_VECTORS if ref is None else ref.qd,
+            NO_VECTORS if ref is None else ref.qdd,
         )
         return self._tau
 
@@ -123,19 +141,24 @@ class CartesianComputedTorque(Controller):
         A = np.matmul(J[:, :3, :], np.linalg.solve(M, J.transpose(0, 2, 1)))  # (J M⁻¹ Jᵀ)_{1:3, :}
         return A / self.kp[:3, None]
 
+
 @kernel_cache
-def _cartesian_kernel(nv: int):
+def _cartesian_kernel(nv: int, tracking: bool):
     """The control law of :class:`CartesianComputedTorque` for an arm of ``nv`` joints.
 
     Per simulation: q̈_p = k_p (q* − q) − k_d q̇ (kept only with a null space); the task
     acceleration right-hand side b = ẍ_d − J̇q̇ − J q̈_p with ẍ_d = K_Px (x* ⊖ x) − K_Dx J q̇;
     X = M⁻¹ Jᵀ and Λ⁻¹ = J X by Cholesky; y = Λ b; τ = M q̈_p + Jᵀ y + h + g (since
-    M q̈_d = M q̈_p + M M⁻¹ Jᵀ y).
+    M q̈_d = M q̈_p + M M⁻¹ Jᵀ y). With ``tracking``, q̈_p = q̈* + k_p (q* − q) + k_d (q̇* − q̇)
+    and ẍ_d = ẍ* + K_Px (x* ⊖ x) + K_Dx (ẋ* − J q̇), the reference's arrays read.
     """
     null_space = nv > TASK_DIM
 
     @jit
-    def kernel(ids, J, twist, jdq, M, bias, p, R, p_target, R_target, q, v, q_star, kp, kd, pkp, pkd, tau):
+    def kernel(
+        ids, J, twist, jdq, M, bias, p, R, p_target, R_target, q, v, q_star, kp, kd, pkp, pkd, tau,
+        twist_ref, acc_ref, qd_ref, qdd_ref,
+    ):  # fmt: skip
         L = np.empty((nv, nv))
         L_inv_diag = np.empty(nv)
         X = np.empty((nv, 6))
@@ -149,9 +172,19 @@ def _cartesian_kernel(nv: int):
             pose_error(p_target[s], R_target[s], p[s], R[s], e, R_err)
             if null_space:
                 for j in range(nv):
-                    qdd[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
+                    if tracking:
+                        qdd[j] = (
+                            qdd_ref[s, j]
+                            + pkp[j] * (q_star[s, j] - q[s, j])
+                            + pkd[j] * (qd_ref[s, j] - v[s, j])
+                        )
+                    else:
+                        qdd[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
             for i in range(6):
-                acc = kp[i] * e[i] - kd[i] * twist[s, i] - jdq[s, i]
+                if tracking:
+                    acc = acc_ref[s, i] + kp[i] * e[i] + kd[i] * (twist_ref[s, i] - twist[s, i]) - jdq[s, i]
+                else:
+                    acc = kp[i] * e[i] - kd[i] * twist[s, i] - jdq[s, i]
                 if null_space:
                     for j in range(nv):
                         acc -= J[s, i, j] * qdd[j]

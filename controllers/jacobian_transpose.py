@@ -6,6 +6,10 @@ Control law, holding the tool pose x* = fk(q*):
     τ_n = K_n (q* - q) - D_n q̇                          (a posture spring-damper)
     τ   = Jᵀ f_d + g + P τ_n,  P = I - Jᵀ (J Jᵀ)⁻¹ J      (eq. 15, plus the posture in null(J))
 
+Following a moving reference (:meth:`Controller.track`), the spring-dampers pull towards x*(t)
+and q*(t) and damp the velocity errors: f_d = K_Px (x* ⊖ x) + K_Dx (ẋ* − J q̇), τ_n = K_n (q* − q)
++ D_n (q̇* − q̇); the law being quasi-static, it has no acceleration feed-forward.
+
 P is the orthogonal projector onto the null space of J, whose range is orthogonal to that of
 Jᵀ: at rest both parts of Jᵀ (K_Px e + f) + P K_n (q* - q) = 0 vanish on their own, hence
 e = -K_Px⁻¹ f and the tool deviation is ε̂ = K_Px⁻¹ f (eq. 18) whatever the posture gains.
@@ -22,7 +26,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, TASK, TASK_DIM, Controller, ToolPoseTarget, gain_vector
+from controllers.base import JOINT, NO_VECTORS, TASK, TASK_DIM, Controller, ToolPoseTarget, gain_vector
 from harness.robot.kinematics import GRAVITY, MASS_MATRIX, TWIST, BatchKinematics
 from harness.simulation.small_linalg import cholesky, cholesky_solve, jit, kernel_cache, pose_error
 
@@ -90,23 +94,26 @@ class JacobianTranspose(Controller):
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
     ) -> np.ndarray:
-        _jacobian_transpose_kernel(self.n_joints)(
+        ref = self._reference
+        _jacobian_transpose_kernel(self.n_joints, ref is not None)(
             self._rows(ids),
             kin.J_world_tcp,
             kin.twist,
             kin.gravity,
             kin.p_world_tcp,
             kin.R_world_tcp,
-            self._target.p_world,
-            self._target.R_world,
+            self._target.p_world if ref is None else ref.p_world,
+            self._target.R_world if ref is None else ref.R_world,
             qpos,
             qvel,
-            self._q_star,
+            self._q_star if ref is None else ref.q,
             self.kp,
             self._D,
             self.posture_kp,
             self.posture_kd,
             self._tau,
+            NO_VECTORS if ref is None else ref.twist,
+            NO_VECTORS if ref is None else ref.qd,
         )
         return self._tau
 
@@ -137,16 +144,20 @@ def critical_damping_matrix(apparent_mass: np.ndarray, kp: np.ndarray) -> np.nda
 
 
 @kernel_cache
-def _jacobian_transpose_kernel(nv: int):
+def _jacobian_transpose_kernel(nv: int, tracking: bool):
     """The control law of :class:`JacobianTranspose` for an arm of ``nv`` joints.
 
     Per simulation: f_d = K_Px (x* ⊖ x) − D J q̇; with a null space, τ_n = K_n (q* − q) − D_n q̇
     and y = (J Jᵀ)⁻¹ J τ_n by Cholesky, so that P τ_n = τ_n − Jᵀ y; τ = Jᵀ (f_d − y) + g + τ_n.
+    With ``tracking``, the velocity errors ẋ* − J q̇ and q̇* − q̇ replace −J q̇ and −q̇.
     """
     null_space = nv > TASK_DIM
 
     @jit
-    def kernel(ids, J, twist, gravity, p, R, p_target, R_target, q, v, q_star, kp, D, pkp, pkd, tau):
+    def kernel(
+        ids, J, twist, gravity, p, R, p_target, R_target, q, v, q_star, kp, D, pkp, pkd, tau,
+        twist_ref, qd_ref,
+    ):  # fmt: skip
         G = np.empty((6, 6))
         G_inv_diag = np.empty(6)
         e = np.empty(6)
@@ -159,11 +170,17 @@ def _jacobian_transpose_kernel(nv: int):
             for i in range(6):
                 acc = kp[i] * e[i]
                 for k in range(6):
-                    acc -= D[s, i, k] * twist[s, k]
+                    if tracking:
+                        acc += D[s, i, k] * (twist_ref[s, k] - twist[s, k])
+                    else:
+                        acc -= D[s, i, k] * twist[s, k]
                 f[i] = acc
             if null_space:
                 for j in range(nv):
-                    tau_n[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
+                    if tracking:
+                        tau_n[j] = pkp[j] * (q_star[s, j] - q[s, j]) + pkd[j] * (qd_ref[s, j] - v[s, j])
+                    else:
+                        tau_n[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
                 for i in range(6):
                     acc = 0.0
                     for j in range(nv):

@@ -2,7 +2,10 @@
 
 Control law, with q̈* = q̇* = 0 (holding q*):
 
-    q̈_d = K_Pq (q* - q) - K_Dq q̇,        τ = M q̈_d + h + g.
+    q̈_d = K_Pq (q* - q) - K_Dq q̇,        τ = M q̈_d + h + g;
+
+following a moving reference (:meth:`Controller.track`), eq. 2 in full,
+q̈_d = q̈*(t) + K_Dq (q̇*(t) - q̇) + K_Pq (q*(t) - q).
 
 A tool force f gives the static joint deviation K_Pq⁻¹ M⁻¹ Jᵀ f (eq. 7) exactly; eq. 8 maps it
 to the tool point through the Jacobian, ε̂ = J K_Pq⁻¹ M⁻¹ Jᵀ f, a first-order approximation of
@@ -17,7 +20,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, Controller, critical_damping, gain_vector
+from controllers.base import JOINT, NO_VECTORS, Controller, critical_damping, gain_vector
 from harness.robot.kinematics import BIAS, MASS_MATRIX, BatchKinematics
 from harness.simulation.small_linalg import jit, kernel_cache
 
@@ -51,9 +54,26 @@ class JointComputedTorque(Controller):
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
     ) -> np.ndarray:
-        _joint_kernel(self.n_joints)(
-            self._rows(ids), kin.M, kin.bias, qpos, qvel, self._q_star, self.kp, self.kd, self._tau
-        )
+        ref = self._reference
+        if ref is None:
+            _joint_kernel(self.n_joints, False)(
+                self._rows(ids), kin.M, kin.bias, qpos, qvel, self._q_star, self.kp, self.kd, self._tau,
+                NO_VECTORS, NO_VECTORS,
+            )  # fmt: skip
+        else:
+            _joint_kernel(self.n_joints, True)(
+                self._rows(ids),
+                kin.M,
+                kin.bias,
+                qpos,
+                qvel,
+                ref.q,
+                self.kp,
+                self.kd,
+                self._tau,
+                ref.qd,
+                ref.qdd,
+            )
         return self._tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
@@ -66,16 +86,23 @@ class JointComputedTorque(Controller):
         dq_per_w = np.linalg.solve(M, J_world_tcp.transpose(0, 2, 1)) / self.kp[:, None]
         return np.matmul(J_world_tcp[:, :3, :], dq_per_w)
 
+
 @kernel_cache
-def _joint_kernel(nv: int):
-    """τ = M (K_Pq (q* − q) − K_Dq q̇) + h + g for each simulation of ``ids``."""
+def _joint_kernel(nv: int, tracking: bool):
+    """τ = M (K_Pq (q* − q) − K_Dq q̇) + h + g for each simulation of ``ids``; with
+    ``tracking``, τ = M (q̈* + K_Dq (q̇* − q̇) + K_Pq (q* − q)) + h + g."""
 
     @jit
-    def kernel(ids, M, bias, q, v, q_star, kp, kd, tau):
+    def kernel(ids, M, bias, q, v, q_star, kp, kd, tau, qd_ref, qdd_ref):
         qdd = np.empty(nv)
         for s in ids:
             for j in range(nv):
-                qdd[j] = kp[j] * (q_star[s, j] - q[s, j]) - kd[j] * v[s, j]
+                if tracking:
+                    qdd[j] = (
+                        qdd_ref[s, j] + kp[j] * (q_star[s, j] - q[s, j]) + kd[j] * (qd_ref[s, j] - v[s, j])
+                    )
+                else:
+                    qdd[j] = kp[j] * (q_star[s, j] - q[s, j]) - kd[j] * v[s, j]
             for i in range(nv):
                 acc = bias[s, i]
                 for j in range(nv):

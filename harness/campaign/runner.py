@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.analysis import containment, statistics
+from harness.analysis import containment, statistics, table1
 from harness.campaign import store
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
@@ -57,7 +57,8 @@ def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS
     at most ``shard_configs`` configurations."""
     robot = load_robot(scenario.robot)
     rng = np.random.default_rng(scenario.seed)
-    q_star = robot.sample_configurations(rng, scenario.n_configs)
+    explicit = scenario.explicit_configurations()
+    q_star = robot.sample_configurations(rng, scenario.n_configs) if explicit is None else explicit
     self_collision = SelfCollisionChecker(robot).collides(q_star)
     shards = tuple(
         Shard(
@@ -295,6 +296,10 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
         polytopes = containment.polytope_table(scenario, plan.q_star, episodes)
         store.write_parquet(containment.to_arrow(polytopes), out_dir / store.POLYTOPES)
         summary["polytopes"] = containment.summarize(polytopes, scenario.forces.box_inside_tol)
+    if scenario.configurations is not None:
+        rows = table1.table1_frame(episodes, scenario.repetitions)
+        store.write_parquet(pa.Table.from_pandas(rows, preserve_index=False), out_dir / table1.TABLE1)
+        summary["table1"] = table1.overall(rows, episodes)
     store.write_json(summary, out_dir / store.SUMMARY)
     return summary
 

@@ -8,6 +8,13 @@ Unknown keys, wrong types, out-of-range values and unknown controllers are refus
 
 A section left at its defaults stays out of the resolved scenario, so that a capability added
 later leaves the digest of an older scenario, hence its campaigns and baselines, unchanged.
+
+Beyond the random campaign: ``[sampling] configurations`` and ``repetitions`` give explicit
+configurations, each repeated; ``[trajectory]`` makes every episode start elsewhere (the
+paper's Table I protocol starts at the middle of the joint ranges) and move to its
+configuration first; ``[plant]`` makes the simulated robot differ from the model
+(:mod:`harness.simulation.plant`); ``[sweep]`` runs the scenario once per value of plant keys
+(:mod:`harness.campaign.sweep`).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from harness.errors import RobotModelError, ScenarioError
 from harness.prediction.polytopes import Box
 from harness.robot import catalog
 from harness.robot.model import DEFAULT_ROBOT, RobotDescription, load_robot
+from harness.simulation.plant import IDEAL_PLANT, PLANT_KEYS, Plant, parse_plant
 
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
@@ -159,6 +167,38 @@ class Criteria:
     max_joint_speed: float = 20.0
 
 
+MID_RANGE = "mid_range"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A move before the hold: every episode starts at rest at ``start`` and its controller
+    tracks a minimum-jerk reference to the episode's configuration over ``duration``
+    (:mod:`harness.simulation.trajectory`), then holds it for ``timing.hold``.
+
+    Attributes:
+        duration: the move's duration [s].
+        start: ``"mid_range"`` (the mean of each joint's limits, the paper's q0) or a
+            configuration [rad], (nv,).
+    """
+
+    duration: float
+    start: str | tuple[float, ...] = MID_RANGE
+
+    def configuration(self, q_lower: np.ndarray, q_upper: np.ndarray) -> np.ndarray:
+        """The start configuration [rad], (nv,), for an arm with these joint ranges."""
+        if self.start == MID_RANGE:
+            return np.where(np.isfinite(q_lower) & np.isfinite(q_upper), (q_lower + q_upper) / 2.0, 0.0)
+        return np.asarray(self.start, dtype=float)
+
+    def resolved(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "duration": self.duration,
+            "start": self.start if isinstance(self.start, str) else list(self.start),
+        }
+
+
 @dataclass(frozen=True)
 class ControllerSpec:
     """A controller and the gains the scenario sets (the others take their defaults).
@@ -192,6 +232,13 @@ class Scenario:
         controllers: the controllers to run, in the file's order.
         description: free text.
         robot: the arm.
+        configurations: explicit configurations [rad], each repeated ``repetitions`` times in
+            a row (configuration id ``k · repetitions + r``), instead of random ones; None:
+            random.
+        repetitions: how many times each explicit configuration is run.
+        trajectory: a move before the hold, or None.
+        plant: how the simulated robot differs from the model.
+        sweep: the plant keys to sweep, one sub-campaign per value, or None.
     """
 
     name: str
@@ -203,6 +250,18 @@ class Scenario:
     controllers: tuple[ControllerSpec, ...] = ()
     description: str = ""
     robot: RobotDescription = DEFAULT_ROBOT
+    configurations: tuple[tuple[float, ...], ...] | None = None
+    repetitions: int = 1
+    trajectory: Trajectory | None = None
+    plant: Plant = IDEAL_PLANT
+    sweep: Any = None  # a harness.campaign.sweep.Sweep (typed there, to keep imports one way)
+
+    def explicit_configurations(self) -> np.ndarray | None:
+        """The commanded configuration of every configuration id [rad], (n_configs, nv), for
+        explicit configurations; None for random ones."""
+        if self.configurations is None:
+            return None
+        return np.repeat(np.asarray(self.configurations, dtype=float), self.repetitions, axis=0)
 
     def resolved(self) -> dict[str, Any]:
         """Every setting in force, defaults and controller gains included (JSON-ready); the
@@ -218,6 +277,15 @@ class Scenario:
         }
         if self.robot != DEFAULT_ROBOT:
             resolved["robot"] = self.robot.resolved()
+        if self.configurations is not None:
+            resolved["sampling"]["configurations"] = [list(q) for q in self.configurations]
+            resolved["sampling"]["repetitions"] = self.repetitions
+        if self.trajectory is not None:
+            resolved["trajectory"] = self.trajectory.resolved()
+        if self.plant.resolved():
+            resolved["plant"] = self.plant.resolved()
+        if self.sweep is not None:
+            resolved["sweep"] = self.sweep.resolved()
         return resolved
 
     def digest(self) -> str:
@@ -302,6 +370,9 @@ class _Parser:
                 "forces",
                 "criteria",
                 "controllers",
+                "trajectory",
+                "plant",
+                "sweep",
             ),
         )
         name = data.get("name")
@@ -311,8 +382,7 @@ class _Parser:
         if not isinstance(description, str):
             raise self.error("description", f"must be a string, got {description!r}")
         seed = self.integer(data, "seed", "seed", minimum=0)
-        sampling = self.table(data, "sampling", ("n_configs",))
-        n_configs = self.integer(sampling, "n_configs", "sampling.n_configs", minimum=1)
+        sampling = self.table(data, "sampling", ("n_configs", "configurations", "repetitions"))
         timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
         criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
         if criteria.settle_window >= timing.force:
@@ -325,6 +395,21 @@ class _Parser:
             arm.mujoco_model(timing.dt)  # a URDF MuJoCo cannot build fails here, not in a worker
         except RobotModelError as exc:
             raise self.error(f"robot.{exc.key}" if exc.key else "robot", str(exc)) from None
+        configurations, repetitions = self.configurations(sampling, arm.nv, arm.q_lower, arm.q_upper)
+        if configurations is None:
+            n_configs = self.integer(sampling, "n_configs", "sampling.n_configs", minimum=1)
+        else:
+            n_configs = len(configurations) * repetitions
+        trajectory = None
+        if "trajectory" in data:
+            trajectory = self.trajectory(self.table(data, "trajectory", ("duration", "start")), arm.nv)
+        plant_table = self.table(data, "plant", tuple(PLANT_KEYS))
+        plant = parse_plant(plant_table, arm.nv, robot.name, self.error)
+        sweep = None
+        if "sweep" in data:
+            from harness.campaign.sweep import parse_sweep
+
+            sweep = parse_sweep(data["sweep"], plant_table, arm.nv, robot.name, self.error)
         return Scenario(
             name=name,
             seed=seed,
@@ -340,7 +425,67 @@ class _Parser:
             controllers=self.controllers(data, robot.name, arm.nv),
             description=description,
             robot=robot,
+            configurations=configurations,
+            repetitions=repetitions,
+            trajectory=trajectory,
+            plant=plant,
+            sweep=sweep,
         )
+
+    def configurations(
+        self, sampling: dict[str, Any], nv: int, q_lower: np.ndarray, q_upper: np.ndarray
+    ) -> tuple[tuple[tuple[float, ...], ...] | None, int]:
+        """Explicit configurations and their repetitions, or (None, 1) for random ones."""
+        if "configurations" not in sampling:
+            if "repetitions" in sampling:
+                raise self.error("sampling.repetitions", "goes with 'configurations'")
+            return None, 1
+        if "n_configs" in sampling:
+            raise self.error("sampling", "give either 'n_configs' (random) or 'configurations', not both")
+        value = sampling["configurations"]
+        if not isinstance(value, list) or not value:
+            raise self.error(
+                "sampling.configurations", f"must be a non-empty list of configurations of {nv} joints"
+            )
+        configurations = []
+        for i, q in enumerate(value):
+            full = f"sampling.configurations[{i}]"
+            if (
+                not isinstance(q, list)
+                or len(q) != nv
+                or any(
+                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in q
+                )
+            ):
+                raise self.error(full, f"must be {nv} numbers [rad], got {q!r}")
+            if np.any(np.asarray(q) < q_lower) or np.any(np.asarray(q) > q_upper):
+                raise self.error(full, "is outside the joint limits")
+            configurations.append(tuple(float(v) for v in q))
+        repetitions = (
+            self.integer(sampling, "repetitions", "sampling.repetitions", minimum=1)
+            if "repetitions" in sampling
+            else 1
+        )
+        return tuple(configurations), repetitions
+
+    def trajectory(self, data: dict[str, Any], nv: int) -> Trajectory:
+        if "duration" not in data:
+            raise self.error("trajectory.duration", "is required: the move's duration [s]")
+        duration = self.number(data, "duration", "trajectory.duration", 0.0)
+        start = data.get("start", MID_RANGE)
+        if isinstance(start, list):
+            if len(start) != nv or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in start
+            ):
+                raise self.error(
+                    "trajectory.start", f"must be '{MID_RANGE}' or {nv} numbers [rad], got {start!r}"
+                )
+            return Trajectory(duration=duration, start=tuple(float(v) for v in start))
+        if start != MID_RANGE:
+            raise self.error(
+                "trajectory.start", f"must be '{MID_RANGE}' or {nv} numbers [rad], got {start!r}"
+            )
+        return Trajectory(duration=duration)
 
     def robot(self, data: dict[str, Any]) -> RobotDescription:
         if "model" in data and "urdf" in data:

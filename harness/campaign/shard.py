@@ -23,6 +23,7 @@ from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.linear import predict_deviation
 from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.plant import PLANT_NOISE_STREAM
 
 
 @dataclass(frozen=True)
@@ -89,8 +90,9 @@ class ShardOutput:
 def timeline_of(scenario: Scenario) -> Timeline:
     """The episode timeline of a scenario."""
     t = scenario.timing
+    move = 0.0 if scenario.trajectory is None else scenario.trajectory.duration
     return Timeline.from_seconds(
-        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window, t.force_max
+        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window, t.force_max, move
     )
 
 
@@ -99,8 +101,30 @@ def _mujoco_model(robot: RobotDescription, dt: float) -> mujoco.MjModel:
 
 
 @functools.cache
-def _pinocchio_dynamics(robot: RobotDescription) -> PinocchioDynamics:
-    return PinocchioDynamics(load_robot(robot))
+def _pinocchio_dynamics(robot: RobotDescription, armature: tuple[float, ...] = ()) -> PinocchioDynamics:
+    return PinocchioDynamics(load_robot(robot), np.asarray(armature) if armature else None)
+
+
+def prediction_dynamics(scenario: Scenario) -> PinocchioDynamics:
+    """The predictor's model: the URDF's, with the plant's armature when the controller knows it."""
+    armature = scenario.plant.predictor_armature(load_robot(scenario.robot).nv)
+    return _pinocchio_dynamics(scenario.robot, tuple(armature) if armature.any() else ())
+
+
+def noise_seeds(scenario: Scenario, ids: np.ndarray) -> list[np.random.SeedSequence] | None:
+    """One seed sequence per episode id for a noisy plant (the plant's stream of the scenario's
+    seed, then the id), None for a noiseless one."""
+    if not scenario.plant.noisy:
+        return None
+    return [np.random.SeedSequence(scenario.seed, spawn_key=(PLANT_NOISE_STREAM, int(i))) for i in ids]
+
+
+def start_configurations(scenario: Scenario, n: int) -> np.ndarray | None:
+    """Where the episodes start [rad], (n, nv), when the scenario has a move; else None."""
+    if scenario.trajectory is None:
+        return None
+    robot = load_robot(scenario.robot)
+    return np.tile(scenario.trajectory.configuration(robot.q_lower, robot.q_upper), (n, 1))
 
 
 def episode_ids(
@@ -129,6 +153,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     collision_free = ~task.self_collision[local]
 
     timeline = timeline_of(scenario)
+    ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
     # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
     # size is then the shard's alone, so a worker steps batches of at most two sizes (full
     # shards and the campaign's last, shorter one), each built once.
@@ -141,6 +166,9 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
         settle_tol=scenario.criteria.settle_tol,
         max_joint_speed=scenario.criteria.max_joint_speed,
         nthread=nthread,
+        plant=scenario.plant,
+        noise_seeds=noise_seeds(scenario, ids),
+        start=start_configurations(scenario, len(local)),
     )
     n = len(local)
     status = np.where(collision_free, results.status, np.int8(Status.self_collision)).astype(np.int8)
@@ -148,12 +176,11 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     dev_sim = np.where(collision_free[:, None], results.dev_sim, np.nan)
     settle_spread = np.where(collision_free, results.settle_spread, np.nan)
 
-    dynamics = _pinocchio_dynamics(scenario.robot)
+    dynamics = prediction_dynamics(scenario)
     pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
     pred_apriori[~collision_free] = np.nan
     pred_online = predict_deviation(controller, dynamics, q_final, force_world)
     norm_sim = np.linalg.norm(dev_sim, axis=1)
-    ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
     episodes = pa.table(
         {
@@ -173,6 +200,7 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "err_apriori": pa.array(np.linalg.norm(pred_apriori, axis=1) - norm_sim, pa.float64()),
             "settle_spread": pa.array(settle_spread, pa.float64()),
             "force_s": pa.array(np.where(collision_free, results.force_s, np.nan), pa.float64()),
+            "settle_drift": pa.array(np.where(collision_free, results.settle_drift, np.nan), pa.float64()),
         }
     )
     traces = _trace_table(

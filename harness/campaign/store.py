@@ -9,6 +9,7 @@ Layout of an output directory::
     profile.parquet    error profile over time, per controller x axis x sign
     summary.json       static-phase statistics per controller x axis
     polytopes.parquet  with a force box: one row per configuration x controller, containment
+    table1.parquet     with explicit configurations: the paper's Table I analogue
 
 Every file is written to a temporary name in its folder, then renamed: a reader never sees a
 half-written file.
@@ -37,6 +38,7 @@ TRACES = "traces"
 PROFILE = "profile.parquet"
 SUMMARY = "summary.json"
 POLYTOPES = "polytopes.parquet"
+TABLE1 = "table1.parquet"
 
 
 def _umask() -> int:
@@ -128,7 +130,7 @@ def remove_campaign(out_dir: Path) -> None:
         for path in (out_dir / folder).glob("*.parquet"):
             path.unlink()
     remove_temporary_files(out_dir)
-    for name in (MANIFEST, CONFIGS, PROFILE, SUMMARY, POLYTOPES):
+    for name in (MANIFEST, CONFIGS, PROFILE, SUMMARY, POLYTOPES, TABLE1):
         (out_dir / name).unlink(missing_ok=True)
 
 

@@ -11,11 +11,20 @@ from harness.robot.model import Robot
 
 
 class PinocchioDynamics:
-    """Mass matrices and world-aligned tool Jacobians of an arm, one configuration at a time."""
+    """Mass matrices and world-aligned tool Jacobians of an arm, one configuration at a time.
 
-    def __init__(self, robot: Robot) -> None:
+    Args:
+        robot: the arm.
+        armature: rotor inertia on M's diagonal [kg·m²], (nv,): the one a controller's model
+            includes (a plant's ``armature_known``); None: the URDF's model as it is.
+    """
+
+    def __init__(self, robot: Robot, armature: np.ndarray | None = None) -> None:
         self.robot = robot
         self._model = robot.pin_model
+        if armature is not None and np.any(armature):
+            self._model = robot.pin_model.copy()
+            self._model.armature[:] = armature
         self._data = robot.pin_model.createData()
         self._frame = robot.tcp_frame_id
 

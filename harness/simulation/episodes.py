@@ -21,12 +21,29 @@ left out of its trace, and given in ``force_s``.
 
 An episode that diverges, or whose joints leave their range, is marked and no longer stepped;
 the others run on. No Python loop runs over episodes.
+
+**An imperfect plant** (a scenario's ``[plant]``, :mod:`harness.simulation.plant`) runs its
+effects between the controller and MuJoCo (:class:`~harness.simulation.plant_loop.PlantLoop`);
+the ideal plant runs exactly the loop above. Under noise the tool is never still to the
+nanometre, so settling is judged on the trend, not the spread: over the settle window the
+tool's least-squares drift (slope times window, per axis) must be at most ``settle_tol`` plus
+:data:`NOISE_SIGMAS` standard errors of that drift, so that ``not_settled`` still means
+"moving", not "noisy"; the static configuration and position are then the window's means, and
+the rest pose before the step is the mean over the window that ends at the force onset.
+Without noise (friction included: a stuck joint is exactly still) the criterion is the
+spread's, as above.
+
+**A move** before the hold (``start`` and ``timeline.move_steps``): the episode starts at rest
+at ``start`` and the controller tracks a minimum-jerk reference to q*
+(:mod:`harness.simulation.trajectory`) before holding it; the hold, force and release phases
+follow.
 """
 
 from __future__ import annotations
 
 import enum
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -36,8 +53,13 @@ import numpy as np
 from controllers import Controller
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE
+from harness.robot.rigid_body import RigidBodyModel
+from harness.simulation.plant import Plant, plant_model
+from harness.simulation.plant_loop import PlantLoop
+from harness.simulation.trajectory import JointMove
 
 SETTLE_CHECK_PERIOD = 0.01  # [s] between two checks of whether a released episode is still
+NOISE_SIGMAS = 3.0  # under noise, a drift within this many standard errors of settle_tol is still
 
 
 class Status(enum.IntEnum):
@@ -63,6 +85,7 @@ class Timeline:
         record_every: steps between two recorded samples.
         settle_steps: steps of the window over which the tool must be still.
         check_every: steps between two checks of whether the tool is still.
+        move_steps: steps of the move from the start configuration before the hold (0: none).
     """
 
     dt: float
@@ -73,6 +96,7 @@ class Timeline:
     record_every: int
     settle_steps: int
     check_every: int
+    move_steps: int = 0
 
     @classmethod
     def from_seconds(
@@ -84,10 +108,12 @@ class Timeline:
         record_rate_hz: float,
         settle_window: float,
         force_max: float | None = None,
+        move: float = 0.0,
     ) -> Timeline:
         """Timeline from durations [s] and a record rate [Hz]; ``force_max`` defaults to
-        ``force`` (a fixed force phase)."""
-        force_on = round(hold / dt)
+        ``force`` (a fixed force phase); ``move`` precedes the hold."""
+        move_steps = round(move / dt)
+        force_on = move_steps + round(hold / dt)
         force_off = force_on + round(force / dt)
         if round(settle_window / dt) >= force_off - force_on:
             raise ValueError(f"the settle window ({settle_window} s) must be shorter than the force phase")
@@ -100,6 +126,7 @@ class Timeline:
             record_every=max(1, round(1.0 / (record_rate_hz * dt))),
             settle_steps=max(1, round(settle_window / dt)),
             check_every=max(1, round(SETTLE_CHECK_PERIOD / dt)),
+            move_steps=move_steps,
         )
 
     @property
@@ -144,6 +171,8 @@ class EpisodeResults:
         trace_q: configuration at each sample [rad], (n, n_samples, nv); NaN after failure.
         settle_spread: largest tool displacement between two instants of the settle window
             ending at the static state (norm of the per-axis range) [m], (n,).
+        settle_drift: the tool's least-squares drift over that window (slope times the
+            window's duration, norm over the axes) [m], (n,).
     """
 
     status: np.ndarray
@@ -153,6 +182,7 @@ class EpisodeResults:
     trace_dev: np.ndarray
     trace_q: np.ndarray
     settle_spread: np.ndarray
+    settle_drift: np.ndarray
 
 
 @functools.lru_cache(maxsize=2)
@@ -179,6 +209,9 @@ def simulate_episodes(
     settle_tol: float,
     max_joint_speed: float,
     nthread: int = 1,
+    plant: Plant | None = None,
+    noise_seeds: Sequence[np.random.SeedSequence] | None = None,
+    start: np.ndarray | None = None,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
 
@@ -193,10 +226,20 @@ def simulate_episodes(
             counts as at rest [m].
         max_joint_speed: joint speed above which an episode counts as diverged [rad/s].
         nthread: MuJoCo threads stepping the batch.
+        plant: how the simulated robot differs from ``model`` (the controller's); None or an
+            ideal plant: not at all.
+        noise_seeds: one seed sequence per episode, for a noisy plant.
+        start: configurations the episodes start from [rad], (n, nv), moving to ``q_star``
+            over ``timeline.move_steps``; None: they start at ``q_star``.
     """
     n, nv = q_star.shape
     tl = timeline
-    batch = _batch(model, n, nthread)
+    if plant is not None and plant.is_ideal(nv):
+        plant = None
+    if (start is None) != (tl.move_steps == 0):
+        raise ValueError("a start configuration goes with a move of the timeline, and back")
+    sim_model = model if plant is None else plant_model(model, plant)
+    batch = _batch(sim_model, n, nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     qfrc_applied = batch.bind("qfrc_applied")
@@ -204,14 +247,29 @@ def simulate_episodes(
     limited = model.jnt_limited.astype(bool)
     q_lower = np.where(limited, model.jnt_range[:, 0], -np.inf)
     q_upper = np.where(limited, model.jnt_range[:, 1], np.inf)
-    reader = KinematicsReader(model, batch, TCP_SITE, controller.needs)
+    reader = KinematicsReader(sim_model, batch, TCP_SITE, controller.needs)
     vel_stage = mujoco.mjtStage.mjSTAGE_VEL
+    loop = None if plant is None else PlantLoop(plant, model, sim_model, batch, n, tl.dt, noise_seeds)
+    noisy = plant is not None and plant.noisy
 
-    qpos[:] = q_star
+    qpos[:] = q_star if start is None else start
     qvel[:] = 0.0
     batch.forward(stage=vel_stage)
     kin = reader.update()
-    controller.reset(q_star, kin)
+    move = None
+    if plant is None and start is None:
+        controller.reset(q_star, kin)
+    else:
+        # The controller's targets come from its own model at q*, whatever it measures.
+        armature = plant.predictor_armature(nv) if plant is not None else model.dof_armature
+        own_model = RigidBodyModel.from_mujoco(model, TCP_SITE, armature=armature)
+        at_target = type(kin).zeros(n, nv)
+        own_model.evaluate(q_star, np.zeros_like(q_star), at_target, np.arange(n))
+        controller.reset(q_star, at_target)
+        if start is not None:
+            move = JointMove.between(start, q_star, tl.move_steps * tl.dt, own_model)
+            controller.track(move.reference)
+    view, q_ctrl, v_ctrl = (kin, qpos, qvel) if loop is None else loop.measure(0, kin, None)
 
     status = np.zeros(n, dtype=np.int8)
     phase = np.full(n, _HOLD, dtype=np.int8)
@@ -222,12 +280,16 @@ def simulate_episodes(
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
     spread = np.full(n, np.nan)
+    drift = np.full(n, np.nan)
     # Step at which each episode's force was released; its clock then runs late by
     # delay = released - force_off on the fixed timeline of the trace.
     released = np.full(n, -1, dtype=np.int64)
     delay = np.zeros(n, dtype=np.int64)
     window = tl.settle_steps + 1  # positions over the settle window, a ring buffer
     recent_p = np.zeros((n, window, 3))
+    recent_q = np.zeros((n, window, nv)) if noisy else recent_p
+    # Least-squares weights of the window's samples, by ring slot, at each check.
+    window_steps = np.arange(window)
     force_active = np.zeros((n, 3))
     force_torque = np.zeros((n, nv))
     active = np.arange(n)
@@ -243,12 +305,15 @@ def simulate_episodes(
             sample = nominal[rows] // tl.record_every
             trace_p[rows, sample] = kin.p_world_tcp[rows]
             trace_q[rows, sample] = qpos[rows]
+        if noisy and step > tl.force_on - window:
+            recent_p[:, step % window] = kin.p_world_tcp
+            recent_q[:, step % window] = qpos
         if step == tl.force_on:
             starting = phase == _HOLD
-            p_before[starting] = kin.p_world_tcp[starting]
+            p_before[starting] = recent_p[starting].mean(axis=1) if noisy else kin.p_world_tcp[starting]
             force_active[starting] = force_world[starting]
             phase[starting] = _FORCE
-        if step >= tl.force_on:
+        if step >= tl.force_on and not noisy:
             recent_p[:, step % window] = kin.p_world_tcp
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
@@ -259,11 +324,19 @@ def simulate_episodes(
                 rows = np.flatnonzero(checking)
                 window_p = recent_p[rows]
                 spread_now = np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)
-                still = spread_now <= settle_tol
+                drift_now, drift_se = _window_drift(window_p, (step - window_steps) % window)
+                still = (
+                    drift_now <= settle_tol + NOISE_SIGMAS * drift_se if noisy else spread_now <= settle_tol
+                )
                 going = rows[still | last]
                 spread[going] = spread_now[still | last]
-                q_final[going] = qpos[going]
-                p_final[going] = kin.p_world_tcp[going]
+                drift[going] = drift_now[still | last]
+                if noisy:
+                    q_final[going] = recent_q[going].mean(axis=1)
+                    p_final[going] = recent_p[going].mean(axis=1)
+                else:
+                    q_final[going] = qpos[going]
+                    p_final[going] = kin.p_world_tcp[going]
                 status[rows[~still & last]] = Status.not_settled
                 released[going] = step + 1
                 delay[going] = step + 1 - tl.force_off
@@ -279,18 +352,25 @@ def simulate_episodes(
 
         everyone = len(active) == n
         ids = None if everyone else active
-        tau = controller.torque(kin, qpos, qvel, ids)
+        if move is not None and step <= tl.move_steps:
+            move.update(step * tl.dt, active)
+        tau = controller.torque(view, q_ctrl, v_ctrl, ids)
         # The external force at the tool point, as joint torques: Jᵀ f.
         np.matmul(force_active[:, None, :], kin.J_world_tcp[:, :3, :], out=force_torque[:, None, :])
-        if everyone:
-            qfrc_applied[:] = tau + force_torque
-        else:
-            qfrc_applied[active] = tau[active] + force_torque[active]
         failed = np.zeros(n, dtype=bool)
-        try:
-            batch.step(ids=ids, stage=vel_stage)
-        except mujoco.batch.SimulationError as error:
-            failed[np.asarray(error.ids)] = True
+        if loop is not None:
+            applied = loop.actuate(step, tau, ids)
+            applied += force_torque
+            failed[loop.advance(batch, applied, ids)] = True
+        else:
+            if everyone:
+                qfrc_applied[:] = tau + force_torque
+            else:
+                qfrc_applied[active] = tau[active] + force_torque[active]
+            try:
+                batch.step(ids=ids, stage=vel_stage)
+            except mujoco.batch.SimulationError as error:
+                failed[np.asarray(error.ids)] = True
         q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
         diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
         diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
@@ -307,13 +387,15 @@ def simulate_episodes(
                 trace_q[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
             active = np.flatnonzero(phase != _DONE)
         kin = reader.update(None if len(active) == n else active)
+        if loop is not None:
+            view, q_ctrl, v_ctrl = loop.measure(step + 1, kin, None if len(active) == n else active)
 
     dev_sim = p_final - p_before
     trace_dev = trace_p - p_before[:, None, :]
     force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
     # Episodes that failed have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable)
-    for array in (q_final, dev_sim, spread, force_s):
+    for array in (q_final, dev_sim, spread, drift, force_s):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
@@ -323,4 +405,28 @@ def simulate_episodes(
         trace_dev=trace_dev,
         trace_q=trace_q,
         settle_spread=spread,
+        settle_drift=drift,
     )
+
+
+def _window_drift(window_p: np.ndarray, age: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares drift of positions over a window and its standard error [m], (k,) each.
+
+    Args:
+        window_p: positions over the window, by ring slot [m], (k, w, 3).
+        age: steps since each slot was written, (w,) (0: the newest).
+
+    Per axis, the slope b of p = a + b t fitted over the window, times its span (w − 1 steps),
+    and the standard error of that product from the fit's residuals (w − 2 degrees of
+    freedom); both reported as norms over the axes.
+    """
+    t = -age.astype(float)
+    t -= t.mean()
+    sxx = t @ t
+    mean = window_p.mean(axis=1, keepdims=True)
+    slope = np.einsum("kwa,w->ka", window_p - mean, t) / sxx
+    residual = window_p - mean - slope[:, None, :] * t[None, :, None]
+    dof = max(1, window_p.shape[1] - 2)
+    se = np.sqrt((residual**2).sum(axis=1) / dof / sxx)
+    span = window_p.shape[1] - 1
+    return np.linalg.norm(slope, axis=1) * span, np.linalg.norm(se, axis=1) * span

@@ -111,8 +111,8 @@ def pose_error(
     rotation_log(R_err, e[3:])
 
 
-def kernel_cache(build: Callable[[int], Any]) -> Callable[[int], Any]:
-    """A factory of compiled kernels, one per number of joints, built on first use.
+def kernel_cache(build: Callable[..., Any]) -> Callable[..., Any]:
+    """A factory of compiled kernels, one per number of joints (and flags), built on first use.
 
     ``build(nv)`` returns a kernel whose loops run over the constant ``nv``; Numba caches it on
     disk keyed by that constant, so a worker process loads it instead of compiling it.

@@ -1,0 +1,302 @@
+"""Sensitivity sweeps: one scenario run once per value of plant keys, each run a campaign.
+
+A scenario's ``[sweep]`` table maps dotted plant keys to lists of values, swept one at a time
+from the scenario's own ``[plant]``:
+
+    [sweep]
+    "plant.friction_scale" = [0.25, 0.5, 1, 2]
+    "plant.control_delay_steps" = [1, 2, 4]
+
+gives seven points, each the scenario with that one key changed. Several keys joined by commas
+move together, each value a list of one value per key:
+
+    "plant.friction,plant.friction_scale" = [["gaz2019", 1.0], ["gaz2019", 2.0]]
+
+Each point is a campaign of its own under ``<out>/<point>/`` (manifest, shards, summary:
+resumable and Dask-able as any campaign); ``<out>/sweep.json`` records the sweep (its
+scenario's digest, the points) and ``<out>/sweep.parquet`` the static errors of every point
+and controller (see ``results/README.md``). Every value is checked when the scenario is read,
+with the message naming the sweep key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from harness.analysis import statistics
+from harness.campaign import store
+from harness.campaign.scenario import Scenario
+from harness.errors import OutputError
+from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
+
+SWEEP_MANIFEST = "sweep.json"
+SWEEP_TABLE = "sweep.parquet"
+_PREFIX = "plant."
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.+-]")
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One point of a sweep.
+
+    Attributes:
+        name: its folder's name, ``<key>-<value>`` (keys joined by ``+``).
+        entry: the sweep key it belongs to (as written, e.g. ``plant.friction_scale``).
+        keys: the plant keys it sets.
+        values: their values (as in the TOML).
+        plant: the point's plant.
+    """
+
+    name: str
+    entry: str
+    keys: tuple[str, ...]
+    values: tuple[Any, ...]
+    plant: Plant
+
+    @property
+    def label(self) -> str:
+        """The values, for a figure's axis."""
+        return ", ".join(_label(v) for v in self.values)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The points of a scenario's ``[sweep]``, in the file's order."""
+
+    points: tuple[SweepPoint, ...]
+
+    def resolved(self) -> dict[str, Any]:
+        """JSON-ready: each sweep key with its values."""
+        out: dict[str, list[Any]] = {}
+        for point in self.points:
+            value = point.values[0] if len(point.values) == 1 else list(point.values)
+            out.setdefault(point.entry, []).append(value)
+        return out
+
+    @property
+    def entries(self) -> list[str]:
+        """The sweep keys, in order."""
+        return list(dict.fromkeys(p.entry for p in self.points))
+
+
+def _label(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float | int):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_label(v) for v in value) + "]"
+    return str(value)
+
+
+def parse_sweep(
+    data: Any, plant_table: dict[str, Any], nv: int, robot: str, error: Callable[[str, str], Exception]
+) -> Sweep:
+    """The :class:`Sweep` of a scenario's ``[sweep]`` table.
+
+    Args:
+        data: the table.
+        plant_table: the scenario's own ``[plant]`` table, the base of every point.
+        nv: the robot's joints.
+        robot: its name.
+        error: makes the exception for a key and a problem.
+
+    Raises:
+        Whatever ``error`` makes: not a table, an empty table or list, a key that is not a
+        plant key, a value the plant refuses (named ``sweep."<key>"[i]``), two points alike.
+    """
+    if not isinstance(data, dict) or not data:
+        raise error(
+            "sweep",
+            'must be a table of dotted plant keys and value lists, e.g. "plant.friction_scale" = [0, 1]',
+        )
+    points: list[SweepPoint] = []
+    for entry, values in data.items():
+        full = f'sweep."{entry}"'
+        keys = tuple(k.strip() for k in entry.split(","))
+        for key in keys:
+            if not key.startswith(_PREFIX) or key[len(_PREFIX) :] not in PLANT_KEYS:
+                raise error(
+                    full,
+                    f"unknown sweep key {key!r}; sweepable: " + ", ".join(_PREFIX + k for k in PLANT_KEYS),
+                )
+        if len(set(keys)) != len(keys):
+            raise error(full, "names a key twice")
+        if not isinstance(values, list) or not values:
+            raise error(full, "must be a non-empty list of values")
+        for i, value in enumerate(values):
+            item = f"{full}[{i}]"
+            if len(keys) > 1 and (not isinstance(value, list) or len(value) != len(keys)):
+                raise error(item, f"must be a list of {len(keys)} values, one per key")
+            point_values = tuple(value) if len(keys) > 1 else (value,)
+            table = dict(plant_table)
+            for key, v in zip(keys, point_values, strict=True):
+                table[key[len(_PREFIX) :]] = v
+
+            def named(key: str, problem: str, item: str = item) -> Exception:
+                return error(item, f"{key}: {problem}")
+
+            plant = parse_plant(table, nv, robot, named)
+            name = "+".join(
+                f"{key[len(_PREFIX) :]}-{_point_value(v, i)}"
+                for key, v in zip(keys, point_values, strict=True)
+            )
+            points.append(SweepPoint(name=name, entry=entry, keys=keys, values=point_values, plant=plant))
+    names = [p.name for p in points]
+    duplicate = next((n for n in names if names.count(n) > 1), None)
+    if duplicate is not None:
+        raise error("sweep", f"two points are the same ({duplicate})")
+    return Sweep(points=tuple(points))
+
+
+def _point_value(value: Any, index: int) -> str:
+    """A value in a folder name: a scalar as written, a list by its index in the sweep."""
+    if isinstance(value, list):
+        return f"{index}"
+    return _UNSAFE.sub("_", _label(value))
+
+
+def point_scenario(scenario: Scenario, point: SweepPoint) -> Scenario:
+    """The campaign of one sweep point: the scenario with the point's plant, without the sweep."""
+    return dataclasses.replace(scenario, plant=point.plant, sweep=None)
+
+
+def run_sweep(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    overwrite: bool = False,
+    log: Callable[[str], None] = lambda message: None,
+    run_point: Callable[..., dict[str, Any]],
+    **campaign_options: Any,
+) -> pd.DataFrame:
+    """Run every point of a sweep not finished yet, then write ``sweep.parquet``.
+
+    Args:
+        scenario: the scenario, with its sweep.
+        out_dir: the sweep's directory; point ``p`` runs in ``out_dir / p``.
+        overwrite: start every point afresh.
+        log: called with a line per notable event.
+        run_point: runs one campaign (:func:`harness.campaign.runner.run_campaign`).
+        campaign_options: passed to ``run_point`` (executor, workers, progress...).
+
+    Returns:
+        The sweep table (as written).
+
+    Raises:
+        OutputError: ``out_dir`` holds another sweep or campaign.
+        CampaignInterruptedError: on Ctrl-C; finished points and shards are kept.
+    """
+    from harness.campaign.runner import prepare_output
+
+    sweep = scenario.sweep
+    assert sweep is not None
+    prepare_output(out_dir)
+    manifest_path = out_dir / SWEEP_MANIFEST
+    if (out_dir / store.MANIFEST).exists() and not overwrite:
+        raise OutputError(
+            f"{out_dir} holds a campaign, not a sweep: choose another --out, or pass --overwrite"
+        )
+    if manifest_path.exists() and not overwrite:
+        try:
+            old = store.read_json(manifest_path)
+            digest = old["scenario_digest"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise OutputError(
+                f"{manifest_path} is unreadable ({exc.__class__.__name__}); pass --overwrite to start afresh"
+            ) from None
+        if digest != scenario.digest():
+            raise OutputError(
+                f"{out_dir} holds another sweep (scenario digest {digest[:12]}), not '{scenario.name}' "
+                f"({scenario.digest()[:12]}): choose another --out, or pass --overwrite to start afresh"
+            )
+    if overwrite:
+        store.remove_campaign(out_dir)
+    manifest: dict[str, Any] = {
+        "scenario": scenario.resolved(),
+        "scenario_digest": scenario.digest(),
+        "points": [
+            {
+                "name": p.name,
+                "entry": p.entry,
+                "keys": list(p.keys),
+                "values": list(p.values),
+                "label": p.label,
+                "scenario_digest": point_scenario(scenario, p).digest(),
+            }
+            for p in sweep.points
+        ],
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "complete": False,
+    }
+    store.write_json(manifest, manifest_path)
+    start = time.perf_counter()
+    for i, point in enumerate(sweep.points):
+        point_dir = out_dir / point.name
+        log(f"sweep point {i + 1}/{len(sweep.points)}: {point.name}")
+        done = _finished(point_dir, point_scenario(scenario, point).digest())
+        if done:
+            log(f"  {point.name} already finished in {point_dir}")
+            continue
+        run_point(
+            point_scenario(scenario, point), point_dir, overwrite=overwrite, log=log, **campaign_options
+        )
+    table = sweep_table(out_dir, manifest)
+    store.write_parquet(pa.Table.from_pandas(table, preserve_index=False), out_dir / SWEEP_TABLE)
+    manifest["complete"] = True
+    manifest["wall_time_s"] = time.perf_counter() - start
+    store.write_json(manifest, manifest_path)
+    return table
+
+
+def _finished(point_dir: Path, digest: str) -> bool:
+    """Whether a point's campaign is complete under this digest."""
+    try:
+        manifest = store.read_json(point_dir / store.MANIFEST)
+    except (OSError, ValueError):
+        return False
+    return bool(manifest.get("complete")) and manifest.get("scenario_digest") == digest
+
+
+def sweep_table(out_dir: Path, manifest: dict[str, Any]) -> pd.DataFrame:
+    """One row per point and controller: the point, its kept configurations, and the static
+    online error ‖ε̂‖ − ‖ε_s‖ over its kept episodes (all axes pooled) [m]: ``n``,
+    quantiles, ``iqr``, ``abs_p95`` (95th percentile of |err|), ``dev_median`` (median ‖ε_s‖)."""
+    rows = []
+    for order, point in enumerate(manifest["points"]):
+        episodes = store.read_episodes(out_dir / point["name"])
+        kept = statistics.kept_episodes(episodes)
+        for controller, group in episodes.groupby("controller", sort=False):
+            rows_kept = group[kept[group.index]]
+            err = rows_kept["err_online"].to_numpy()
+            stats = statistics.describe(err)
+            dev = (
+                np.linalg.norm(store.column_matrix(rows_kept, "dev_sim"), axis=1)
+                if len(rows_kept)
+                else np.zeros(0)
+            )
+            configs = group.groupby("config_id")["status"].agg(lambda s: (s == "ok").all())
+            rows.append(
+                {
+                    "order": order,
+                    "point": point["name"],
+                    "entry": point["entry"],
+                    "label": point["label"],
+                    "controller": controller,
+                    "kept_configs": int(configs.sum()),
+                    **{k: stats[k] for k in ("n", *statistics.QUANTILES, "iqr")},
+                    "abs_p95": float(np.percentile(np.abs(err), 95)) if len(err) else np.nan,
+                    "dev_median": float(np.median(dev)) if len(dev) else np.nan,
+                }
+            )
+    return pd.DataFrame(rows)

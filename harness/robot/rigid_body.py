@@ -1,0 +1,455 @@
+"""The controller's own model of the arm: kinematics and dynamics at any state, compiled.
+
+A real controller evaluates its model at the state it *measures*, not at the robot's true
+state, and its model is the nominal one (the URDF's), not the robot's. When the simulated
+plant differs from the model (a payload, scaled masses, rotor inertia the controller does not
+know) or the controller reads a noisy or filtered state, the fields MuJoCo computes for the
+plant are not what the controller would compute. :class:`RigidBodyModel` gives those: the
+same :class:`~harness.robot.kinematics.BatchKinematics` as the MuJoCo reader, from the
+nominal model's parameters, at any (q, q̇), for a whole batch in one compiled loop.
+
+It follows MuJoCo's conventions (each body placed in its parent by ``body_pos``,
+``body_quat``, then turned about its hinge ``jnt_axis`` through ``jnt_pos`` by q − qpos0; the
+inertia principal in the frame ``body_iquat``) and computes, per simulation, with every
+vector in world coordinates and ``a_k`` the point of joint k's axis:
+
+- forward kinematics: body frames, joint axes ``z_k`` and anchors ``a_k``, the tool pose and
+  its Jacobian, column k ``(z_k × (p − a_k); z_k)``;
+- recursive Newton-Euler at q̈ = 0 with the base accelerating upwards by −gravity:
+  ω_k = ω_{k−1} + z_k q̇_k, ω̇_k = ω̇_{k−1} + ω_{k−1} × z_k q̇_k, the anchors' accelerations
+  α_k = α_{k−1} + ω̇_{k−1} × d + ω_{k−1} × (ω_{k−1} × d) (d = a_k − a_{k−1}), each body's force
+  m_k a_{c,k} and moment I_k ω̇_k + ω_k × I_k ω_k carried back to the anchors: the bias h + g,
+  and the tool's J̇q̇ from the same accelerations;
+- the composite-body mass matrix: for the subtree of joint j (mass m_s, first moment c_s,
+  inertia I_O about the world origin), a unit q̈_j needs the force F = z_j × (c_s − m_s a_j)
+  and the moment about the origin N = I_O z_j − c_s × (z_j × a_j); M_ij = z_i · (N − a_i × F)
+  for i ≤ j, plus the armature on the diagonal;
+- gravity torques from the subtrees' first moments, g_k = z_k · ((c_s − m_s a_k) × (−g)).
+
+A test checks every field against MuJoCo's at random states to round-off.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from harness.errors import RobotModelError
+from harness.robot.kinematics import BatchKinematics
+from harness.simulation.small_linalg import jit, kernel_cache
+
+
+def _quat_matrix(quat: np.ndarray) -> np.ndarray:
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
+    return mat.reshape(3, 3)
+
+
+@dataclass(frozen=True)
+class RigidBodyModel:
+    """The parameters of a serial arm of hinge joints, one per body, read from MuJoCo.
+
+    Attributes:
+        nv: joints.
+        body_pos: each body's origin in its parent's frame [m], (nv, 3).
+        body_rot: each body's orientation in its parent's frame, (nv, 3, 3).
+        jnt_pos: each joint's anchor in its body's frame [m], (nv, 3).
+        jnt_axis: each joint's unit axis in its body's frame, (nv, 3).
+        qpos0: the joint values at which the bodies sit at ``body_pos``, ``body_rot`` [rad], (nv,).
+        mass: body masses [kg], (nv,).
+        com: centres of mass in the body frames [m], (nv, 3).
+        inertia: inertia tensors about the centres of mass, in the body frames [kg·m²],
+            (nv, 3, 3).
+        armature: rotor inertia added to M's diagonal [kg·m²], (nv,).
+        tool_pos: the tool point in the last body's frame [m], (3,).
+        tool_rot: the tool frame's orientation in the last body's frame, (3, 3).
+        gravity: the gravity acceleration, world frame [m/s²], (3,).
+    """
+
+    nv: int
+    body_pos: np.ndarray
+    body_rot: np.ndarray
+    jnt_pos: np.ndarray
+    jnt_axis: np.ndarray
+    qpos0: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    inertia: np.ndarray
+    armature: np.ndarray
+    tool_pos: np.ndarray
+    tool_rot: np.ndarray
+    gravity: np.ndarray
+
+    @classmethod
+    def from_mujoco(
+        cls, model: mujoco.MjModel, site: str, armature: np.ndarray | None = None
+    ) -> RigidBodyModel:
+        """The model of a MuJoCo arm, its tool point the site ``site``.
+
+        Args:
+            model: a serial chain of hinge joints, dof j moving body j + 1.
+            site: the tool site, on the last body.
+            armature: rotor inertia [kg·m²], (nv,); the model's own ``dof_armature`` when None.
+
+        Raises:
+            RobotModelError: the arm is not a serial chain of hinges with the tool on its last
+                body.
+        """
+        nv = model.nv
+        if model.nbody != nv + 1 or not np.array_equal(model.dof_bodyid, np.arange(1, nv + 1)):
+            raise RobotModelError("the controller's model needs a serial chain with one joint per body")
+        if not np.array_equal(model.body_parentid[1:], np.arange(nv)):
+            raise RobotModelError("the controller's model needs a serial chain with one joint per body")
+        if np.any(model.jnt_type != mujoco.mjtJoint.mjJNT_HINGE):
+            raise RobotModelError("the controller's model handles hinge joints only")
+        site_id = model.site(site).id
+        if model.site_bodyid[site_id] != nv:
+            raise RobotModelError(f"the tool site {site!r} must be on the last body")
+        bodies = np.arange(1, nv + 1)
+        inertia = np.empty((nv, 3, 3))
+        for k, b in enumerate(bodies):
+            R = _quat_matrix(model.body_iquat[b])
+            inertia[k] = R @ np.diag(model.body_inertia[b]) @ R.T
+        axes = model.jnt_axis / np.linalg.norm(model.jnt_axis, axis=1, keepdims=True)
+        return cls(
+            nv=nv,
+            body_pos=model.body_pos[bodies].copy(),
+            body_rot=np.stack([_quat_matrix(model.body_quat[b]) for b in bodies]),
+            jnt_pos=model.jnt_pos.copy(),
+            jnt_axis=axes,
+            qpos0=model.qpos0.copy(),
+            mass=model.body_mass[bodies].copy(),
+            com=model.body_ipos[bodies].copy(),
+            inertia=inertia,
+            armature=(model.dof_armature.copy() if armature is None else np.asarray(armature, float).copy()),
+            tool_pos=model.site_pos[site_id].copy(),
+            tool_rot=_quat_matrix(model.site_quat[site_id]),
+            gravity=model.opt.gravity.copy(),
+        )
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray, out: BatchKinematics, ids: np.ndarray) -> None:
+        """Fill ``out`` at the states (q [rad], q̇ [rad/s]) of the simulations ``ids``, (n, nv) each.
+
+        Every field of :class:`~harness.robot.kinematics.BatchKinematics` is computed; the
+        rows of the other simulations are left as they were.
+        """
+        _model_kernel(self.nv)(
+            ids,
+            q,
+            v,
+            self.body_pos,
+            self.body_rot,
+            self.jnt_pos,
+            self.jnt_axis,
+            self.qpos0,
+            self.mass,
+            self.com,
+            self.inertia,
+            self.armature,
+            self.tool_pos,
+            self.tool_rot,
+            self.gravity,
+            out.p_world_tcp,
+            out.R_world_tcp,
+            out.J_world_tcp,
+            out.twist,
+            out.Jdot_qdot,
+            out.M,
+            out.bias,
+            out.gravity,
+        )
+
+
+@kernel_cache
+def _model_kernel(nv: int):
+    """The evaluation loop of :class:`RigidBodyModel` for an arm of ``nv`` joints."""
+
+    @jit
+    def kernel(
+        ids, q, v, body_pos, body_rot, jnt_pos, jnt_axis, qpos0, mass, com, inertia, armature, tool_pos,
+        tool_rot, gravity, p_out, R_out, J_out, twist_out, jdq_out, M_out, bias_out, g_out,
+    ):  # fmt: skip
+        R = np.empty((nv, 3, 3))  # body orientations
+        a = np.empty((nv, 3))  # joint anchors
+        z = np.empty((nv, 3))  # joint axes
+        c = np.empty((nv, 3))  # centres of mass
+        Iw = np.empty((nv, 3, 3))  # inertias about the centres of mass, world axes
+        w = np.empty((nv, 3))  # angular velocities
+        wd = np.empty((nv, 3))  # angular accelerations at q̈ = 0
+        al = np.empty((nv, 3))  # accelerations of the anchors at q̈ = 0, gravity included
+        Rb = np.empty((3, 3))
+        Rj = np.empty((3, 3))
+        pb = np.empty(3)
+        tmp = np.empty(3)
+        f = np.zeros(3)
+        n = np.zeros(3)
+        ptool = np.empty(3)
+        Rp = np.empty((3, 3))
+        pp = np.empty(3)
+        w_prev = np.empty(3)
+        wd_prev = np.empty(3)
+        al_prev = np.empty(3)
+        a_prev = np.empty(3)
+        cs = np.empty(3)  # subtree first moment Σ m c
+        IO = np.empty((3, 3))  # subtree inertia about the world origin
+        for s in ids:
+            # Forward kinematics.
+            for i in range(3):
+                pp[i] = 0.0
+                for j in range(3):
+                    Rp[i, j] = 1.0 if i == j else 0.0
+            for k in range(nv):
+                for i in range(3):
+                    acc = pp[i]
+                    for j in range(3):
+                        acc += Rp[i, j] * body_pos[k, j]
+                    pb[i] = acc
+                    for j in range(3):
+                        acc2 = 0.0
+                        for m in range(3):
+                            acc2 += Rp[i, m] * body_rot[k, m, j]
+                        Rb[i, j] = acc2
+                for i in range(3):
+                    acc = pb[i]
+                    acc_z = 0.0
+                    for j in range(3):
+                        acc += Rb[i, j] * jnt_pos[k, j]
+                        acc_z += Rb[i, j] * jnt_axis[k, j]
+                    a[k, i] = acc
+                    z[k, i] = acc_z
+                # Rotation about the joint axis (body frame) by q - qpos0: Rodrigues.
+                angle = q[s, k] - qpos0[k]
+                ca, sa = np.cos(angle), np.sin(angle)
+                ux, uy, uz = jnt_axis[k, 0], jnt_axis[k, 1], jnt_axis[k, 2]
+                t = 1.0 - ca
+                Rj[0, 0] = ca + ux * ux * t
+                Rj[0, 1] = ux * uy * t - uz * sa
+                Rj[0, 2] = ux * uz * t + uy * sa
+                Rj[1, 0] = uy * ux * t + uz * sa
+                Rj[1, 1] = ca + uy * uy * t
+                Rj[1, 2] = uy * uz * t - ux * sa
+                Rj[2, 0] = uz * ux * t - uy * sa
+                Rj[2, 1] = uz * uy * t + ux * sa
+                Rj[2, 2] = ca + uz * uz * t
+                for i in range(3):
+                    for j in range(3):
+                        acc = 0.0
+                        for m in range(3):
+                            acc += Rb[i, m] * Rj[m, j]
+                        R[k, i, j] = acc
+                # The body origin: the anchor, less the turned anchor offset.
+                for i in range(3):
+                    acc = a[k, i]
+                    for j in range(3):
+                        acc -= R[k, i, j] * jnt_pos[k, j]
+                    pp[i] = acc
+                for i in range(3):
+                    acc = pp[i]
+                    for j in range(3):
+                        acc += R[k, i, j] * com[k, j]
+                    c[k, i] = acc
+                # World inertia R I Rᵀ (symmetric: the lower triangle is mirrored).
+                for i in range(3):
+                    for j in range(3):
+                        acc = 0.0
+                        for m in range(3):
+                            acc += R[k, i, m] * inertia[k, m, j]
+                        Rj[i, j] = acc  # scratch: R I
+                for i in range(3):
+                    for j in range(i + 1):
+                        acc = 0.0
+                        for m in range(3):
+                            acc += Rj[i, m] * R[k, j, m]
+                        Iw[k, i, j] = acc
+                        Iw[k, j, i] = acc
+                for i in range(3):
+                    for j in range(3):
+                        Rp[i, j] = R[k, i, j]
+            # The tool pose.
+            last = nv - 1
+            for i in range(3):
+                acc = pp[i]
+                for j in range(3):
+                    acc += R[last, i, j] * tool_pos[j]
+                    acc2 = 0.0
+                    for m in range(3):
+                        acc2 += R[last, i, m] * tool_rot[m, j]
+                    R_out[s, i, j] = acc2
+                ptool[i] = acc
+                p_out[s, i] = acc
+            # Tool Jacobian and twist.
+            for k in range(nv):
+                rx = ptool[0] - a[k, 0]
+                ry = ptool[1] - a[k, 1]
+                rz = ptool[2] - a[k, 2]
+                J_out[s, 0, k] = z[k, 1] * rz - z[k, 2] * ry
+                J_out[s, 1, k] = z[k, 2] * rx - z[k, 0] * rz
+                J_out[s, 2, k] = z[k, 0] * ry - z[k, 1] * rx
+                J_out[s, 3, k] = z[k, 0]
+                J_out[s, 4, k] = z[k, 1]
+                J_out[s, 5, k] = z[k, 2]
+            for i in range(6):
+                acc = 0.0
+                for k in range(nv):
+                    acc += J_out[s, i, k] * v[s, k]
+                twist_out[s, i] = acc
+            # Velocities and accelerations at q̈ = 0 (recursive Newton-Euler, forward pass).
+            for i in range(3):
+                w_prev[i] = 0.0
+                wd_prev[i] = 0.0
+                a_prev[i] = 0.0
+                al_prev[i] = -gravity[i]
+            for k in range(nv):
+                for i in range(3):
+                    tmp[i] = a[k, i] - a_prev[i]
+                # ω_{k-1} × d, then ω_{k-1} × (ω_{k-1} × d)
+                cx = w_prev[1] * tmp[2] - w_prev[2] * tmp[1]
+                cy = w_prev[2] * tmp[0] - w_prev[0] * tmp[2]
+                cz = w_prev[0] * tmp[1] - w_prev[1] * tmp[0]
+                al[k, 0] = (
+                    al_prev[0]
+                    + (wd_prev[1] * tmp[2] - wd_prev[2] * tmp[1])
+                    + (w_prev[1] * cz - w_prev[2] * cy)
+                )
+                al[k, 1] = (
+                    al_prev[1]
+                    + (wd_prev[2] * tmp[0] - wd_prev[0] * tmp[2])
+                    + (w_prev[2] * cx - w_prev[0] * cz)
+                )
+                al[k, 2] = (
+                    al_prev[2]
+                    + (wd_prev[0] * tmp[1] - wd_prev[1] * tmp[0])
+                    + (w_prev[0] * cy - w_prev[1] * cx)
+                )
+                vz0, vz1, vz2 = z[k, 0] * v[s, k], z[k, 1] * v[s, k], z[k, 2] * v[s, k]
+                wd[k, 0] = wd_prev[0] + (w_prev[1] * vz2 - w_prev[2] * vz1)
+                wd[k, 1] = wd_prev[1] + (w_prev[2] * vz0 - w_prev[0] * vz2)
+                wd[k, 2] = wd_prev[2] + (w_prev[0] * vz1 - w_prev[1] * vz0)
+                w[k, 0] = w_prev[0] + vz0
+                w[k, 1] = w_prev[1] + vz1
+                w[k, 2] = w_prev[2] + vz2
+                for i in range(3):
+                    w_prev[i] = w[k, i]
+                    wd_prev[i] = wd[k, i]
+                    al_prev[i] = al[k, i]
+                    a_prev[i] = a[k, i]
+            # The tool's J̇q̇: its acceleration at q̈ = 0, gravity's uniform field taken out.
+            rx = ptool[0] - a[last, 0]
+            ry = ptool[1] - a[last, 1]
+            rz = ptool[2] - a[last, 2]
+            w0, w1, w2 = w[last, 0], w[last, 1], w[last, 2]
+            cx = w1 * rz - w2 * ry
+            cy = w2 * rx - w0 * rz
+            cz = w0 * ry - w1 * rx
+            jdq_out[s, 0] = (
+                al[last, 0] + gravity[0] + (wd[last, 1] * rz - wd[last, 2] * ry) + (w1 * cz - w2 * cy)
+            )
+            jdq_out[s, 1] = (
+                al[last, 1] + gravity[1] + (wd[last, 2] * rx - wd[last, 0] * rz) + (w2 * cx - w0 * cz)
+            )
+            jdq_out[s, 2] = (
+                al[last, 2] + gravity[2] + (wd[last, 0] * ry - wd[last, 1] * rx) + (w0 * cy - w1 * cx)
+            )
+            jdq_out[s, 3] = wd[last, 0]
+            jdq_out[s, 4] = wd[last, 1]
+            jdq_out[s, 5] = wd[last, 2]
+            # Backward pass: forces and moments about the anchors; subtree composites.
+            f[:] = 0.0
+            n[:] = 0.0
+            ms = 0.0
+            cs[:] = 0.0
+            IO[:] = 0.0
+            for k in range(nv - 1, -1, -1):
+                rx = c[k, 0] - a[k, 0]
+                ry = c[k, 1] - a[k, 1]
+                rz = c[k, 2] - a[k, 2]
+                w0, w1, w2 = w[k, 0], w[k, 1], w[k, 2]
+                cx = w1 * rz - w2 * ry
+                cy = w2 * rx - w0 * rz
+                cz = w0 * ry - w1 * rx
+                ac0 = al[k, 0] + (wd[k, 1] * rz - wd[k, 2] * ry) + (w1 * cz - w2 * cy)
+                ac1 = al[k, 1] + (wd[k, 2] * rx - wd[k, 0] * rz) + (w2 * cx - w0 * cz)
+                ac2 = al[k, 2] + (wd[k, 0] * ry - wd[k, 1] * rx) + (w0 * cy - w1 * cx)
+                F0, F1, F2 = mass[k] * ac0, mass[k] * ac1, mass[k] * ac2
+                Iw0 = Iw[k, 0, 0] * w0 + Iw[k, 0, 1] * w1 + Iw[k, 0, 2] * w2
+                Iw1 = Iw[k, 1, 0] * w0 + Iw[k, 1, 1] * w1 + Iw[k, 1, 2] * w2
+                Iw2 = Iw[k, 2, 0] * w0 + Iw[k, 2, 1] * w1 + Iw[k, 2, 2] * w2
+                N0 = (
+                    Iw[k, 0, 0] * wd[k, 0]
+                    + Iw[k, 0, 1] * wd[k, 1]
+                    + Iw[k, 0, 2] * wd[k, 2]
+                    + (w1 * Iw2 - w2 * Iw1)
+                )
+                N1 = (
+                    Iw[k, 1, 0] * wd[k, 0]
+                    + Iw[k, 1, 1] * wd[k, 1]
+                    + Iw[k, 1, 2] * wd[k, 2]
+                    + (w2 * Iw0 - w0 * Iw2)
+                )
+                N2 = (
+                    Iw[k, 2, 0] * wd[k, 0]
+                    + Iw[k, 2, 1] * wd[k, 1]
+                    + Iw[k, 2, 2] * wd[k, 2]
+                    + (w0 * Iw1 - w1 * Iw0)
+                )
+                # Moment of the child's force about this anchor: (a_{k+1} − a_k) × f_{k+1}.
+                if k < nv - 1:
+                    dx = a[k + 1, 0] - a[k, 0]
+                    dy = a[k + 1, 1] - a[k, 1]
+                    dz = a[k + 1, 2] - a[k, 2]
+                    n0 = n[0] + (dy * f[2] - dz * f[1])
+                    n1 = n[1] + (dz * f[0] - dx * f[2])
+                    n2 = n[2] + (dx * f[1] - dy * f[0])
+                else:
+                    n0 = n1 = n2 = 0.0
+                n[0] = n0 + N0 + (ry * F2 - rz * F1)
+                n[1] = n1 + N1 + (rz * F0 - rx * F2)
+                n[2] = n2 + N2 + (rx * F1 - ry * F0)
+                f[0] += F0
+                f[1] += F1
+                f[2] += F2
+                bias_out[s, k] = z[k, 0] * n[0] + z[k, 1] * n[1] + z[k, 2] * n[2]
+                # Composite of the subtree of joint k.
+                ms += mass[k]
+                c2 = c[k, 0] * c[k, 0] + c[k, 1] * c[k, 1] + c[k, 2] * c[k, 2]
+                for i in range(3):
+                    cs[i] += mass[k] * c[k, i]
+                    for j in range(3):
+                        IO[i, j] += Iw[k, i, j] - mass[k] * c[k, i] * c[k, j]
+                    IO[i, i] += mass[k] * c2
+                # Gravity torque: z_k · ((c_s − m_s a_k) × (−g)).
+                gx = cs[0] - ms * a[k, 0]
+                gy = cs[1] - ms * a[k, 1]
+                gz = cs[2] - ms * a[k, 2]
+                g_out[s, k] = (
+                    z[k, 0] * (gz * gravity[1] - gy * gravity[2])
+                    + z[k, 1] * (gx * gravity[2] - gz * gravity[0])
+                    + z[k, 2] * (gy * gravity[0] - gx * gravity[1])
+                )
+                # Column k of M: the wrench of a unit q̈_k on the subtree, about each anchor i ≤ k.
+                zx, zy, zz = z[k, 0], z[k, 1], z[k, 2]
+                ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
+                # F = z × (c_s − m_s a_k)
+                Fx = zy * gz - zz * gy
+                Fy = zz * gx - zx * gz
+                Fz = zx * gy - zy * gx
+                # N = I_O z − c_s × (z × a_k)
+                ux = zy * az - zz * ay
+                uy = zz * ax - zx * az
+                uz = zx * ay - zy * ax
+                Nx = IO[0, 0] * zx + IO[0, 1] * zy + IO[0, 2] * zz - (cs[1] * uz - cs[2] * uy)
+                Ny = IO[1, 0] * zx + IO[1, 1] * zy + IO[1, 2] * zz - (cs[2] * ux - cs[0] * uz)
+                Nz = IO[2, 0] * zx + IO[2, 1] * zy + IO[2, 2] * zz - (cs[0] * uy - cs[1] * ux)
+                for i in range(k + 1):
+                    bx, by, bz = a[i, 0], a[i, 1], a[i, 2]
+                    mx = Nx - (by * Fz - bz * Fy)
+                    my = Ny - (bz * Fx - bx * Fz)
+                    mz = Nz - (bx * Fy - by * Fx)
+                    value = z[i, 0] * mx + z[i, 1] * my + z[i, 2] * mz
+                    M_out[s, i, k] = value
+                    M_out[s, k, i] = value
+                M_out[s, k, k] += armature[k]
+
+    return kernel
