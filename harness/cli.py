@@ -51,6 +51,24 @@ def summary_table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def sweep_summary_table(table: Any) -> str:
+    """The end-of-sweep table: per point and controller, kept configurations and the static
+    online error's median, IQR and 95th percentile [µm], all axes pooled."""
+    header = (
+        f"{'point':<34}{'controller':<20}{'kept':>6}{'n':>7}{'median':>11}{'IQR':>11}{'p95':>11}"
+        f"{'|err| p95':>11}{'|dev| med':>11}"
+    )
+    lines = ["static error ‖ε̂‖ - ‖ε_s‖ (H at the settled configuration) in µm, |dev| in mm", header]
+    lines.append("-" * len(header))
+    for row in table.itertuples():
+        lines.append(
+            f"{row.point:<34}{row.controller:<20}{row.kept_configs:>6}{row.n:>7}"
+            f"{row.median * 1e6:>11.4g}{row.iqr * 1e6:>11.4g}{row.p95 * 1e6:>11.4g}"
+            f"{row.abs_p95 * 1e6:>11.4g}{row.dev_median * 1e3:>11.3g}"
+        )
+    return "\n".join(lines)
+
+
 def _progress(start: float):
     def report(progress: Progress) -> None:
         elapsed = time.perf_counter() - start
@@ -129,9 +147,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             f"{len(scenario.forces.steps())} force steps, "
             f"{len(scenario.controllers)} controllers -> {out_dir} ({executor} executor)"
         )
-        summary = run_campaign(
-            scenario,
-            out_dir,
+        options: dict[str, Any] = dict(
             executor=executor,
             workers=args.workers,
             scheduler=args.scheduler,
@@ -140,6 +156,15 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             progress=_progress(start),
             log=log,
         )
+        if scenario.sweep is not None:
+            from harness.campaign.sweep import run_sweep
+
+            log(f"sweep: {len(scenario.sweep.points)} points, each a campaign under {out_dir}/<point>/")
+            table = run_sweep(scenario, out_dir, run_point=run_campaign, **options)
+            print(sweep_summary_table(table))
+            print(f"wall time {time.perf_counter() - start:.1f} s; results in {out_dir}")
+            return 0
+        summary = run_campaign(scenario, out_dir, **options)
     except CampaignInterruptedError as exc:
         print(f"run-campaign: {exc}", file=sys.stderr)
         return 130

@@ -32,6 +32,8 @@ import pyarrow as pa
 
 from harness.analysis import figures, statistics
 from harness.analysis.report_polytopes import polytope_section
+from harness.analysis.report_sweep import is_sweep, render_sweep_report
+from harness.analysis.report_table1 import table1_section
 from harness.campaign import store
 from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
 from harness.errors import HarnessError, OutputError
@@ -100,6 +102,7 @@ class Campaign:
         polytopes: ``polytopes.parquet`` for a campaign with a force box, else None.
         box_deviations: its box episodes that ended ``ok``: ``controller``, ``config_id``,
             ``axis`` (``vertex`` or ``interior``), ``dev_sim`` [m], else None.
+        table1: ``table1.parquet`` for a campaign with explicit configurations, else None.
     """
 
     out_dir: Path
@@ -110,6 +113,7 @@ class Campaign:
     profile: pd.DataFrame
     polytopes: pd.DataFrame | None = None
     box_deviations: pd.DataFrame | None = None
+    table1: pd.DataFrame | None = None
 
     @property
     def scenario(self) -> dict[str, Any]:
@@ -229,8 +233,19 @@ def load_campaign(out_dir: Path) -> Campaign:
         box_deviations = episodes.loc[box, ["controller", "config_id", "axis", "dev_sim"]].reset_index(
             drop=True
         )
+    table1 = None
+    if (out_dir / store.TABLE1).exists():
+        table1 = _read_table(out_dir / store.TABLE1, lambda: pd.read_parquet(out_dir / store.TABLE1))
     return Campaign(
-        out_dir, manifest, summary, configs, static.reset_index(drop=True), profile, polytopes, box_deviations
+        out_dir,
+        manifest,
+        summary,
+        configs,
+        static.reset_index(drop=True),
+        profile,
+        polytopes,
+        box_deviations,
+        table1,
     )
 
 
@@ -304,7 +319,12 @@ def _scenario_section(campaign: Campaign) -> str:
     wall = m["wall_time_s"]
     rows = [
         ["scenario", f"<b>{_e(s['name'])}</b>, digest <code>{_e(m['scenario_digest'][:16])}…</code>"],
-        ["configurations", f"{s['sampling']['n_configs']} random, uniform within the joint limits"],
+        [
+            "configurations",
+            f"{len(s['sampling']['configurations'])} given, each run {s['sampling']['repetitions']} times"
+            if "configurations" in s["sampling"]
+            else f"{s['sampling']['n_configs']} random, uniform within the joint limits",
+        ],
         ["robot", _robot_text(m)],
         ["seed", _e(m["seed"])],
         [
@@ -333,6 +353,13 @@ def _scenario_section(campaign: Campaign) -> str:
             ", ".join(f"{_e(k)} {v:g} {_CRITERIA_UNITS.get(k, '')}" for k, v in criteria.items()),
         ],
     ]
+    if "trajectory" in s:
+        move = s["trajectory"]
+        rows.append(
+            ["move", f"from {_e(move['start'])} to each configuration, minimum jerk, {move['duration']:g} s"]
+        )
+    if "plant" in s:
+        rows.append(["plant", "; ".join(f"{_e(k)} {_gains(v)}" for k, v in s["plant"].items())])
     for controller, gains in s["controllers"].items():
         text = "; ".join(f"{_e(k)} {_gains(v)}" for k, v in gains.items())
         rows.append([f"controller <code>{_e(controller)}</code>", text])
@@ -628,6 +655,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
     ]
     if campaign.polytopes is not None:
         sections.append(polytope_section(campaign, report_dir))
+    if campaign.table1 is not None:
+        sections.append(table1_section(campaign, report_dir, _table))
     nav = " ".join(
         f'<a href="#{anchor}">{title}</a>'
         for anchor, title in (
@@ -642,6 +671,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
     )
     if campaign.polytopes is not None:
         nav += ' <a href="#polytopes">Polytopes</a>'
+    if campaign.table1 is not None:
+        nav += ' <a href="#table1">Table I</a>'
 
     page = f"""<!DOCTYPE html>
 <html lang="en">
@@ -682,6 +713,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dir", type=Path, help="a campaign's output directory (run-campaign --out)")
     args = parser.parse_args(argv)
     try:
+        if is_sweep(args.dir):
+            print(render_sweep_report(args.dir))
+            return 0
         campaign = load_campaign(args.dir)
         index = render_report(campaign, args.dir / REPORT_DIR)
     except HarnessError as exc:

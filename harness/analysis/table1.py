@@ -86,14 +86,16 @@ def table1_frame(episodes: pd.DataFrame, repetitions: int) -> pd.DataFrame:
     number), ``dev_norm_mean`` and ``dev_norm_std`` (mean and sample standard deviation, ddof 1,
     of the measured ‖ε‖), ``pred_norm`` (mean ‖ε̂‖, the online prediction, H at each
     repetition's settled configuration), ``pred_norm_std``, and ``err`` = ``pred_norm`` −
-    ``dev_norm_mean`` [m]. Cells with no ``ok`` repetition have NaN figures.
+    ``dev_norm_mean`` [m]; and the same read at the end of the shortest force phase (the paper's
+    fixed 2 s step, settled or not), ``dev_fixed_norm_mean``, ``pred_fixed_norm`` (H at the
+    configuration then) and ``err_fixed``. Cells with no ``ok`` repetition have NaN figures.
     """
     frame = episodes[episodes["axis"].isin(("x", "y", "z"))]
     ok = frame["status"] == "ok"
-    dev = np.linalg.norm(store.column_matrix(frame, "dev_sim"), axis=1) if len(frame) else np.zeros(0)
-    pred = (
-        np.linalg.norm(store.column_matrix(frame, "dev_pred_online"), axis=1) if len(frame) else np.zeros(0)
-    )
+    dev = _norms(frame, "dev_sim")
+    pred = _norms(frame, "dev_pred_online")
+    fixed = _norms(frame, "dev_fixed")
+    pred_fixed = _norms(frame, "dev_pred_fixed")
     data = pd.DataFrame(
         {
             "controller": frame["controller"].to_numpy(),
@@ -102,6 +104,8 @@ def table1_frame(episodes: pd.DataFrame, repetitions: int) -> pd.DataFrame:
             "force_n": frame["force_n"].to_numpy(),
             "dev": np.where(ok, dev, np.nan),
             "pred": np.where(ok, pred, np.nan),
+            "fixed": np.where(ok, fixed, np.nan),
+            "pred_fixed": np.where(ok, pred_fixed, np.nan),
         }
     )
     grouped = data.groupby(["controller", "config", "axis", "force_n"], sort=False)
@@ -111,15 +115,35 @@ def table1_frame(episodes: pd.DataFrame, repetitions: int) -> pd.DataFrame:
         dev_norm_std=("dev", lambda v: float(np.std(v.dropna(), ddof=1)) if v.count() > 1 else 0.0),
         pred_norm=("pred", "mean"),
         pred_norm_std=("pred", lambda v: float(np.std(v.dropna(), ddof=1)) if v.count() > 1 else 0.0),
+        dev_fixed_norm_mean=("fixed", "mean"),
+        pred_fixed_norm=("pred_fixed", "mean"),
     ).reset_index()
     rows["err"] = rows["pred_norm"] - rows["dev_norm_mean"]
+    rows["err_fixed"] = rows["pred_fixed_norm"] - rows["dev_fixed_norm_mean"]
     rows["n"] = rows["n"].astype(np.int64)
     rows["config"] = rows["config"].astype(np.int64)
     order = {f: i for i, f in enumerate(PAPER_FORCES_N)}
     rows["_order"] = rows["force_n"].map(lambda f: order.get(f, len(order) + abs(f)))
     rows = rows.sort_values(["controller", "config", "axis", "_order"], kind="stable").drop(columns="_order")
-    columns = ["controller", *TABLE1_COLUMNS[:3], "n", *TABLE1_COLUMNS[3:6], "pred_norm_std", "err"]
+    columns = [
+        "controller",
+        *TABLE1_COLUMNS[:3],
+        "n",
+        *TABLE1_COLUMNS[3:6],
+        "pred_norm_std",
+        "err",
+        "dev_fixed_norm_mean",
+        "pred_fixed_norm",
+        "err_fixed",
+    ]
     return rows[columns].reset_index(drop=True)
+
+
+def _norms(frame: pd.DataFrame, column: str) -> np.ndarray:
+    """Row norms of a vector column, NaN where the column is missing (older campaigns)."""
+    if column not in frame or not len(frame):
+        return np.full(len(frame), np.nan)
+    return np.linalg.norm(store.column_matrix(frame, column), axis=1)
 
 
 def overall_figures(cells: pd.DataFrame, per_axis_error: np.ndarray) -> dict[str, float]:
@@ -162,6 +186,11 @@ def overall(rows: pd.DataFrame, episodes: pd.DataFrame) -> dict[str, Any]:
         else:
             diff = np.zeros((0, 3))
         figures = overall_figures(cells, diff.reshape(-1))
+        if "dev_fixed" in mine and len(mine):
+            diff_fixed = store.column_matrix(mine, "dev_pred_fixed") - store.column_matrix(mine, "dev_fixed")
+            fixed_cells = cells.assign(err=cells["err_fixed"], pred_norm=cells["pred_fixed_norm"])
+            fixed = overall_figures(fixed_cells, diff_fixed.reshape(-1))
+            figures.update({f"{k}_fixed": v for k, v in fixed.items() if k != "cells"})
         figures["episodes_ok"] = len(mine)
         figures["episodes"] = int((episodes["controller"] == controller).sum())
         figures["kept_configs"] = int(

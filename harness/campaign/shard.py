@@ -180,6 +180,10 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
     pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
     pred_apriori[~collision_free] = np.nan
     pred_online = predict_deviation(controller, dynamics, q_final, force_world)
+    dev_fixed = np.where(collision_free[:, None], results.dev_fixed, np.nan)
+    pred_fixed = predict_deviation(
+        controller, dynamics, np.where(collision_free[:, None], results.q_fixed, np.nan), force_world
+    )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
     episodes = pa.table(
@@ -201,6 +205,8 @@ def run_shard(task: ShardTask, nthread: int = 1) -> ShardOutput:
             "settle_spread": pa.array(settle_spread, pa.float64()),
             "force_s": pa.array(np.where(collision_free, results.force_s, np.nan), pa.float64()),
             "settle_drift": pa.array(np.where(collision_free, results.settle_drift, np.nan), pa.float64()),
+            "dev_fixed": store.vectors(dev_fixed),
+            "dev_pred_fixed": store.vectors(pred_fixed),
         }
     )
     traces = _trace_table(

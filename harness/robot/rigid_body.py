@@ -23,7 +23,7 @@ vector in world coordinates and ``a_k`` the point of joint k's axis:
 - the composite-body mass matrix: for the subtree of joint j (mass m_s, first moment c_s,
   inertia I_O about the world origin), a unit q̈_j needs the force F = z_j × (c_s − m_s a_j)
   and the moment about the origin N = I_O z_j − c_s × (z_j × a_j); M_ij = z_i · (N − a_i × F)
-  for i ≤ j, plus the armature on the diagonal;
+  = z_i · N − (z_i × a_i) · F for i ≤ j, plus the armature on the diagonal;
 - gravity torques from the subtrees' first moments, g_k = z_k · ((c_s − m_s a_k) × (−g)).
 
 A test checks every field against MuJoCo's at random states to round-off.
@@ -174,6 +174,7 @@ def _model_kernel(nv: int):
         R = np.empty((nv, 3, 3))  # body orientations
         a = np.empty((nv, 3))  # joint anchors
         z = np.empty((nv, 3))  # joint axes
+        za = np.empty((nv, 3))  # z_k × a_k
         c = np.empty((nv, 3))  # centres of mass
         Iw = np.empty((nv, 3, 3))  # inertias about the centres of mass, world axes
         w = np.empty((nv, 3))  # angular velocities
@@ -219,6 +220,9 @@ def _model_kernel(nv: int):
                         acc_z += Rb[i, j] * jnt_axis[k, j]
                     a[k, i] = acc
                     z[k, i] = acc_z
+                za[k, 0] = z[k, 1] * a[k, 2] - z[k, 2] * a[k, 1]
+                za[k, 1] = z[k, 2] * a[k, 0] - z[k, 0] * a[k, 2]
+                za[k, 2] = z[k, 0] * a[k, 1] - z[k, 1] * a[k, 0]
                 # Rotation about the joint axis (body frame) by q - qpos0: Rodrigues.
                 angle = q[s, k] - qpos0[k]
                 ca, sa = np.cos(angle), np.sin(angle)
@@ -430,24 +434,23 @@ def _model_kernel(nv: int):
                 )
                 # Column k of M: the wrench of a unit q̈_k on the subtree, about each anchor i ≤ k.
                 zx, zy, zz = z[k, 0], z[k, 1], z[k, 2]
-                ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
                 # F = z × (c_s − m_s a_k)
                 Fx = zy * gz - zz * gy
                 Fy = zz * gx - zx * gz
                 Fz = zx * gy - zy * gx
                 # N = I_O z − c_s × (z × a_k)
-                ux = zy * az - zz * ay
-                uy = zz * ax - zx * az
-                uz = zx * ay - zy * ax
+                ux, uy, uz = za[k, 0], za[k, 1], za[k, 2]
                 Nx = IO[0, 0] * zx + IO[0, 1] * zy + IO[0, 2] * zz - (cs[1] * uz - cs[2] * uy)
                 Ny = IO[1, 0] * zx + IO[1, 1] * zy + IO[1, 2] * zz - (cs[2] * ux - cs[0] * uz)
                 Nz = IO[2, 0] * zx + IO[2, 1] * zy + IO[2, 2] * zz - (cs[0] * uy - cs[1] * ux)
                 for i in range(k + 1):
-                    bx, by, bz = a[i, 0], a[i, 1], a[i, 2]
-                    mx = Nx - (by * Fz - bz * Fy)
-                    my = Ny - (bz * Fx - bx * Fz)
-                    mz = Nz - (bx * Fy - by * Fx)
-                    value = z[i, 0] * mx + z[i, 1] * my + z[i, 2] * mz
+                    # z_i · (N − a_i × F) = z_i · N − (z_i × a_i) · F
+                    value = (
+                        z[i, 0] * Nx
+                        + z[i, 1] * Ny
+                        + z[i, 2] * Nz
+                        - (za[i, 0] * Fx + za[i, 1] * Fy + za[i, 2] * Fz)
+                    )
                     M_out[s, i, k] = value
                     M_out[s, k, i] = value
                 M_out[s, k, k] += armature[k]

@@ -173,6 +173,9 @@ class EpisodeResults:
             ending at the static state (norm of the per-axis range) [m], (n,).
         settle_drift: the tool's least-squares drift over that window (slope times the
             window's duration, norm over the axes) [m], (n,).
+        q_fixed: configuration at the end of the shortest force phase (the paper's fixed force
+            step, whether or not the tool was still then) [rad], (n, nv).
+        dev_fixed: tool displacement then, from the same pose as ``dev_sim`` [m], (n, 3).
     """
 
     status: np.ndarray
@@ -183,6 +186,8 @@ class EpisodeResults:
     trace_q: np.ndarray
     settle_spread: np.ndarray
     settle_drift: np.ndarray
+    q_fixed: np.ndarray
+    dev_fixed: np.ndarray
 
 
 @functools.lru_cache(maxsize=2)
@@ -247,9 +252,12 @@ def simulate_episodes(
     limited = model.jnt_limited.astype(bool)
     q_lower = np.where(limited, model.jnt_range[:, 0], -np.inf)
     q_upper = np.where(limited, model.jnt_range[:, 1], np.inf)
-    reader = KinematicsReader(sim_model, batch, TCP_SITE, controller.needs)
     vel_stage = mujoco.mjtStage.mjSTAGE_VEL
     loop = None if plant is None else PlantLoop(plant, model, sim_model, batch, n, tl.dt, noise_seeds)
+    # A controller that computes from its own model needs only the plant's tool pose and
+    # Jacobian (for the force and the measurements), not its dynamics.
+    needs = controller.needs if loop is None or loop.reads_plant_dynamics else frozenset()
+    reader = KinematicsReader(sim_model, batch, TCP_SITE, needs)
     noisy = plant is not None and plant.noisy
 
     qpos[:] = q_star if start is None else start
@@ -279,6 +287,8 @@ def simulate_episodes(
     p_before = kin.p_world_tcp.copy()
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
+    q_fixed = np.full((n, nv), np.nan)
+    p_fixed = np.full((n, 3), np.nan)
     spread = np.full(n, np.nan)
     drift = np.full(n, np.nan)
     # Step at which each episode's force was released; its clock then runs late by
@@ -315,6 +325,14 @@ def simulate_episodes(
             phase[starting] = _FORCE
         if step >= tl.force_on and not noisy:
             recent_p[:, step % window] = kin.p_world_tcp
+        if step == tl.static_step:
+            on = phase == _FORCE
+            if noisy:
+                q_fixed[on] = recent_q[on].mean(axis=1)
+                p_fixed[on] = recent_p[on].mean(axis=1)
+            else:
+                q_fixed[on] = qpos[on]
+                p_fixed[on] = kin.p_world_tcp[on]
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
         if step >= tl.static_step and checking.any():
@@ -391,11 +409,12 @@ def simulate_episodes(
             view, q_ctrl, v_ctrl = loop.measure(step + 1, kin, None if len(active) == n else active)
 
     dev_sim = p_final - p_before
+    dev_fixed = p_fixed - p_before
     trace_dev = trace_p - p_before[:, None, :]
     force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
     # Episodes that failed have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable)
-    for array in (q_final, dev_sim, spread, drift, force_s):
+    for array in (q_final, dev_sim, spread, drift, force_s, q_fixed, dev_fixed):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
@@ -406,6 +425,8 @@ def simulate_episodes(
         trace_q=trace_q,
         settle_spread=spread,
         settle_drift=drift,
+        q_fixed=q_fixed,
+        dev_fixed=dev_fixed,
     )
 
 

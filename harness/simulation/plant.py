@@ -324,9 +324,9 @@ def _plant_model(nominal: mujoco.MjModel, plant: Plant) -> mujoco.MjModel:
 def _add_point_mass(model: mujoco.MjModel, body: int, mass: float, point: np.ndarray) -> None:
     """Merge a point mass at ``point`` (body frame) [kg, m] into a body's inertia."""
     m0, c0 = model.body_mass[body], model.body_ipos[body].copy()
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, model.body_iquat[body])
-    R = R.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, model.body_iquat[body])
+    R = flat.reshape(3, 3)
     I0 = R @ np.diag(model.body_inertia[body]) @ R.T  # about c0, body axes
     m = m0 + mass
     c = (m0 * c0 + mass * point) / m

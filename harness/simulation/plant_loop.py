@@ -123,6 +123,7 @@ class PlantLoop:
         )
         if self._armature_off is not None and not self._armature_off.any():
             self._armature_off = None
+        self._all = np.arange(n)
         self._q_meas = np.zeros((n, nv))
         self._v_meas = np.zeros((n, nv))
         self._alpha = (
@@ -164,9 +165,10 @@ class PlantLoop:
             self._M_cols = plant_model.M_colind.copy()
 
     @property
-    def needs_seeds(self) -> bool:
-        """Whether the plant draws noise."""
-        return self.noise is not None
+    def reads_plant_dynamics(self) -> bool:
+        """Whether the controller computes from the plant's own fields (else from its model,
+        and the plant's reader needs only the tool pose and Jacobian)."""
+        return self.model is None
 
     def measure(
         self, step: int, kin: BatchKinematics, ids: np.ndarray | None
@@ -198,7 +200,7 @@ class PlantLoop:
             q_meas = q
         if self.model is not None:
             assert self.view is not None
-            self.model.evaluate(q_meas, v_meas, self.view, np.arange(len(q)) if ids is None else ids)
+            self.model.evaluate(q_meas, v_meas, self.view, self._all if ids is None else ids)
             return self.view, q_meas, v_meas
         if self._armature_off is not None:
             kin.M[rows] -= np.diag(self._armature_off)
@@ -235,15 +237,16 @@ class PlantLoop:
         failed: list[np.ndarray] = []
         running = ids
         for _ in range(self.substeps):
-            rows = np.arange(len(applied)) if running is None else running
+            kernel_ids = self._all if running is None else running
+            rows: slice | np.ndarray = slice(None) if running is None else running
             if self._has_coulomb or self._sigmoid:
                 self._friction[rows] = 0.0
                 if self._sigmoid:
-                    sigmoid_kernel(self.nv)(rows, self._qvel, self._phi, self._scale, self._friction)
+                    sigmoid_kernel(self.nv)(kernel_ids, self._qvel, self._phi, self._scale, self._friction)
                 if self._has_coulomb:
                     self._base[rows] = applied[rows] + self._friction[rows]
                     coulomb_kernel(self.nv)(
-                        rows,
+                        kernel_ids,
                         self._qM,
                         self._M_rows,
                         self._M_cols,
@@ -268,7 +271,7 @@ class PlantLoop:
             except mujoco.batch.SimulationError as error:
                 bad = np.asarray(error.ids, dtype=np.int64)
                 failed.append(bad)
-                running = np.setdiff1d(rows, bad)
+                running = np.setdiff1d(kernel_ids, bad)
                 if len(running) == 0:
                     break
         return np.concatenate(failed) if failed else np.zeros(0, dtype=np.int64)
