@@ -224,6 +224,11 @@ def load_campaign(out_dir: Path) -> Campaign:
         raise ReportInputError(f"{traces}: no such directory; is {out_dir} a finished campaign?")
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(pooled))
     profile = statistics.error_profile(pooled, _guarded(traces, blocks)).drop(columns="sign")
+    if "trajectory" in manifest["scenario"]:
+        # The move before the hold is no part of the force step's profile.
+        profile = profile[profile["t"] >= -manifest["scenario"]["timing"]["hold"] - 1e-9].reset_index(
+            drop=True
+        )
     polytopes = box_deviations = None
     if (out_dir / store.POLYTOPES).exists() or "box_n" in manifest["scenario"]["forces"]:
         path = out_dir / store.POLYTOPES

@@ -15,9 +15,10 @@ joint damping, h the physics step),
 
 a strictly convex problem whose optimality conditions are Coulomb's law joint by joint:
 τ_f,i = −c_i sign(v⁺_i) where v⁺_i ≠ 0, and |τ_f,i| ≤ c_i where the joint sticks (v⁺_i = 0).
-It is solved per simulation by coordinate descent (soft thresholding gives exact zeros), then
-polished exactly on the sticking set it found: M̃_FF v⁺_F = r_F + h τ_f,F with the sliding
-joints' τ_f,F = −c_F sign(v⁺_F), their signs and the sticking joints' bounds checked. A joint
+It is solved per simulation by coordinate descent from the current velocity (soft thresholding
+gives exact zeros), then polished, after 1, 2, 4, 8... sweeps, exactly on the sticking set
+found: M̃_FF v⁺_F = r_F + h τ_f,F with the sliding joints' τ_f,F = −c_F sign(v⁺_F), their signs
+and the sticking joints' bounds checked. A joint
 that sticks has v⁺ = 0 to round-off, so it stays where it is: a stuck robot is still, and
 settling keeps its meaning. The case where every joint sticks, τ_f = −r / h within the bounds,
 needs no solve at all.
@@ -55,8 +56,7 @@ GAZ2019_PHI = np.array(
 GAZ2019_COULOMB_NM = (0.2450, 0.1523, 0.1827, 0.3591, 0.2669, 0.1658, 0.2109)
 GAZ2019_VISCOUS_NMS = (0.0665, 0.1987, 0.0399, 0.2257, 0.1023, -0.0132, 0.0638)
 
-_CD_SWEEPS = 64  # coordinate-descent sweeps at most, polished every few
-_POLISH_EVERY = 4
+_CD_SWEEPS = 64  # coordinate-descent sweeps at most, polished after 1, 2, 4, 8... of them
 
 
 def gaz2019_torque(qvel: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -141,7 +141,7 @@ def coulomb_kernel(nv: int):
                     else:
                         x[i] = 0.0
                 sweeps += 1
-                if sweeps % _POLISH_EVERY != 0:
+                if sweeps & (sweeps - 1) != 0:  # polish after 1, 2, 4, 8... sweeps
                     continue
                 # Polish on the sticking set found: solve for the sliding joints exactly.
                 nf = 0
