@@ -9,7 +9,7 @@ repetitions reported, since this shared machine's speed drifts. Prints one JSON 
 ``ratio_over_ideal`` per controller and effect, ``ideal_us_per_env_step`` per controller, and
 the settings.
 
-    python3 benchmarks/plant_cost.py [--nsim 256] [--steps 600] [--repeat 5]
+    python3 benchmarks/plant_cost.py [--nsim 768] [--steps 300] [--repeat 3]
                                       [--controllers cartesian_ct,joint_ct,jacobian_transpose]
 """
 
@@ -87,9 +87,9 @@ def run(model, spec, q, steps: int, scenario, plant: Plant | None) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="scenarios/paper-random.toml", help="gains from this scenario")
-    parser.add_argument("--nsim", type=int, default=256, help="episodes in the batch")
-    parser.add_argument("--steps", type=int, default=600, help="control steps per episode")
-    parser.add_argument("--repeat", type=int, default=5, help="repetitions; the median ratio is kept")
+    parser.add_argument("--nsim", type=int, default=768, help="episodes in the batch (one shard)")
+    parser.add_argument("--steps", type=int, default=300, help="control steps per episode")
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions; the median ratio is kept")
     parser.add_argument("--controllers", default="cartesian_ct,joint_ct,jacobian_transpose")
     parser.add_argument("--effects", default=",".join(EFFECTS), help="effects to measure")
     args = parser.parse_args(argv)

@@ -53,3 +53,17 @@ def test_polytope_cost_benchmark_runs_and_reports_every_figure():
         assert figures[key] > 0
     assert figures["configs"] == 20 and figures["signed_distance_us_per_point"] > 0
     assert set(figures["box_over_axis_step_ratio"]) == {"joint_ct", "cartesian_ct", "jacobian_transpose"}
+
+
+def test_plant_cost_benchmark_reports_a_ratio_per_effect():
+    """plant_cost.py prints, per controller and plant effect, the cost per step over the ideal
+    plant's, all positive."""
+    figures = _run_benchmark(
+        "plant_cost.py", "--nsim", "4", "--steps", "24", "--repeat", "1", "--controllers", "joint_ct",
+        "--effects", "coulomb,joint_noise,physics_substeps",
+    )  # fmt: skip
+    ratios = figures["ratio_over_ideal"]["joint_ct"]
+    assert set(ratios) == {"coulomb", "joint_noise", "physics_substeps"} and all(
+        r > 0 for r in ratios.values()
+    )
+    assert figures["ideal_us_per_env_step"]["joint_ct"] > 0

@@ -102,6 +102,7 @@ def test_the_shipped_scenarios_have_the_protocols_shape():
     assert table1.repetitions == 10 and len(table1.configurations or ()) == 4
     assert [c.name for c in table1.controllers] == ["cartesian_ct"]
     assert table1.trajectory is not None and table1.trajectory.start == "mid_range"
+    assert table1.sweep is not None
     names = [p.name for p in table1.sweep.points]
     assert {"friction-none", "friction-coulomb", "friction-gaz2019"} <= set(names)
     sensitivity = load_scenario("scenarios/sensitivity.toml")
@@ -109,6 +110,7 @@ def test_the_shipped_scenarios_have_the_protocols_shape():
         (a, m) for a in "xyz" for m in (20.0, -20.0)
     ]
     assert len(sensitivity.controllers) == 3 and sensitivity.plant.is_ideal(7)
+    assert sensitivity.sweep is not None
     keys = {key for p in sensitivity.sweep.points for key in p.keys}
     for effect in ("friction_scale", "armature", "payload_kg", "torque_noise_nm", "control_delay_steps"):
         assert f"plant.{effect}" in keys
@@ -168,6 +170,7 @@ def test_a_sweep_runs_each_point_as_a_campaign(sweep_dir):
     scenario = load_scenario(sweep_dir / "scenario.toml")
     table = pd.read_parquet(out / SWEEP_TABLE)
     assert list(table["point"]) == ["friction-none", "friction-coulomb", "torque_noise_nm-0.01"]
+    assert scenario.sweep is not None
     for point in scenario.sweep.points:
         manifest = store.read_json(out / point.name / store.MANIFEST)
         assert (

@@ -26,7 +26,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,6 +37,9 @@ from harness.prediction.polytopes import Box
 from harness.robot import catalog
 from harness.robot.model import DEFAULT_ROBOT, RobotDescription, load_robot
 from harness.simulation.plant import IDEAL_PLANT, PLANT_KEYS, Plant, parse_plant
+
+if TYPE_CHECKING:  # the sweep module imports this one
+    from harness.campaign.sweep import Sweep
 
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
@@ -254,7 +257,7 @@ class Scenario:
     repetitions: int = 1
     trajectory: Trajectory | None = None
     plant: Plant = IDEAL_PLANT
-    sweep: Any = None  # a harness.campaign.sweep.Sweep (typed there, to keep imports one way)
+    sweep: Sweep | None = None
 
     def explicit_configurations(self) -> np.ndarray | None:
         """The commanded configuration of every configuration id [rad], (n_configs, nv), for

@@ -163,7 +163,7 @@ class Plant:
         """Whether any noise acts (then statics are window means, see
         :mod:`harness.simulation.episodes`)."""
         return bool(
-            np.any(self.joint("torque_noise_nm", 1) > 0) or np.any(self.joint("joint_noise_rad", 1) > 0)
+            np.any(np.asarray(self.torque_noise_nm) > 0) or np.any(np.asarray(self.joint_noise_rad) > 0)
         )
 
     def model_changes(self, nv: int) -> bool:
@@ -275,11 +275,6 @@ def _value(name: str, value: Any, nv: int, robot: str, error: Callable[[str, str
             return tuple(_number(name, v, spec, error) for v in value)
         return _number(name, value, spec, error)
     return _number(name, value, spec, error)  # number, optional
-
-
-def plant_documentation() -> list[tuple[str, str, str]]:
-    """(key, default, unit) of every ``[plant]`` key, in declaration order (for the docs)."""
-    return [(name, repr(key.default), key.unit) for name, key in PLANT_KEYS.items()]
 
 
 assert set(PLANT_KEYS) == {f.name for f in fields(Plant)}, "PLANT_KEYS and Plant must list the same keys"
