@@ -47,11 +47,14 @@ class Controller(ABC):
             have defaults.
         needs: the fields of :class:`~harness.robot.kinematics.BatchKinematics` the control law
             reads beyond the tool pose and Jacobian (see :data:`harness.robot.kinematics.NEEDS`).
+        step_needs: those it reads at every step when fewer than ``needs`` (which includes what
+            :meth:`reset` reads); None: ``needs``.
     """
 
     name: ClassVar[str]
     gains: ClassVar[Mapping[str, str]]
     needs: ClassVar[frozenset[str]]
+    step_needs: ClassVar[frozenset[str] | None] = None
 
     def __init__(self, n_joints: int, **gains: Any) -> None:
         """Args: n_joints: the robot's joints; gains: as :attr:`gains` names them."""

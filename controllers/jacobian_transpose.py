@@ -51,6 +51,7 @@ class JacobianTranspose(Controller):
     name = "jacobian_transpose"
     # M only at reset, for the critical damping; the control law itself is model-free.
     needs = frozenset((TWIST, GRAVITY, MASS_MATRIX))
+    step_needs = frozenset((TWIST, GRAVITY))
     gains: ClassVar[Mapping[str, str]] = MappingProxyType(
         {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
     )

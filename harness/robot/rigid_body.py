@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from harness.errors import RobotModelError
-from harness.robot.kinematics import BatchKinematics
+from harness.robot.kinematics import BIAS, GRAVITY, JDOT_QDOT, MASS_MATRIX, NEEDS, TWIST, BatchKinematics
 from harness.simulation.small_linalg import jit, kernel_cache
 
 
@@ -81,6 +81,11 @@ class RigidBodyModel:
     tool_pos: np.ndarray
     tool_rot: np.ndarray
     gravity: np.ndarray
+
+    @property
+    def z_axis(self) -> np.ndarray:
+        """Whether each joint turns about its body's z axis (a faster rotation), (nv,)."""
+        return np.all(self.jnt_axis == np.array([0.0, 0.0, 1.0]), axis=1)
 
     @classmethod
     def from_mujoco(
@@ -129,20 +134,44 @@ class RigidBodyModel:
             gravity=model.opt.gravity.copy(),
         )
 
-    def evaluate(self, q: np.ndarray, v: np.ndarray, out: BatchKinematics, ids: np.ndarray) -> None:
+    def evaluate(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        out: BatchKinematics,
+        ids: np.ndarray,
+        needs: frozenset[str] = NEEDS,
+    ) -> None:
         """Fill ``out`` at the states (q [rad], q̇ [rad/s]) of the simulations ``ids``, (n, nv) each.
 
-        Every field of :class:`~harness.robot.kinematics.BatchKinematics` is computed; the
-        rows of the other simulations are left as they were.
+        Args:
+            q, v: the states.
+            out: the fields written.
+            ids: the simulations (int64); the rows of the others are left as they were.
+            needs: the optional fields to compute (:data:`harness.robot.kinematics.NEEDS`); the
+                tool pose and Jacobian with the twist or J̇q̇, or when ``needs`` is the default
+                (everything: a controller that needs none of the tool's motion, the joint
+                computed torque, does not read the tool either).
         """
+        flags = np.array(
+            [
+                bool(needs & {TWIST, JDOT_QDOT}) or needs == NEEDS,
+                JDOT_QDOT in needs,
+                MASS_MATRIX in needs,
+                BIAS in needs,
+                GRAVITY in needs,
+            ]
+        )
         _model_kernel(self.nv)(
             ids,
+            flags,
             q,
             v,
             self.body_pos,
             self.body_rot,
             self.jnt_pos,
             self.jnt_axis,
+            self.z_axis,
             self.qpos0,
             self.mass,
             self.com,
@@ -168,9 +197,16 @@ def _model_kernel(nv: int):
 
     @jit
     def kernel(
-        ids, q, v, body_pos, body_rot, jnt_pos, jnt_axis, qpos0, mass, com, inertia, armature, tool_pos,
-        tool_rot, gravity, p_out, R_out, J_out, twist_out, jdq_out, M_out, bias_out, g_out,
+        ids, flags, q, v, body_pos, body_rot, jnt_pos, jnt_axis, z_axis, qpos0, mass, com, inertia, armature,
+        tool_pos, tool_rot, gravity, p_out, R_out, J_out, twist_out, jdq_out, M_out, bias_out, g_out,
     ):  # fmt: skip
+        want_tool, want_jdq, want_M, want_bias, want_gravity = (
+            flags[0],
+            flags[1],
+            flags[2],
+            flags[3],
+            flags[4],
+        )
         R = np.empty((nv, 3, 3))  # body orientations
         a = np.empty((nv, 3))  # joint anchors
         z = np.empty((nv, 3))  # joint axes
@@ -223,26 +259,34 @@ def _model_kernel(nv: int):
                 za[k, 0] = z[k, 1] * a[k, 2] - z[k, 2] * a[k, 1]
                 za[k, 1] = z[k, 2] * a[k, 0] - z[k, 0] * a[k, 2]
                 za[k, 2] = z[k, 0] * a[k, 1] - z[k, 1] * a[k, 0]
-                # Rotation about the joint axis (body frame) by q - qpos0: Rodrigues.
+                # Rotation about the joint axis (body frame) by q - qpos0.
                 angle = q[s, k] - qpos0[k]
                 ca, sa = np.cos(angle), np.sin(angle)
-                ux, uy, uz = jnt_axis[k, 0], jnt_axis[k, 1], jnt_axis[k, 2]
-                t = 1.0 - ca
-                Rj[0, 0] = ca + ux * ux * t
-                Rj[0, 1] = ux * uy * t - uz * sa
-                Rj[0, 2] = ux * uz * t + uy * sa
-                Rj[1, 0] = uy * ux * t + uz * sa
-                Rj[1, 1] = ca + uy * uy * t
-                Rj[1, 2] = uy * uz * t - ux * sa
-                Rj[2, 0] = uz * ux * t - uy * sa
-                Rj[2, 1] = uz * uy * t + ux * sa
-                Rj[2, 2] = ca + uz * uz * t
-                for i in range(3):
-                    for j in range(3):
-                        acc = 0.0
-                        for m in range(3):
-                            acc += Rb[i, m] * Rj[m, j]
-                        R[k, i, j] = acc
+                if z_axis[k]:
+                    # About the body's z axis: R = Rb Rz, two columns combined.
+                    for i in range(3):
+                        R[k, i, 0] = ca * Rb[i, 0] + sa * Rb[i, 1]
+                        R[k, i, 1] = ca * Rb[i, 1] - sa * Rb[i, 0]
+                        R[k, i, 2] = Rb[i, 2]
+                else:
+                    # Rodrigues.
+                    ux, uy, uz = jnt_axis[k, 0], jnt_axis[k, 1], jnt_axis[k, 2]
+                    t = 1.0 - ca
+                    Rj[0, 0] = ca + ux * ux * t
+                    Rj[0, 1] = ux * uy * t - uz * sa
+                    Rj[0, 2] = ux * uz * t + uy * sa
+                    Rj[1, 0] = uy * ux * t + uz * sa
+                    Rj[1, 1] = ca + uy * uy * t
+                    Rj[1, 2] = uy * uz * t - ux * sa
+                    Rj[2, 0] = uz * ux * t - uy * sa
+                    Rj[2, 1] = uz * uy * t + ux * sa
+                    Rj[2, 2] = ca + uz * uz * t
+                    for i in range(3):
+                        for j in range(3):
+                            acc = 0.0
+                            for m in range(3):
+                                acc += Rb[i, m] * Rj[m, j]
+                            R[k, i, j] = acc
                 # The body origin: the anchor, less the turned anchor offset.
                 for i in range(3):
                     acc = a[k, i]
@@ -255,13 +299,13 @@ def _model_kernel(nv: int):
                         acc += R[k, i, j] * com[k, j]
                     c[k, i] = acc
                 # World inertia R I Rᵀ (symmetric: the lower triangle is mirrored).
-                for i in range(3):
+                for i in range(3 if want_bias or want_M else 0):
                     for j in range(3):
                         acc = 0.0
                         for m in range(3):
                             acc += R[k, i, m] * inertia[k, m, j]
                         Rj[i, j] = acc  # scratch: R I
-                for i in range(3):
+                for i in range(3 if want_bias or want_M else 0):
                     for j in range(i + 1):
                         acc = 0.0
                         for m in range(3):
@@ -271,94 +315,97 @@ def _model_kernel(nv: int):
                 for i in range(3):
                     for j in range(3):
                         Rp[i, j] = R[k, i, j]
-            # The tool pose.
-            last = nv - 1
-            for i in range(3):
-                acc = pp[i]
-                for j in range(3):
-                    acc += R[last, i, j] * tool_pos[j]
-                    acc2 = 0.0
-                    for m in range(3):
-                        acc2 += R[last, i, m] * tool_rot[m, j]
-                    R_out[s, i, j] = acc2
-                ptool[i] = acc
-                p_out[s, i] = acc
-            # Tool Jacobian and twist.
-            for k in range(nv):
-                rx = ptool[0] - a[k, 0]
-                ry = ptool[1] - a[k, 1]
-                rz = ptool[2] - a[k, 2]
-                J_out[s, 0, k] = z[k, 1] * rz - z[k, 2] * ry
-                J_out[s, 1, k] = z[k, 2] * rx - z[k, 0] * rz
-                J_out[s, 2, k] = z[k, 0] * ry - z[k, 1] * rx
-                J_out[s, 3, k] = z[k, 0]
-                J_out[s, 4, k] = z[k, 1]
-                J_out[s, 5, k] = z[k, 2]
-            for i in range(6):
-                acc = 0.0
+            if want_tool:
+                # The tool pose.
+                last = nv - 1
+                for i in range(3):
+                    acc = pp[i]
+                    for j in range(3):
+                        acc += R[last, i, j] * tool_pos[j]
+                        acc2 = 0.0
+                        for m in range(3):
+                            acc2 += R[last, i, m] * tool_rot[m, j]
+                        R_out[s, i, j] = acc2
+                    ptool[i] = acc
+                    p_out[s, i] = acc
+                # Tool Jacobian and twist.
                 for k in range(nv):
-                    acc += J_out[s, i, k] * v[s, k]
-                twist_out[s, i] = acc
-            # Velocities and accelerations at q̈ = 0 (recursive Newton-Euler, forward pass).
-            for i in range(3):
-                w_prev[i] = 0.0
-                wd_prev[i] = 0.0
-                a_prev[i] = 0.0
-                al_prev[i] = -gravity[i]
-            for k in range(nv):
+                    rx = ptool[0] - a[k, 0]
+                    ry = ptool[1] - a[k, 1]
+                    rz = ptool[2] - a[k, 2]
+                    J_out[s, 0, k] = z[k, 1] * rz - z[k, 2] * ry
+                    J_out[s, 1, k] = z[k, 2] * rx - z[k, 0] * rz
+                    J_out[s, 2, k] = z[k, 0] * ry - z[k, 1] * rx
+                    J_out[s, 3, k] = z[k, 0]
+                    J_out[s, 4, k] = z[k, 1]
+                    J_out[s, 5, k] = z[k, 2]
+                for i in range(6):
+                    acc = 0.0
+                    for k in range(nv):
+                        acc += J_out[s, i, k] * v[s, k]
+                    twist_out[s, i] = acc
+            if want_jdq or want_bias:
+                # Velocities and accelerations at q̈ = 0 (recursive Newton-Euler, forward pass).
                 for i in range(3):
-                    tmp[i] = a[k, i] - a_prev[i]
-                # ω_{k-1} × d, then ω_{k-1} × (ω_{k-1} × d)
-                cx = w_prev[1] * tmp[2] - w_prev[2] * tmp[1]
-                cy = w_prev[2] * tmp[0] - w_prev[0] * tmp[2]
-                cz = w_prev[0] * tmp[1] - w_prev[1] * tmp[0]
-                al[k, 0] = (
-                    al_prev[0]
-                    + (wd_prev[1] * tmp[2] - wd_prev[2] * tmp[1])
-                    + (w_prev[1] * cz - w_prev[2] * cy)
+                    w_prev[i] = 0.0
+                    wd_prev[i] = 0.0
+                    a_prev[i] = 0.0
+                    al_prev[i] = -gravity[i]
+                for k in range(nv):
+                    for i in range(3):
+                        tmp[i] = a[k, i] - a_prev[i]
+                    # ω_{k-1} × d, then ω_{k-1} × (ω_{k-1} × d)
+                    cx = w_prev[1] * tmp[2] - w_prev[2] * tmp[1]
+                    cy = w_prev[2] * tmp[0] - w_prev[0] * tmp[2]
+                    cz = w_prev[0] * tmp[1] - w_prev[1] * tmp[0]
+                    al[k, 0] = (
+                        al_prev[0]
+                        + (wd_prev[1] * tmp[2] - wd_prev[2] * tmp[1])
+                        + (w_prev[1] * cz - w_prev[2] * cy)
+                    )
+                    al[k, 1] = (
+                        al_prev[1]
+                        + (wd_prev[2] * tmp[0] - wd_prev[0] * tmp[2])
+                        + (w_prev[2] * cx - w_prev[0] * cz)
+                    )
+                    al[k, 2] = (
+                        al_prev[2]
+                        + (wd_prev[0] * tmp[1] - wd_prev[1] * tmp[0])
+                        + (w_prev[0] * cy - w_prev[1] * cx)
+                    )
+                    vz0, vz1, vz2 = z[k, 0] * v[s, k], z[k, 1] * v[s, k], z[k, 2] * v[s, k]
+                    wd[k, 0] = wd_prev[0] + (w_prev[1] * vz2 - w_prev[2] * vz1)
+                    wd[k, 1] = wd_prev[1] + (w_prev[2] * vz0 - w_prev[0] * vz2)
+                    wd[k, 2] = wd_prev[2] + (w_prev[0] * vz1 - w_prev[1] * vz0)
+                    w[k, 0] = w_prev[0] + vz0
+                    w[k, 1] = w_prev[1] + vz1
+                    w[k, 2] = w_prev[2] + vz2
+                    for i in range(3):
+                        w_prev[i] = w[k, i]
+                        wd_prev[i] = wd[k, i]
+                        al_prev[i] = al[k, i]
+                        a_prev[i] = a[k, i]
+            if want_jdq:
+                # The tool's J̇q̇: its acceleration at q̈ = 0, gravity's uniform field taken out.
+                rx = ptool[0] - a[last, 0]
+                ry = ptool[1] - a[last, 1]
+                rz = ptool[2] - a[last, 2]
+                w0, w1, w2 = w[last, 0], w[last, 1], w[last, 2]
+                cx = w1 * rz - w2 * ry
+                cy = w2 * rx - w0 * rz
+                cz = w0 * ry - w1 * rx
+                jdq_out[s, 0] = (
+                    al[last, 0] + gravity[0] + (wd[last, 1] * rz - wd[last, 2] * ry) + (w1 * cz - w2 * cy)
                 )
-                al[k, 1] = (
-                    al_prev[1]
-                    + (wd_prev[2] * tmp[0] - wd_prev[0] * tmp[2])
-                    + (w_prev[2] * cx - w_prev[0] * cz)
+                jdq_out[s, 1] = (
+                    al[last, 1] + gravity[1] + (wd[last, 2] * rx - wd[last, 0] * rz) + (w2 * cx - w0 * cz)
                 )
-                al[k, 2] = (
-                    al_prev[2]
-                    + (wd_prev[0] * tmp[1] - wd_prev[1] * tmp[0])
-                    + (w_prev[0] * cy - w_prev[1] * cx)
+                jdq_out[s, 2] = (
+                    al[last, 2] + gravity[2] + (wd[last, 0] * ry - wd[last, 1] * rx) + (w0 * cy - w1 * cx)
                 )
-                vz0, vz1, vz2 = z[k, 0] * v[s, k], z[k, 1] * v[s, k], z[k, 2] * v[s, k]
-                wd[k, 0] = wd_prev[0] + (w_prev[1] * vz2 - w_prev[2] * vz1)
-                wd[k, 1] = wd_prev[1] + (w_prev[2] * vz0 - w_prev[0] * vz2)
-                wd[k, 2] = wd_prev[2] + (w_prev[0] * vz1 - w_prev[1] * vz0)
-                w[k, 0] = w_prev[0] + vz0
-                w[k, 1] = w_prev[1] + vz1
-                w[k, 2] = w_prev[2] + vz2
-                for i in range(3):
-                    w_prev[i] = w[k, i]
-                    wd_prev[i] = wd[k, i]
-                    al_prev[i] = al[k, i]
-                    a_prev[i] = a[k, i]
-            # The tool's J̇q̇: its acceleration at q̈ = 0, gravity's uniform field taken out.
-            rx = ptool[0] - a[last, 0]
-            ry = ptool[1] - a[last, 1]
-            rz = ptool[2] - a[last, 2]
-            w0, w1, w2 = w[last, 0], w[last, 1], w[last, 2]
-            cx = w1 * rz - w2 * ry
-            cy = w2 * rx - w0 * rz
-            cz = w0 * ry - w1 * rx
-            jdq_out[s, 0] = (
-                al[last, 0] + gravity[0] + (wd[last, 1] * rz - wd[last, 2] * ry) + (w1 * cz - w2 * cy)
-            )
-            jdq_out[s, 1] = (
-                al[last, 1] + gravity[1] + (wd[last, 2] * rx - wd[last, 0] * rz) + (w2 * cx - w0 * cz)
-            )
-            jdq_out[s, 2] = (
-                al[last, 2] + gravity[2] + (wd[last, 0] * ry - wd[last, 1] * rx) + (w0 * cy - w1 * cx)
-            )
-            jdq_out[s, 3] = wd[last, 0]
-            jdq_out[s, 4] = wd[last, 1]
-            jdq_out[s, 5] = wd[last, 2]
+                jdq_out[s, 3] = wd[last, 0]
+                jdq_out[s, 4] = wd[last, 1]
+                jdq_out[s, 5] = wd[last, 2]
             # Backward pass: forces and moments about the anchors; subtree composites.
             f[:] = 0.0
             n[:] = 0.0
@@ -366,93 +413,99 @@ def _model_kernel(nv: int):
             cs[:] = 0.0
             IO[:] = 0.0
             for k in range(nv - 1, -1, -1):
-                rx = c[k, 0] - a[k, 0]
-                ry = c[k, 1] - a[k, 1]
-                rz = c[k, 2] - a[k, 2]
-                w0, w1, w2 = w[k, 0], w[k, 1], w[k, 2]
-                cx = w1 * rz - w2 * ry
-                cy = w2 * rx - w0 * rz
-                cz = w0 * ry - w1 * rx
-                ac0 = al[k, 0] + (wd[k, 1] * rz - wd[k, 2] * ry) + (w1 * cz - w2 * cy)
-                ac1 = al[k, 1] + (wd[k, 2] * rx - wd[k, 0] * rz) + (w2 * cx - w0 * cz)
-                ac2 = al[k, 2] + (wd[k, 0] * ry - wd[k, 1] * rx) + (w0 * cy - w1 * cx)
-                F0, F1, F2 = mass[k] * ac0, mass[k] * ac1, mass[k] * ac2
-                Iw0 = Iw[k, 0, 0] * w0 + Iw[k, 0, 1] * w1 + Iw[k, 0, 2] * w2
-                Iw1 = Iw[k, 1, 0] * w0 + Iw[k, 1, 1] * w1 + Iw[k, 1, 2] * w2
-                Iw2 = Iw[k, 2, 0] * w0 + Iw[k, 2, 1] * w1 + Iw[k, 2, 2] * w2
-                N0 = (
-                    Iw[k, 0, 0] * wd[k, 0]
-                    + Iw[k, 0, 1] * wd[k, 1]
-                    + Iw[k, 0, 2] * wd[k, 2]
-                    + (w1 * Iw2 - w2 * Iw1)
-                )
-                N1 = (
-                    Iw[k, 1, 0] * wd[k, 0]
-                    + Iw[k, 1, 1] * wd[k, 1]
-                    + Iw[k, 1, 2] * wd[k, 2]
-                    + (w2 * Iw0 - w0 * Iw2)
-                )
-                N2 = (
-                    Iw[k, 2, 0] * wd[k, 0]
-                    + Iw[k, 2, 1] * wd[k, 1]
-                    + Iw[k, 2, 2] * wd[k, 2]
-                    + (w0 * Iw1 - w1 * Iw0)
-                )
-                # Moment of the child's force about this anchor: (a_{k+1} − a_k) × f_{k+1}.
-                if k < nv - 1:
-                    dx = a[k + 1, 0] - a[k, 0]
-                    dy = a[k + 1, 1] - a[k, 1]
-                    dz = a[k + 1, 2] - a[k, 2]
-                    n0 = n[0] + (dy * f[2] - dz * f[1])
-                    n1 = n[1] + (dz * f[0] - dx * f[2])
-                    n2 = n[2] + (dx * f[1] - dy * f[0])
-                else:
-                    n0 = n1 = n2 = 0.0
-                n[0] = n0 + N0 + (ry * F2 - rz * F1)
-                n[1] = n1 + N1 + (rz * F0 - rx * F2)
-                n[2] = n2 + N2 + (rx * F1 - ry * F0)
-                f[0] += F0
-                f[1] += F1
-                f[2] += F2
-                bias_out[s, k] = z[k, 0] * n[0] + z[k, 1] * n[1] + z[k, 2] * n[2]
+                if want_bias:
+                    rx = c[k, 0] - a[k, 0]
+                    ry = c[k, 1] - a[k, 1]
+                    rz = c[k, 2] - a[k, 2]
+                    w0, w1, w2 = w[k, 0], w[k, 1], w[k, 2]
+                    cx = w1 * rz - w2 * ry
+                    cy = w2 * rx - w0 * rz
+                    cz = w0 * ry - w1 * rx
+                    ac0 = al[k, 0] + (wd[k, 1] * rz - wd[k, 2] * ry) + (w1 * cz - w2 * cy)
+                    ac1 = al[k, 1] + (wd[k, 2] * rx - wd[k, 0] * rz) + (w2 * cx - w0 * cz)
+                    ac2 = al[k, 2] + (wd[k, 0] * ry - wd[k, 1] * rx) + (w0 * cy - w1 * cx)
+                    F0, F1, F2 = mass[k] * ac0, mass[k] * ac1, mass[k] * ac2
+                    Iw0 = Iw[k, 0, 0] * w0 + Iw[k, 0, 1] * w1 + Iw[k, 0, 2] * w2
+                    Iw1 = Iw[k, 1, 0] * w0 + Iw[k, 1, 1] * w1 + Iw[k, 1, 2] * w2
+                    Iw2 = Iw[k, 2, 0] * w0 + Iw[k, 2, 1] * w1 + Iw[k, 2, 2] * w2
+                    N0 = (
+                        Iw[k, 0, 0] * wd[k, 0]
+                        + Iw[k, 0, 1] * wd[k, 1]
+                        + Iw[k, 0, 2] * wd[k, 2]
+                        + (w1 * Iw2 - w2 * Iw1)
+                    )
+                    N1 = (
+                        Iw[k, 1, 0] * wd[k, 0]
+                        + Iw[k, 1, 1] * wd[k, 1]
+                        + Iw[k, 1, 2] * wd[k, 2]
+                        + (w2 * Iw0 - w0 * Iw2)
+                    )
+                    N2 = (
+                        Iw[k, 2, 0] * wd[k, 0]
+                        + Iw[k, 2, 1] * wd[k, 1]
+                        + Iw[k, 2, 2] * wd[k, 2]
+                        + (w0 * Iw1 - w1 * Iw0)
+                    )
+                    # Moment of the child's force about this anchor: (a_{k+1} − a_k) × f_{k+1}.
+                    if k < nv - 1:
+                        dx = a[k + 1, 0] - a[k, 0]
+                        dy = a[k + 1, 1] - a[k, 1]
+                        dz = a[k + 1, 2] - a[k, 2]
+                        n0 = n[0] + (dy * f[2] - dz * f[1])
+                        n1 = n[1] + (dz * f[0] - dx * f[2])
+                        n2 = n[2] + (dx * f[1] - dy * f[0])
+                    else:
+                        n0 = n1 = n2 = 0.0
+                    n[0] = n0 + N0 + (ry * F2 - rz * F1)
+                    n[1] = n1 + N1 + (rz * F0 - rx * F2)
+                    n[2] = n2 + N2 + (rx * F1 - ry * F0)
+                    f[0] += F0
+                    f[1] += F1
+                    f[2] += F2
+                    bias_out[s, k] = z[k, 0] * n[0] + z[k, 1] * n[1] + z[k, 2] * n[2]
                 # Composite of the subtree of joint k.
                 ms += mass[k]
-                c2 = c[k, 0] * c[k, 0] + c[k, 1] * c[k, 1] + c[k, 2] * c[k, 2]
                 for i in range(3):
                     cs[i] += mass[k] * c[k, i]
-                    for j in range(3):
-                        IO[i, j] += Iw[k, i, j] - mass[k] * c[k, i] * c[k, j]
-                    IO[i, i] += mass[k] * c2
-                # Gravity torque: z_k · ((c_s − m_s a_k) × (−g)).
-                gx = cs[0] - ms * a[k, 0]
-                gy = cs[1] - ms * a[k, 1]
-                gz = cs[2] - ms * a[k, 2]
-                g_out[s, k] = (
-                    z[k, 0] * (gz * gravity[1] - gy * gravity[2])
-                    + z[k, 1] * (gx * gravity[2] - gz * gravity[0])
-                    + z[k, 2] * (gy * gravity[0] - gx * gravity[1])
-                )
-                # Column k of M: the wrench of a unit q̈_k on the subtree, about each anchor i ≤ k.
-                zx, zy, zz = z[k, 0], z[k, 1], z[k, 2]
-                # F = z × (c_s − m_s a_k)
-                Fx = zy * gz - zz * gy
-                Fy = zz * gx - zx * gz
-                Fz = zx * gy - zy * gx
-                # N = I_O z − c_s × (z × a_k)
-                ux, uy, uz = za[k, 0], za[k, 1], za[k, 2]
-                Nx = IO[0, 0] * zx + IO[0, 1] * zy + IO[0, 2] * zz - (cs[1] * uz - cs[2] * uy)
-                Ny = IO[1, 0] * zx + IO[1, 1] * zy + IO[1, 2] * zz - (cs[2] * ux - cs[0] * uz)
-                Nz = IO[2, 0] * zx + IO[2, 1] * zy + IO[2, 2] * zz - (cs[0] * uy - cs[1] * ux)
-                for i in range(k + 1):
-                    # z_i · (N − a_i × F) = z_i · N − (z_i × a_i) · F
-                    value = (
-                        z[i, 0] * Nx
-                        + z[i, 1] * Ny
-                        + z[i, 2] * Nz
-                        - (za[i, 0] * Fx + za[i, 1] * Fy + za[i, 2] * Fz)
-                    )
-                    M_out[s, i, k] = value
-                    M_out[s, k, i] = value
-                M_out[s, k, k] += armature[k]
+                if want_M:
+                    c2 = c[k, 0] * c[k, 0] + c[k, 1] * c[k, 1] + c[k, 2] * c[k, 2]
+                    for i in range(3):
+                        for j in range(3):
+                            IO[i, j] += Iw[k, i, j] - mass[k] * c[k, i] * c[k, j]
+                        IO[i, i] += mass[k] * c2
+                if want_gravity or want_M:
+                    # Gravity torque: z_k · ((c_s − m_s a_k) × (−g)).
+                    gx = cs[0] - ms * a[k, 0]
+                    gy = cs[1] - ms * a[k, 1]
+                    gz = cs[2] - ms * a[k, 2]
+                    if want_gravity:
+                        g_out[s, k] = (
+                            z[k, 0] * (gz * gravity[1] - gy * gravity[2])
+                            + z[k, 1] * (gx * gravity[2] - gz * gravity[0])
+                            + z[k, 2] * (gy * gravity[0] - gx * gravity[1])
+                        )
+                if want_M:
+                    # Column k of M: the wrench of a unit q̈_k on the subtree, about each anchor i ≤ k.
+                    zx, zy, zz = z[k, 0], z[k, 1], z[k, 2]
+                    # F = z × (c_s − m_s a_k)
+                    Fx = zy * gz - zz * gy
+                    Fy = zz * gx - zx * gz
+                    Fz = zx * gy - zy * gx
+                    # N = I_O z − c_s × (z × a_k)
+                    ux, uy, uz = za[k, 0], za[k, 1], za[k, 2]
+                    Nx = IO[0, 0] * zx + IO[0, 1] * zy + IO[0, 2] * zz - (cs[1] * uz - cs[2] * uy)
+                    Ny = IO[1, 0] * zx + IO[1, 1] * zy + IO[1, 2] * zz - (cs[2] * ux - cs[0] * uz)
+                    Nz = IO[2, 0] * zx + IO[2, 1] * zy + IO[2, 2] * zz - (cs[0] * uy - cs[1] * ux)
+                    for i in range(k + 1):
+                        # z_i · (N − a_i × F) = z_i · N − (z_i × a_i) · F
+                        value = (
+                            z[i, 0] * Nx
+                            + z[i, 1] * Ny
+                            + z[i, 2] * Nz
+                            - (za[i, 0] * Fx + za[i, 1] * Fy + za[i, 2] * Fz)
+                        )
+                        M_out[s, i, k] = value
+                        M_out[s, k, i] = value
+                    M_out[s, k, k] += armature[k]
 
     return kernel

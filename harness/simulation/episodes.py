@@ -253,7 +253,12 @@ def simulate_episodes(
     q_lower = np.where(limited, model.jnt_range[:, 0], -np.inf)
     q_upper = np.where(limited, model.jnt_range[:, 1], np.inf)
     vel_stage = mujoco.mjtStage.mjSTAGE_VEL
-    loop = None if plant is None else PlantLoop(plant, model, sim_model, batch, n, tl.dt, noise_seeds)
+    step_needs = controller.step_needs if controller.step_needs is not None else controller.needs
+    loop = (
+        None
+        if plant is None
+        else PlantLoop(plant, model, sim_model, batch, n, tl.dt, noise_seeds, step_needs)
+    )
     # A controller that computes from its own model needs only the plant's tool pose and
     # Jacobian (for the force and the measurements), not its dynamics.
     needs = controller.needs if loop is None or loop.reads_plant_dynamics else frozenset()

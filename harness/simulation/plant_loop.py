@@ -32,7 +32,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.robot.kinematics import BatchKinematics
+from harness.robot.kinematics import NEEDS, BatchKinematics
 from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
 from harness.simulation.friction import GAZ2019_PHI, coulomb_kernel, sigmoid_kernel
@@ -92,6 +92,8 @@ class PlantLoop:
         n: its simulations.
         dt: the control step [s].
         seeds: one seed sequence per episode, for the noise; None when the plant has none.
+        needs: the fields the controller reads at every step
+            (:data:`harness.robot.kinematics.NEEDS`), those its own model computes.
     """
 
     def __init__(
@@ -103,8 +105,10 @@ class PlantLoop:
         n: int,
         dt: float,
         seeds: Sequence[np.random.SeedSequence] | None,
+        needs: frozenset[str] = NEEDS,
     ) -> None:
         nv = nominal.nv
+        self._needs = needs
         self.plant = plant
         self.nv = nv
         self.substeps = plant.physics_substeps
@@ -200,7 +204,7 @@ class PlantLoop:
             q_meas = q
         if self.model is not None:
             assert self.view is not None
-            self.model.evaluate(q_meas, v_meas, self.view, self._all if ids is None else ids)
+            self.model.evaluate(q_meas, v_meas, self.view, self._all if ids is None else ids, self._needs)
             return self.view, q_meas, v_meas
         if self._armature_off is not None:
             kin.M[rows] -= np.diag(self._armature_off)
