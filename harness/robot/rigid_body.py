@@ -216,14 +216,11 @@ def _model_kernel(nv: int):
         w = np.empty((nv, 3))  # angular velocities
         wd = np.empty((nv, 3))  # angular accelerations at q̈ = 0
         al = np.empty((nv, 3))  # accelerations of the anchors at q̈ = 0, gravity included
-        Rb = np.empty((3, 3))
         Rj = np.empty((3, 3))
-        pb = np.empty(3)
         tmp = np.empty(3)
         f = np.zeros(3)
         n = np.zeros(3)
         ptool = np.empty(3)
-        Rp = np.empty((3, 3))
         pp = np.empty(3)
         w_prev = np.empty(3)
         wd_prev = np.empty(3)
@@ -232,72 +229,75 @@ def _model_kernel(nv: int):
         cs = np.empty(3)  # subtree first moment Σ m c
         IO = np.empty((3, 3))  # subtree inertia about the world origin
         for s in ids:
-            # Forward kinematics.
-            for i in range(3):
-                pp[i] = 0.0
-                for j in range(3):
-                    Rp[i, j] = 1.0 if i == j else 0.0
+            # Forward kinematics, in scalars: the parent's rotation r.. and origin p.
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+            px = py = pz = 0.0
             for k in range(nv):
-                for i in range(3):
-                    acc = pp[i]
-                    for j in range(3):
-                        acc += Rp[i, j] * body_pos[k, j]
-                    pb[i] = acc
-                    for j in range(3):
-                        acc2 = 0.0
-                        for m in range(3):
-                            acc2 += Rp[i, m] * body_rot[k, m, j]
-                        Rb[i, j] = acc2
-                for i in range(3):
-                    acc = pb[i]
-                    acc_z = 0.0
-                    for j in range(3):
-                        acc += Rb[i, j] * jnt_pos[k, j]
-                        acc_z += Rb[i, j] * jnt_axis[k, j]
-                    a[k, i] = acc
-                    z[k, i] = acc_z
-                za[k, 0] = z[k, 1] * a[k, 2] - z[k, 2] * a[k, 1]
-                za[k, 1] = z[k, 2] * a[k, 0] - z[k, 0] * a[k, 2]
-                za[k, 2] = z[k, 0] * a[k, 1] - z[k, 1] * a[k, 0]
-                # Rotation about the joint axis (body frame) by q - qpos0.
+                # The body frame before its joint turns: Rb = R_parent body_rot, pb.
+                b00, b01, b02 = body_rot[k, 0, 0], body_rot[k, 0, 1], body_rot[k, 0, 2]
+                b10, b11, b12 = body_rot[k, 1, 0], body_rot[k, 1, 1], body_rot[k, 1, 2]
+                b20, b21, b22 = body_rot[k, 2, 0], body_rot[k, 2, 1], body_rot[k, 2, 2]
+                q00 = r00 * b00 + r01 * b10 + r02 * b20
+                q01 = r00 * b01 + r01 * b11 + r02 * b21
+                q02 = r00 * b02 + r01 * b12 + r02 * b22
+                q10 = r10 * b00 + r11 * b10 + r12 * b20
+                q11 = r10 * b01 + r11 * b11 + r12 * b21
+                q12 = r10 * b02 + r11 * b12 + r12 * b22
+                q20 = r20 * b00 + r21 * b10 + r22 * b20
+                q21 = r20 * b01 + r21 * b11 + r22 * b21
+                q22 = r20 * b02 + r21 * b12 + r22 * b22
+                bx, by, bz = body_pos[k, 0], body_pos[k, 1], body_pos[k, 2]
+                pbx = px + r00 * bx + r01 * by + r02 * bz
+                pby = py + r10 * bx + r11 * by + r12 * bz
+                pbz = pz + r20 * bx + r21 * by + r22 * bz
+                # The joint's anchor and axis in the world.
+                jx, jy, jz = jnt_pos[k, 0], jnt_pos[k, 1], jnt_pos[k, 2]
+                ux, uy, uz = jnt_axis[k, 0], jnt_axis[k, 1], jnt_axis[k, 2]
+                ax = pbx + q00 * jx + q01 * jy + q02 * jz
+                ay = pby + q10 * jx + q11 * jy + q12 * jz
+                az = pbz + q20 * jx + q21 * jy + q22 * jz
+                zx = q00 * ux + q01 * uy + q02 * uz
+                zy = q10 * ux + q11 * uy + q12 * uz
+                zz = q20 * ux + q21 * uy + q22 * uz
+                a[k, 0], a[k, 1], a[k, 2] = ax, ay, az
+                z[k, 0], z[k, 1], z[k, 2] = zx, zy, zz
+                za[k, 0] = zy * az - zz * ay
+                za[k, 1] = zz * ax - zx * az
+                za[k, 2] = zx * ay - zy * ax
+                # Turned about the joint axis (body frame) by q - qpos0.
                 angle = q[s, k] - qpos0[k]
                 ca, sa = np.cos(angle), np.sin(angle)
                 if z_axis[k]:
                     # About the body's z axis: R = Rb Rz, two columns combined.
-                    for i in range(3):
-                        R[k, i, 0] = ca * Rb[i, 0] + sa * Rb[i, 1]
-                        R[k, i, 1] = ca * Rb[i, 1] - sa * Rb[i, 0]
-                        R[k, i, 2] = Rb[i, 2]
+                    r00, r01, r02 = ca * q00 + sa * q01, ca * q01 - sa * q00, q02
+                    r10, r11, r12 = ca * q10 + sa * q11, ca * q11 - sa * q10, q12
+                    r20, r21, r22 = ca * q20 + sa * q21, ca * q21 - sa * q20, q22
                 else:
-                    # Rodrigues.
-                    ux, uy, uz = jnt_axis[k, 0], jnt_axis[k, 1], jnt_axis[k, 2]
+                    # Rodrigues: R = Rb Rj.
                     t = 1.0 - ca
-                    Rj[0, 0] = ca + ux * ux * t
-                    Rj[0, 1] = ux * uy * t - uz * sa
-                    Rj[0, 2] = ux * uz * t + uy * sa
-                    Rj[1, 0] = uy * ux * t + uz * sa
-                    Rj[1, 1] = ca + uy * uy * t
-                    Rj[1, 2] = uy * uz * t - ux * sa
-                    Rj[2, 0] = uz * ux * t - uy * sa
-                    Rj[2, 1] = uz * uy * t + ux * sa
-                    Rj[2, 2] = ca + uz * uz * t
-                    for i in range(3):
-                        for j in range(3):
-                            acc = 0.0
-                            for m in range(3):
-                                acc += Rb[i, m] * Rj[m, j]
-                            R[k, i, j] = acc
-                # The body origin: the anchor, less the turned anchor offset.
-                for i in range(3):
-                    acc = a[k, i]
-                    for j in range(3):
-                        acc -= R[k, i, j] * jnt_pos[k, j]
-                    pp[i] = acc
-                for i in range(3):
-                    acc = pp[i]
-                    for j in range(3):
-                        acc += R[k, i, j] * com[k, j]
-                    c[k, i] = acc
+                    j00, j01, j02 = ca + ux * ux * t, ux * uy * t - uz * sa, ux * uz * t + uy * sa
+                    j10, j11, j12 = uy * ux * t + uz * sa, ca + uy * uy * t, uy * uz * t - ux * sa
+                    j20, j21, j22 = uz * ux * t - uy * sa, uz * uy * t + ux * sa, ca + uz * uz * t
+                    r00 = q00 * j00 + q01 * j10 + q02 * j20
+                    r01 = q00 * j01 + q01 * j11 + q02 * j21
+                    r02 = q00 * j02 + q01 * j12 + q02 * j22
+                    r10 = q10 * j00 + q11 * j10 + q12 * j20
+                    r11 = q10 * j01 + q11 * j11 + q12 * j21
+                    r12 = q10 * j02 + q11 * j12 + q12 * j22
+                    r20 = q20 * j00 + q21 * j10 + q22 * j20
+                    r21 = q20 * j01 + q21 * j11 + q22 * j21
+                    r22 = q20 * j02 + q21 * j12 + q22 * j22
+                R[k, 0, 0], R[k, 0, 1], R[k, 0, 2] = r00, r01, r02
+                R[k, 1, 0], R[k, 1, 1], R[k, 1, 2] = r10, r11, r12
+                R[k, 2, 0], R[k, 2, 1], R[k, 2, 2] = r20, r21, r22
+                # The body origin: the anchor, less the turned anchor offset; the centre of mass.
+                px = ax - (r00 * jx + r01 * jy + r02 * jz)
+                py = ay - (r10 * jx + r11 * jy + r12 * jz)
+                pz = az - (r20 * jx + r21 * jy + r22 * jz)
+                cx_, cy_, cz_ = com[k, 0], com[k, 1], com[k, 2]
+                c[k, 0] = px + r00 * cx_ + r01 * cy_ + r02 * cz_
+                c[k, 1] = py + r10 * cx_ + r11 * cy_ + r12 * cz_
+                c[k, 2] = pz + r20 * cx_ + r21 * cy_ + r22 * cz_
                 # World inertia R I Rᵀ (symmetric: the lower triangle is mirrored).
                 for i in range(3 if want_bias or want_M else 0):
                     for j in range(3):
@@ -312,9 +312,7 @@ def _model_kernel(nv: int):
                             acc += Rj[i, m] * R[k, j, m]
                         Iw[k, i, j] = acc
                         Iw[k, j, i] = acc
-                for i in range(3):
-                    for j in range(3):
-                        Rp[i, j] = R[k, i, j]
+            pp[0], pp[1], pp[2] = px, py, pz
             if want_tool:
                 # The tool pose.
                 last = nv - 1
