@@ -7,6 +7,10 @@ Control law, holding the tool pose x* = fk(q*) (ẍ* = ẋ* = 0), with a null-sp
     q̈_d = q̈_p + M⁻¹Jᵀ Λ (ẍ_d - J̇q̇ - J q̈_p),  Λ = (J M⁻¹ Jᵀ)⁻¹
     τ   = M q̈_d + h + g
 
+Following a moving reference (:meth:`Controller.track`: x*(t), ẋ*(t), ẍ*(t) and the posture
+q*(t), q̇*(t), q̈*(t)), the task and the posture take their feed-forward and velocity errors:
+ẍ_d = ẍ* + K_Px (x* ⊖ x) + K_Dx (ẋ* − J q̇), q̈_p = q̈* + k_p (q* − q) + k_d (q̇* − q̇).
+
 The posture acceleration is projected into the dynamically consistent null space of the task,
 so that the task sees ë = J M⁻¹ Jᵀ f - K_Dx ė - K_Px e (eq. 12) and the static deviation is
 eq. 13, ε̂ = K_Px⁻¹ J M⁻¹ Jᵀ f, exactly at the configuration where the robot settles. Without
@@ -31,6 +35,7 @@ import numpy as np
 
 from controllers.base import (
     JOINT,
+    NO_VECTORS,
     TASK,
     TASK_DIM,
     Controller,
@@ -131,8 +136,11 @@ class CartesianComputedTorque(Controller):
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
     ) -> np.ndarray:
-        kernel = _cartesian_kernel_full_gains if self.full_gains else _cartesian_kernel
-        kernel(self.n_joints)(
+        ref = self._reference
+        if self.full_gains and ref is not None:
+            raise ValueError("with full gain matrices the Cartesian controller holds its pose only")
+        kernel = _cartesian_kernel_full_gains(self.n_joints) if self.full_gains else None
+        (kernel or _cartesian_kernel(self.n_joints, ref is not None))(
             self._rows(ids),
             kin.J_world_tcp,
             kin.twist,
@@ -141,15 +149,19 @@ class CartesianComputedTorque(Controller):
             kin.bias,
             kin.p_world_tcp,
             kin.R_world_tcp,
-            self._target.p_world,
-            self._target.R_world,
+            self._target.p_world if ref is None else ref.p_world,
+            self._target.R_world if ref is None else ref.R_world,
             qpos,
             qvel,
-            self._q_star,
+            self._q_star if ref is None else ref.q,
             *(self._gain_rows if self.full_gains else (self.kp, self.kd)),
             self.posture_kp,
             self.posture_kd,
             self._tau,
+            NO_VECTORS if ref is None else ref.twist,
+            NO_VECTORS if ref is None else ref.acc,
+            NO_VECTORS if ref is None else ref.qd,
+            NO_VECTORS if ref is None else ref.qdd,
         )
         return self._tau
 
@@ -181,30 +193,35 @@ class CartesianComputedTorque(Controller):
 
 
 @kernel_cache
-def _cartesian_kernel(nv: int, stamp: int):
+def _cartesian_kernel(nv: int, tracking: bool, stamp: int):
     """The control law of :class:`CartesianComputedTorque` for an arm of ``nv`` joints.
 
     Per simulation: q̈_p = k_p (q* − q) − k_d q̇ (kept only with a null space); the task
     acceleration right-hand side b = ẍ_d − J̇q̇ − J q̈_p with ẍ_d = K_Px (x* ⊖ x) − K_Dx J q̇;
     X = M⁻¹ Jᵀ and Λ⁻¹ = J X by Cholesky; y = Λ b; τ = M q̈_p + Jᵀ y + h + g (since
-    M q̈_d = M q̈_p + M M⁻¹ Jᵀ y).
+    M q̈_d = M q̈_p + M M⁻¹ Jᵀ y). With ``tracking``, q̈_p = q̈* + k_p (q* − q) + k_d (q̇* − q̇)
+    and ẍ_d = ẍ* + K_Px (x* ⊖ x) + K_Dx (ẋ* − J q̇), the reference's arrays read.
     """
-    return _build_cartesian_kernel(nv, stamp, full_gains=False)
+    return _build_cartesian_kernel(nv, stamp, full_gains=False, tracking=tracking)
 
 
 @kernel_cache
 def _cartesian_kernel_full_gains(nv: int, stamp: int):
-    """:func:`_cartesian_kernel` with full 6 × 6 matrices K_Px and K_Dx, one per simulation."""
-    return _build_cartesian_kernel(nv, stamp, full_gains=True)
+    """:func:`_cartesian_kernel` with full 6 × 6 matrices K_Px and K_Dx, one per simulation,
+    holding its pose."""
+    return _build_cartesian_kernel(nv, stamp, full_gains=True, tracking=False)
 
 
-def _build_cartesian_kernel(nv: int, stamp: int, full_gains: bool):
-    """The kernel of :func:`_cartesian_kernel`; ``full_gains`` is a constant of the compiled
-    code, so the diagonal law compiles to exactly what it was."""
+def _build_cartesian_kernel(nv: int, stamp: int, full_gains: bool, tracking: bool):
+    """The kernel of :func:`_cartesian_kernel`; ``full_gains`` and ``tracking`` are constants
+    of the compiled code, so the diagonal holding law compiles to exactly what it was."""
     null_space = nv > TASK_DIM
 
     @jit
-    def kernel(ids, J, twist, jdq, M, bias, p, R, p_target, R_target, q, v, q_star, kp, kd, pkp, pkd, tau):
+    def kernel(
+        ids, J, twist, jdq, M, bias, p, R, p_target, R_target, q, v, q_star, kp, kd, pkp, pkd, tau,
+        twist_ref, acc_ref, qd_ref, qdd_ref,
+    ):  # fmt: skip
         _ = stamp  # keys the disk cache to the inlined routines' sources
         L = np.empty((nv, nv))
         L_inv_diag = np.empty(nv)
@@ -219,12 +236,21 @@ def _build_cartesian_kernel(nv: int, stamp: int, full_gains: bool):
             pose_error(p_target[s], R_target[s], p[s], R[s], e, R_err)
             if null_space:
                 for j in range(nv):
-                    qdd[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
+                    if tracking:
+                        qdd[j] = (
+                            qdd_ref[s, j]
+                            + pkp[j] * (q_star[s, j] - q[s, j])
+                            + pkd[j] * (qd_ref[s, j] - v[s, j])
+                        )
+                    else:
+                        qdd[j] = pkp[j] * (q_star[s, j] - q[s, j]) - pkd[j] * v[s, j]
             for i in range(6):
                 if full_gains:
                     acc = -jdq[s, i]
                     for k in range(6):
                         acc += kp[s, i, k] * e[k] - kd[s, i, k] * twist[s, k]
+                elif tracking:
+                    acc = acc_ref[s, i] + kp[i] * e[i] + kd[i] * (twist_ref[s, i] - twist[s, i]) - jdq[s, i]
                 else:
                     acc = kp[i] * e[i] - kd[i] * twist[s, i] - jdq[s, i]
                 if null_space:

@@ -52,7 +52,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, SCALAR, TASK, ToolPoseTarget, gain_vector
+from controllers.base import JOINT, SCALAR, TASK, Reference, ToolPoseTarget, gain_vector
 from controllers.cartesian_ct import CartesianComputedTorque
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 from harness.robot.kinematics import pose_error as pose_error_numpy
@@ -105,6 +105,7 @@ class CartesianQP(CartesianComputedTorque):
         }
     )
     takes_limits = True
+    tracks = False  # its QP holds the pose of reset(); moves are cartesian_ct's
     positive_gains = frozenset({"kp", "omega_reg", "limit_damper"})
 
     def __init__(
@@ -144,6 +145,10 @@ class CartesianQP(CartesianComputedTorque):
             "limit_damper": self.limit_damper,
             "limits": None if self.limits is None else self.limits.resolved(),
         }
+
+    def track(self, reference: Reference | None) -> None:
+        if reference is not None:
+            raise ValueError("cartesian_qp holds its pose and does not track a moving reference")
 
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
         if self.limits is None or self.dt is None:

@@ -83,3 +83,17 @@ def test_qp_cost_benchmark_compares_the_solvers_on_the_same_qps():
         assert set(figures["proxsuite_us"][case]) == {"cold", "warm", "batch"}
         assert all(v > 0 for v in figures["proxsuite_us"][case].values())
     assert figures["max_disagreement"] >= 0
+
+
+def test_plant_cost_benchmark_reports_a_ratio_per_effect():
+    """plant_cost.py prints, per controller and plant effect, the cost per step over the ideal
+    plant's, all positive."""
+    figures = _run_benchmark(
+        "plant_cost.py", "--nsim", "4", "--steps", "24", "--repeat", "1", "--controllers", "joint_ct",
+        "--effects", "coulomb,joint_noise,physics_substeps",
+    )  # fmt: skip
+    ratios = figures["ratio_over_ideal"]["joint_ct"]
+    assert set(ratios) == {"coulomb", "joint_noise", "physics_substeps"} and all(
+        r > 0 for r in ratios.values()
+    )
+    assert figures["ideal_us_per_env_step"]["joint_ct"] > 0

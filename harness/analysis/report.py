@@ -38,6 +38,8 @@ import pyarrow as pa
 
 from harness.analysis import figures, statistics
 from harness.analysis.report_polytopes import polytope_section
+from harness.analysis.report_sweep import is_sweep, render_sweep_report
+from harness.analysis.report_table1 import table1_section
 from harness.campaign import store
 from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
 from harness.errors import HarnessError, OutputError
@@ -111,6 +113,7 @@ class Campaign:
             (``pred_joint_limit``, ``pred_stable``), see
             :func:`harness.analysis.statistics.confusion`; empty for a campaign without the
             exact prediction.
+        table1: ``table1.parquet`` for a campaign with explicit configurations, else None.
     """
 
     out_dir: Path
@@ -122,6 +125,7 @@ class Campaign:
     polytopes: pd.DataFrame | None = None
     box_deviations: pd.DataFrame | None = None
     confusion: dict[str, pd.DataFrame] = field(default_factory=dict)
+    table1: pd.DataFrame | None = None
 
     @property
     def scenario(self) -> dict[str, Any]:
@@ -233,6 +237,11 @@ def load_campaign(out_dir: Path) -> Campaign:
         raise ReportInputError(f"{traces}: no such directory; is {out_dir} a finished campaign?")
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(pooled))
     profile = statistics.error_profile(pooled, _guarded(traces, blocks)).drop(columns="sign")
+    if "trajectory" in manifest["scenario"]:
+        # The move before the hold is no part of the force step's profile.
+        profile = profile[profile["t"] >= -manifest["scenario"]["timing"]["hold"] - 1e-9].reset_index(
+            drop=True
+        )
     polytopes = box_deviations = None
     if (out_dir / store.POLYTOPES).exists() or "box_n" in manifest["scenario"]["forces"]:
         path = out_dir / store.POLYTOPES
@@ -244,6 +253,9 @@ def load_campaign(out_dir: Path) -> Campaign:
         )
     flags = [f for f in _PREDICTED_FLAGS if {f, "pred_status"} <= set(episodes.columns)]
     confusion = {flag: statistics.confusion(episodes, flag) for flag in flags}
+    table1 = None
+    if (out_dir / store.TABLE1).exists():
+        table1 = _read_table(out_dir / store.TABLE1, lambda: pd.read_parquet(out_dir / store.TABLE1))
     return Campaign(
         out_dir,
         manifest,
@@ -254,6 +266,7 @@ def load_campaign(out_dir: Path) -> Campaign:
         polytopes,
         box_deviations,
         confusion,
+        table1,
     )
 
 
@@ -327,7 +340,12 @@ def _scenario_section(campaign: Campaign) -> str:
     wall = m["wall_time_s"]
     rows = [
         ["scenario", f"<b>{_e(s['name'])}</b>, digest <code>{_e(m['scenario_digest'][:16])}…</code>"],
-        ["configurations", f"{s['sampling']['n_configs']} random, uniform within the joint limits"],
+        [
+            "configurations",
+            f"{len(s['sampling']['configurations'])} given, each run {s['sampling']['repetitions']} times"
+            if "configurations" in s["sampling"]
+            else f"{s['sampling']['n_configs']} random, uniform within the joint limits",
+        ],
         ["robot", _robot_text(m)],
         ["seed", _e(m["seed"])],
         [
@@ -356,6 +374,13 @@ def _scenario_section(campaign: Campaign) -> str:
             ", ".join(f"{_e(k)} {v:g} {_CRITERIA_UNITS.get(k, '')}" for k, v in criteria.items()),
         ],
     ]
+    if "trajectory" in s:
+        move = s["trajectory"]
+        rows.append(
+            ["move", f"from {_e(move['start'])} to each configuration, minimum jerk, {move['duration']:g} s"]
+        )
+    if "plant" in s:
+        rows.append(["plant", "; ".join(f"{_e(k)} {_gains(v)}" for k, v in s["plant"].items())])
     for controller, gains in s["controllers"].items():
         text = "; ".join(f"{_e(k)} {_gains(v)}" for k, v in gains.items())
         rows.append([f"controller <code>{_e(controller)}</code>", text])
@@ -870,6 +895,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
     ]
     if campaign.polytopes is not None:
         sections.append(polytope_section(campaign, report_dir))
+    if campaign.table1 is not None:
+        sections.append(table1_section(campaign, report_dir, _table))
     nav = " ".join(
         f'<a href="#{anchor}">{title}</a>'
         for anchor, title in (
@@ -887,6 +914,8 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
     )
     if campaign.polytopes is not None:
         nav += ' <a href="#polytopes">Polytopes</a>'
+    if campaign.table1 is not None:
+        nav += ' <a href="#table1">Table I</a>'
 
     page = f"""<!DOCTYPE html>
 <html lang="en">
@@ -943,6 +972,9 @@ def main(argv: list[str] | None = None) -> int:
 
             index = render_two_arm_report(args.dir, args.dir / REPORT_DIR)
             print(index)
+            return 0
+        if is_sweep(args.dir):
+            print(render_sweep_report(args.dir))
             return 0
         campaign = load_campaign(args.dir)
         index = render_report(campaign, args.dir / REPORT_DIR)

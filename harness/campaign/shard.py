@@ -27,6 +27,7 @@ from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.plant import PLANT_NOISE_STREAM
 
 
 @dataclass(frozen=True)
@@ -103,25 +104,56 @@ class _Timed(Protocol):
 
 
 def timeline_of(scenario: _Timed) -> Timeline:
-    """The episode timeline of a scenario."""
+    """The episode timeline of a scenario (with its move, for a single-arm one that has one)."""
     t = scenario.timing
+    trajectory = scenario.trajectory if isinstance(scenario, Scenario) else None
+    move = 0.0 if trajectory is None else trajectory.duration
     return Timeline.from_seconds(
-        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window, t.force_max
+        t.dt, t.hold, t.force, t.release, t.record_rate_hz, scenario.criteria.settle_window, t.force_max, move
     )
 
 
-def _mujoco_model(robot: RobotDescription, dt: float) -> mujoco.MjModel:
-    return load_robot(robot).mujoco_model(dt)
+def _mujoco_model(robot: RobotDescription, dt: float, stops: bool) -> mujoco.MjModel:
+    return load_robot(robot).mujoco_model(dt, stops=stops)
 
 
 @functools.cache
-def _pinocchio_dynamics(robot: RobotDescription) -> PinocchioDynamics:
-    return PinocchioDynamics(load_robot(robot))
+def _pinocchio_dynamics(robot: RobotDescription, armature: tuple[float, ...] = ()) -> PinocchioDynamics:
+    return PinocchioDynamics(load_robot(robot), np.asarray(armature) if armature else None)
+
+
+def prediction_dynamics(scenario: Scenario) -> PinocchioDynamics:
+    """The predictor's model: the URDF's, with the plant's armature when the controller knows it."""
+    armature = scenario.plant.predictor_armature(load_robot(scenario.robot).nv)
+    return _pinocchio_dynamics(scenario.robot, tuple(armature) if armature.any() else ())
+
+
+def noise_seeds(scenario: Scenario, ids: np.ndarray) -> list[np.random.SeedSequence] | None:
+    """One seed sequence per episode id for a noisy plant (the plant's stream of the scenario's
+    seed, then the id), None for a noiseless one."""
+    if not scenario.plant.noisy:
+        return None
+    return [np.random.SeedSequence(scenario.seed, spawn_key=(PLANT_NOISE_STREAM, int(i))) for i in ids]
+
+
+def start_configurations(scenario: Scenario, n: int) -> np.ndarray | None:
+    """Where the episodes start [rad], (n, nv), when the scenario has a move; else None."""
+    if scenario.trajectory is None:
+        return None
+    robot = load_robot(scenario.robot)
+    return np.tile(scenario.trajectory.configuration(robot.q_lower, robot.q_upper), (n, 1))
 
 
 @functools.cache
-def _pinocchio_kinematics(robot: RobotDescription) -> PinocchioKinematics:
-    return PinocchioKinematics(load_robot(robot))
+def _pinocchio_kinematics(robot: RobotDescription, armature: tuple[float, ...] = ()) -> PinocchioKinematics:
+    return PinocchioKinematics(load_robot(robot), np.asarray(armature) if armature else None)
+
+
+def prediction_kinematics(scenario: Scenario) -> PinocchioKinematics:
+    """The exact predictor's model: the URDF's, with the plant's armature when the controller
+    knows it (as :func:`prediction_dynamics`)."""
+    armature = scenario.plant.predictor_armature(load_robot(scenario.robot).nv)
+    return _pinocchio_kinematics(scenario.robot, tuple(armature) if armature.any() else ())
 
 
 def predict_shard_exact(
@@ -129,7 +161,7 @@ def predict_shard_exact(
 ) -> ExactPrediction:
     """The exact a-priori prediction of episodes (rows of NaN q* are not predicted): from the
     scenario, the commanded configurations and the forces only, never from a simulation."""
-    kinematics = _pinocchio_kinematics(scenario.robot)
+    kinematics = prediction_kinematics(scenario)
     return predict_exact(controller, kinematics, q_star, force_world, dt=scenario.timing.dt)
 
 
@@ -183,12 +215,13 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     predict_exact_s = time.perf_counter() - predict_start
 
     timeline = timeline_of(scenario)
+    ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
     simulate_start = time.perf_counter()
     # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
     # size is then the shard's alone, so a worker steps batches of at most two sizes (full
     # shards and the campaign's last, shorter one), each built once.
     results = simulate_episodes(
-        _mujoco_model(scenario.robot, scenario.timing.dt),
+        _mujoco_model(scenario.robot, scenario.timing.dt, scenario.plant.stops),
         controller,
         q_star,
         force_world,
@@ -196,7 +229,11 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         settle_tol=scenario.criteria.settle_tol,
         settle_tol_rad=scenario.criteria.settle_tol_rad,
         max_joint_speed=scenario.criteria.max_joint_speed,
+        stops=scenario.plant.stops,
         nthread=nthread,
+        plant=scenario.plant,
+        noise_seeds=noise_seeds(scenario, ids),
+        start=start_configurations(scenario, len(local)),
     )
     simulate_s = time.perf_counter() - simulate_start
     n = len(local)
@@ -205,12 +242,15 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     dev_sim = np.where(collision_free[:, None], results.dev_sim, np.nan)
     settle_spread = np.where(collision_free, results.settle_spread, np.nan)
 
-    dynamics = _pinocchio_dynamics(scenario.robot)
+    dynamics = prediction_dynamics(scenario)
     pred_apriori = predict_deviation(controller, dynamics, q_star, force_world)
     pred_apriori[~collision_free] = np.nan
     pred_online = predict_deviation(controller, dynamics, q_final, force_world)
+    dev_fixed = np.where(collision_free[:, None], results.dev_fixed, np.nan)
+    pred_fixed = predict_deviation(
+        controller, dynamics, np.where(collision_free[:, None], results.q_fixed, np.nan), force_world
+    )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
-    ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
     episodes = pa.table(
         {
@@ -233,6 +273,9 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
             "settle_spread_rad": pa.array(
                 np.where(collision_free, results.settle_spread_rad, np.nan), pa.float64()
             ),
+            "settle_drift": pa.array(np.where(collision_free, results.settle_drift, np.nan), pa.float64()),
+            "dev_fixed": store.vectors(dev_fixed),
+            "dev_pred_fixed": store.vectors(pred_fixed),
             **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
             **_limit_columns(
                 scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
@@ -304,7 +347,7 @@ def _limit_columns(
     locks (``pred_limit_active``), and the limit-aware predictions: a priori (exact, lock set
     predicted), online (exact, lock set measured, from the simulated rest) and linear (H_L f +
     G_L δq_l at the simulated rest, where a joint is at a limit)."""
-    kinematics = _pinocchio_kinematics(scenario.robot)
+    kinematics = prediction_kinematics(scenario)
     sim_locked = kinematics.robot.limit_side(q_final)
     settled = np.isfinite(q_final).all(axis=1)
     held = settled & (sim_locked != 0).any(axis=1)

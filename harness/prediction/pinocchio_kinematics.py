@@ -28,13 +28,18 @@ class PinocchioKinematics:
 
     Args:
         robot: the arm; its tool point is ``robot.tcp_frame_id``.
+        armature: rotor inertia on M's diagonal [kg·m²], (nv,): the one a controller's model
+            includes (a plant's ``armature_known``); None: the URDF's model as it is.
     """
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, armature: np.ndarray | None = None) -> None:
         self.robot = robot
         self.nv = robot.nv
         self._model = robot.pin_model
-        self._data = robot.pin_model.createData()
+        if armature is not None and np.any(armature):
+            self._model = robot.pin_model.copy()
+            self._model.armature[:] = armature
+        self._data = self._model.createData()
         self._frame = robot.tcp_frame_id
         self._lower = np.tril_indices(self.nv, -1)
         self._frame_in_joint = self._model.frames[self._frame].placement

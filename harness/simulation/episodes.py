@@ -24,11 +24,27 @@ An episode that diverges, whose joints leave their range (unless the plant's sto
 or whose controller fails (a QP without solution), is marked and no longer stepped; the others
 run on. No Python loop runs over episodes.
 
-The lockstep loop (:func:`run_lockstep`) is the same for every scene: it drives a *plant*
-(:class:`LockstepPlant`), which says which point is watched, which configuration is recorded,
+The lockstep loop (:func:`run_lockstep`) is the same for every scene: it runs a *driver*
+(:class:`LockstepDriver`), which says which point is watched, which configuration is recorded,
 and how the controls and the external force enter the simulation. :func:`simulate_episodes` runs
 it on one arm with the force at its tool point; a scene of two arms holding one object
 (:mod:`harness.simulation.two_arms`) runs it with the load on the object.
+
+**An imperfect plant** (a scenario's ``[plant]``, :mod:`harness.simulation.plant`) runs its
+effects between the controller and MuJoCo (:class:`~harness.simulation.plant_loop.PlantLoop`);
+the ideal plant runs exactly the loop above. Under noise the tool is never still to the
+nanometre, so settling is judged on the trend, not the spread: over the settle window the
+tool's least-squares drift (slope times window, per axis) must be at most ``settle_tol`` plus
+:data:`NOISE_SIGMAS` standard errors of that drift, so that ``not_settled`` still means
+"moving", not "noisy"; the static configuration and position are then the window's means, and
+the rest pose before the step is the mean over the window that ends at the force onset.
+Without noise (friction included: a stuck joint is exactly still) the criterion is the
+spread's, as above.
+
+**A move** before the hold (``start`` and ``timeline.move_steps``): the episode starts at rest
+at ``start`` and the controller tracks a minimum-jerk reference to q*
+(:mod:`harness.simulation.trajectory`) before holding it; the hold, force and release phases
+follow.
 """
 
 from __future__ import annotations
@@ -36,6 +52,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -46,8 +63,13 @@ import numpy as np
 from controllers import Controller
 from harness.robot.kinematics import KinematicsReader, rotation_log
 from harness.robot.model import TCP_SITE
+from harness.robot.rigid_body import RigidBodyModel
+from harness.simulation.plant import Plant, plant_model
+from harness.simulation.plant_loop import PlantLoop
+from harness.simulation.trajectory import JointMove
 
 SETTLE_CHECK_PERIOD = 0.01  # [s] between two checks of whether a released episode is still
+NOISE_SIGMAS = 3.0  # under noise, a drift within this many standard errors of settle_tol is still
 
 
 class Status(enum.IntEnum):
@@ -74,6 +96,7 @@ class Timeline:
         record_every: steps between two recorded samples.
         settle_steps: steps of the window over which the tool must be still.
         check_every: steps between two checks of whether the tool is still.
+        move_steps: steps of the move from the start configuration before the hold (0: none).
     """
 
     dt: float
@@ -84,6 +107,7 @@ class Timeline:
     record_every: int
     settle_steps: int
     check_every: int
+    move_steps: int = 0
 
     @classmethod
     def from_seconds(
@@ -95,10 +119,12 @@ class Timeline:
         record_rate_hz: float,
         settle_window: float,
         force_max: float | None = None,
+        move: float = 0.0,
     ) -> Timeline:
         """Timeline from durations [s] and a record rate [Hz]; ``force_max`` defaults to
-        ``force`` (a fixed force phase)."""
-        force_on = round(hold / dt)
+        ``force`` (a fixed force phase); ``move`` precedes the hold."""
+        move_steps = round(move / dt)
+        force_on = move_steps + round(hold / dt)
         force_off = force_on + round(force / dt)
         if round(settle_window / dt) >= force_off - force_on:
             raise ValueError(f"the settle window ({settle_window} s) must be shorter than the force phase")
@@ -111,6 +137,7 @@ class Timeline:
             record_every=max(1, round(1.0 / (record_rate_hz * dt))),
             settle_steps=max(1, round(settle_window / dt)),
             check_every=max(1, round(SETTLE_CHECK_PERIOD / dt)),
+            move_steps=move_steps,
         )
 
     @property
@@ -165,6 +192,11 @@ class EpisodeResults:
         rot_sim: tool rotation at the end of the force phase from the orientation just before
             the force step, log(R_final R_beforeᵀ), a rotation vector in the world frame [rad],
             (n, 3); NaN where the scene has no tool (:func:`run_lockstep` alone).
+        settle_drift: the tool's least-squares drift over the settle window ending at the
+            static state (slope times the window's duration, norm over the axes) [m], (n,).
+        q_fixed: configuration at the end of the shortest force phase (the paper's fixed force
+            step, whether or not the tool was still then) [rad], (n, nv).
+        dev_fixed: tool displacement then, from the same pose as ``dev_sim`` [m], (n, 3).
     """
 
     status: np.ndarray
@@ -178,6 +210,9 @@ class EpisodeResults:
     hold_spread: np.ndarray
     settle_spread_rad: np.ndarray
     rot_sim: np.ndarray
+    settle_drift: np.ndarray
+    q_fixed: np.ndarray
+    dev_fixed: np.ndarray
 
 
 @functools.lru_cache(maxsize=2)
@@ -206,6 +241,9 @@ def simulate_episodes(
     settle_tol_rad: float | None = None,
     stops: bool = False,
     nthread: int = 1,
+    plant: Plant | None = None,
+    noise_seeds: Sequence[np.random.SeedSequence] | None = None,
+    start: np.ndarray | None = None,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
 
@@ -224,28 +262,39 @@ def simulate_episodes(
         stops: the model's joint stops hold the joints (``Robot.mujoco_model(dt,
             stops=True)``): reaching a limit is then part of the episode, not a failure.
         nthread: MuJoCo threads stepping the batch.
+        plant: how the simulated robot differs from ``model`` (the controller's); None or an
+            ideal plant: not at all.
+        noise_seeds: one seed sequence per episode, for a noisy plant.
+        start: configurations the episodes start from [rad], (n, nv), moving to ``q_star``
+            over ``timeline.move_steps``; None: they start at ``q_star``.
     """
-    n = len(q_star)
-    batch = _batch(model, n, nthread)
+    n, nv = q_star.shape
+    if plant is not None and plant.is_ideal(nv):
+        plant = None
+    if (start is None) != (timeline.move_steps == 0):
+        raise ValueError("a start configuration goes with a move of the timeline, and back")
+    sim_model = model if plant is None else plant_model(model, plant)
+    batch = _batch(sim_model, n, nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-    plant = ToolForcePlant(model, batch, controller, q_star)
+    driver = ToolForceDriver(model, sim_model, batch, controller, q_star, timeline, plant, noise_seeds, start)
     results = run_lockstep(
-        model,
+        sim_model,
         batch,
-        plant,
+        driver,
         force_world,
         timeline,
         settle_tol=settle_tol,
         max_joint_speed=max_joint_speed,
         settle_tol_rad=settle_tol_rad,
         stops=stops,
+        noisy=plant is not None and plant.noisy,
     )
-    rot_sim = rotation_log(np.matmul(plant.R_final, plant.R_before.transpose(0, 2, 1)))
+    rot_sim = rotation_log(np.matmul(driver.R_final, driver.R_before.transpose(0, 2, 1)))
     rot_sim[np.isnan(results.q_final).any(axis=1)] = np.nan
     return dataclasses.replace(results, rot_sim=rot_sim)
 
 
-class LockstepPlant(Protocol):
+class LockstepDriver(Protocol):
     """What :func:`run_lockstep` drives: a batch set at its initial state, with its controllers.
 
     Attributes:
@@ -272,6 +321,10 @@ class LockstepPlant(Protocol):
             force_active: the external force acting now, (n, d), zero outside the force phase.
         """
 
+    def advance(self, ids: np.ndarray | None) -> np.ndarray:
+        """Step the simulations ``ids`` (all when None) over one control step; return whether
+        each simulation diverged in it, (n,)."""
+
     def update(self, ids: np.ndarray | None) -> None:
         """Refresh the kinematics (and ``point``) of ``ids`` (all when None) after a step."""
 
@@ -282,30 +335,71 @@ class LockstepPlant(Protocol):
         """Record what the plant needs of the static state of ``rows``, being released now."""
 
 
-class ToolForcePlant:
-    """One arm, one controller, the force at the tool point as the joint torques Jᵀ f.
+class ToolForceDriver:
+    """One arm, one controller, the force at the tool point as the joint torques Jᵀ f, and the
+    plant's imperfections between them (:class:`~harness.simulation.plant_loop.PlantLoop`).
 
     Args:
-        model: the arm.
-        batch: its batch, reset; the episodes start at rest at ``q_star``.
+        model: the arm as the controller knows it.
+        sim_model: the simulated arm (``model`` itself for the ideal plant).
+        batch: the batch of ``sim_model``, reset.
         controller: the control law of every episode.
         q_star: commanded configurations [rad], (n, nv).
+        timeline: the episode timeline (for a move).
+        plant: the plant's imperfections; None for the ideal plant.
+        noise_seeds: one seed sequence per episode, for a noisy plant.
+        start: where the episodes start at rest [rad], (n, nv), moving to q*; None: at q*.
     """
 
     def __init__(
-        self, model: mujoco.MjModel, batch: mujoco.batch.Batch, controller: Controller, q_star: np.ndarray
+        self,
+        model: mujoco.MjModel,
+        sim_model: mujoco.MjModel,
+        batch: mujoco.batch.Batch,
+        controller: Controller,
+        q_star: np.ndarray,
+        timeline: Timeline,
+        plant: Plant | None,
+        noise_seeds: Sequence[np.random.SeedSequence] | None,
+        start: np.ndarray | None,
     ) -> None:
         n, nv = q_star.shape
         self._controller = controller
+        self._batch = batch
+        self._dt, self._move_steps = timeline.dt, timeline.move_steps
         self._qpos, self._qvel = batch.bind("qpos"), batch.bind("qvel")
         self._qfrc_applied = batch.bind("qfrc_applied")
-        self._reader = KinematicsReader(model, batch, TCP_SITE, controller.needs)
-        self._qpos[:] = q_star
+        step_needs = controller.step_needs if controller.step_needs is not None else controller.needs
+        self._loop = (
+            None
+            if plant is None
+            else PlantLoop(plant, model, sim_model, batch, n, timeline.dt, noise_seeds, step_needs)
+        )
+        # A controller that computes from its own model needs only the plant's tool pose and
+        # Jacobian (for the force and the measurements), not its dynamics.
+        needs = controller.needs if self._loop is None or self._loop.reads_plant_dynamics else frozenset()
+        self._reader = KinematicsReader(sim_model, batch, TCP_SITE, needs)
+        self._qpos[:] = q_star if start is None else start
         self._qvel[:] = 0.0
         batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         self._kin = self._reader.update()
-        controller.reset(q_star, self._kin)
+        self._move = None
+        if plant is None and start is None:
+            controller.reset(q_star, self._kin)
+        else:
+            # The controller's targets come from its own model at q*, whatever it measures.
+            armature = plant.predictor_armature(nv) if plant is not None else model.dof_armature
+            own_model = RigidBodyModel.from_mujoco(model, TCP_SITE, armature=armature)
+            at_target = type(self._kin).zeros(n, nv)
+            own_model.evaluate(q_star, np.zeros_like(q_star), at_target, np.arange(n))
+            controller.reset(q_star, at_target)
+            if start is not None:
+                self._move = JointMove.between(start, q_star, timeline.move_steps * timeline.dt, own_model)
+                controller.track(self._move.reference)
+        self._step = 0
+        self._measure(None)
         self._force_torque = np.zeros((n, nv))
+        self._applied = self._force_torque
         self.point = self._kin.p_world_tcp
         self.q_record = self._qpos
         self.R_before = self._kin.R_world_tcp.copy()
@@ -315,24 +409,58 @@ class ToolForcePlant:
     def failed(self) -> np.ndarray:
         return self._controller.failed
 
+    def _measure(self, ids: np.ndarray | None) -> None:
+        """What the controller reads at this step: the plant's state, or the loop's view of it
+        (noisy, filtered, delayed, or its own model's dynamics)."""
+        if self._loop is None:
+            self._view, self._q_ctrl, self._v_ctrl = self._kin, self._qpos, self._qvel
+        else:
+            self._view, self._q_ctrl, self._v_ctrl = self._loop.measure(self._step, self._kin, ids)
+
     def apply(self, ids: np.ndarray | None, active: np.ndarray, force_active: np.ndarray) -> None:
-        tau = self._controller.torque(self._kin, self._qpos, self._qvel, ids)
+        if self._move is not None and self._step <= self._move_steps:
+            self._move.update(self._step * self._dt, active)
+        tau = self._controller.torque(self._view, self._q_ctrl, self._v_ctrl, ids)
         # The external force at the tool point, as joint torques: Jᵀ f.
         force_torque = self._force_torque
         np.matmul(force_active[:, None, :], self._kin.J_world_tcp[:, :3, :], out=force_torque[:, None, :])
-        if ids is None:
+        if self._loop is not None:
+            self._applied = self._loop.actuate(self._step, tau, ids)
+            self._applied += force_torque
+        elif ids is None:
             self._qfrc_applied[:] = tau + force_torque
         else:
             self._qfrc_applied[active] = tau[active] + force_torque[active]
 
+    def advance(self, ids: np.ndarray | None) -> np.ndarray:
+        if self._loop is None:
+            return step_batch(self._batch, ids)
+        failed = np.zeros(len(self._qpos), dtype=bool)
+        failed[self._loop.advance(self._batch, self._applied, ids)] = True
+        return failed
+
     def update(self, ids: np.ndarray | None) -> None:
         self._kin = self._reader.update(ids)
+        self._step += 1
+        if self._loop is not None:
+            self._measure(ids)
 
     def on_onset(self, rows: np.ndarray) -> None:
         self.R_before[rows] = self._kin.R_world_tcp[rows]
 
     def on_static(self, rows: np.ndarray) -> None:
         self.R_final[rows] = self._kin.R_world_tcp[rows]
+
+
+def step_batch(batch: mujoco.batch.Batch, ids: np.ndarray | None) -> np.ndarray:
+    """One MuJoCo step of the simulations ``ids`` (all when None); whether each of the batch's
+    simulations diverged in it, (n,)."""
+    failed = np.zeros(batch.nsim, dtype=bool)
+    try:
+        batch.step(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL)
+    except mujoco.batch.SimulationError as error:
+        failed[np.asarray(error.ids)] = True
+    return failed
 
 
 def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -351,7 +479,7 @@ def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
 def run_lockstep(
     model: mujoco.MjModel,
     batch: mujoco.batch.Batch,
-    plant: LockstepPlant,
+    driver: LockstepDriver,
     force_world: np.ndarray,
     timeline: Timeline,
     *,
@@ -359,13 +487,14 @@ def run_lockstep(
     max_joint_speed: float,
     settle_tol_rad: float | None = None,
     stops: bool = False,
+    noisy: bool = False,
 ) -> EpisodeResults:
-    """The lockstep loop of force-step episodes (see the module's docstring), for any plant.
+    """The lockstep loop of force-step episodes (see the module's docstring), for any scene.
 
     Args:
-        model: the simulated model, whose time step is ``timeline.dt``.
-        batch: its batch, set at the episodes' initial states by ``plant``.
-        plant: the scene's controls, watched point and recorded configuration.
+        model: the simulated model (its joint ranges are checked).
+        batch: its batch, set at the episodes' initial states by ``driver``.
+        driver: the scene's controls, watched point and recorded configuration.
         force_world: the external force of each episode during its force phase, (n, d), in
             the plant's convention (a tool force [N], a wrench [N; N·m]...).
         timeline: the episode timeline.
@@ -375,14 +504,15 @@ def run_lockstep(
         settle_tol_rad: largest spread of any recorded joint over the settle window that still
             counts as at rest [rad or m]; None: only the watched point is checked.
         stops: joint stops hold the joints: leaving the range is not a failure.
+        noisy: the measurements are noisy: settling is judged on the drift, and the static
+            states are the settle window's means.
     """
     tl = timeline
-    point, q_record = plant.point, plant.q_record
+    point, q_record = driver.point, driver.q_record
     n, nv = q_record.shape
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     # A joint without limits (continuous) never leaves its range.
     q_lower, q_upper = qpos_bounds(model)
-    vel_stage = mujoco.mjtStage.mjSTAGE_VEL
 
     status = np.zeros(n, dtype=np.int8)
     phase = np.full(n, _HOLD, dtype=np.int8)
@@ -393,7 +523,10 @@ def run_lockstep(
     q_before = np.full((n, nv), np.nan)
     q_final = np.full((n, nv), np.nan)
     p_final = np.full((n, 3), np.nan)
+    q_fixed = np.full((n, nv), np.nan)
+    p_fixed = np.full((n, 3), np.nan)
     spread = np.full(n, np.nan)
+    drift = np.full(n, np.nan)
     hold_spread = np.full(n, np.nan)
     # Step at which each episode's force was released; its clock then runs late by
     # delay = released - force_off on the fixed timeline of the trace.
@@ -402,7 +535,10 @@ def run_lockstep(
     window = tl.settle_steps + 1  # positions over the settle window, a ring buffer
     recent_p = np.repeat(point[:, None, :], window, axis=1)
     check_joints = settle_tol_rad is not None
-    recent_q = np.zeros((n, window if check_joints else 0, nv))
+    keep_q = check_joints or noisy
+    recent_q = np.repeat(q_record[:, None, :], window if keep_q else 0, axis=1)
+    # Age (steps since written) of each ring slot, at a check: the least-squares weights.
+    window_steps = np.arange(window)
     spread_rad = np.full(n, np.nan)
     force_active = np.zeros_like(force_world, dtype=float)
     active = np.arange(n)
@@ -419,17 +555,21 @@ def run_lockstep(
             trace_p[rows, sample] = point[rows]
             trace_q[rows, sample] = q_record[rows]
         recent_p[:, step % window] = point
-        if check_joints:
+        if keep_q:
             recent_q[:, step % window] = q_record
         if step == tl.force_on:
             starting = phase == _HOLD
-            p_before[starting] = point[starting]
-            q_before[starting] = q_record[starting]
+            p_before[starting] = recent_p[starting].mean(axis=1) if noisy else point[starting]
+            q_before[starting] = recent_q[starting].mean(axis=1) if noisy else q_record[starting]
             hold_spread[starting] = _spread(recent_p[starting])
             force_active[starting] = force_world[starting]
             phase[starting] = _FORCE
             if starting.any():
-                plant.on_onset(np.flatnonzero(starting))
+                driver.on_onset(np.flatnonzero(starting))
+        if step == tl.static_step:
+            on = phase == _FORCE
+            q_fixed[on] = recent_q[on].mean(axis=1) if noisy else q_record[on]
+            p_fixed[on] = recent_p[on].mean(axis=1) if noisy else point[on]
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
         if step >= tl.static_step and checking.any():
@@ -437,8 +577,13 @@ def run_lockstep(
             due = (step - tl.static_step) % tl.check_every == 0
             if due or last:
                 rows = np.flatnonzero(checking)
-                spread_now = _spread(recent_p[rows])
-                still = spread_now <= settle_tol
+                window_p = recent_p[rows]
+                spread_now = _spread(window_p)
+                drift_now, drift_se = _window_drift(window_p, (step - window_steps) % window)
+                if noisy:
+                    still = drift_now <= settle_tol + NOISE_SIGMAS * drift_se
+                else:
+                    still = spread_now <= settle_tol
                 if check_joints:
                     window_q = recent_q[rows]
                     joints_now = (window_q.max(axis=1) - window_q.min(axis=1)).max(axis=1)
@@ -446,14 +591,15 @@ def run_lockstep(
                     spread_rad[rows[still | last]] = joints_now[still | last]
                 going = rows[still | last]
                 spread[going] = spread_now[still | last]
-                q_final[going] = q_record[going]
-                p_final[going] = point[going]
+                drift[going] = drift_now[still | last]
+                q_final[going] = recent_q[going].mean(axis=1) if noisy else q_record[going]
+                p_final[going] = recent_p[going].mean(axis=1) if noisy else point[going]
                 status[rows[~still & last]] = Status.not_settled
                 released[going] = step + 1
                 delay[going] = step + 1 - tl.force_off
                 phase[going] = _RELEASE
                 if len(going):
-                    plant.on_static(going)
+                    driver.on_static(going)
         # This step's force acts on the episodes in their force phase, the last step of it
         # included for those released now.
         force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
@@ -465,17 +611,13 @@ def run_lockstep(
 
         everyone = len(active) == n
         ids = None if everyone else active
-        plant.apply(ids, active, force_active)
-        failed = np.zeros(n, dtype=bool)
-        try:
-            batch.step(ids=ids, stage=vel_stage)
-        except mujoco.batch.SimulationError as error:
-            failed[np.asarray(error.ids)] = True
+        driver.apply(ids, active, force_active)
+        failed = driver.advance(ids)
         q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
         diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
         diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
         out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1) & (not stops)
-        qp_failed = plant.failed[active]
+        qp_failed = driver.failed[active]
         newly_failed = active[(status[active] == Status.ok) & (diverged | out_of_range | qp_failed)]
         if len(newly_failed):
             rows = np.searchsorted(active, newly_failed)
@@ -490,14 +632,15 @@ def run_lockstep(
                 trace_p[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
                 trace_q[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
             active = np.flatnonzero(phase != _DONE)
-        plant.update(None if len(active) == n else active)
+        driver.update(None if len(active) == n else active)
 
     dev_sim = p_final - p_before
+    dev_fixed = p_fixed - p_before
     trace_dev = trace_p - p_before[:, None, :]
     force_s = np.where(released >= 0, (released - tl.force_on) * tl.dt, np.nan)
     # Episodes that failed have no static state to report.
     lost = (status == Status.joint_limit) | (status == Status.unstable) | (status == Status.qp_failed)
-    for array in (q_final, dev_sim, spread, spread_rad, force_s):
+    for array in (q_final, dev_sim, spread, drift, spread_rad, force_s, q_fixed, dev_fixed):
         array[lost] = np.nan
     return EpisodeResults(
         status=status,
@@ -511,6 +654,9 @@ def run_lockstep(
         hold_spread=hold_spread,
         settle_spread_rad=spread_rad,
         rot_sim=np.full((n, 3), np.nan),
+        settle_drift=drift,
+        q_fixed=q_fixed,
+        dev_fixed=dev_fixed,
     )
 
 
@@ -518,3 +664,26 @@ def _spread(window_p: np.ndarray) -> np.ndarray:
     """Largest displacement between two instants of each window: the norm of the per-axis
     range of positions (k, window, 3) [m] -> (k,)."""
     return np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)
+
+
+def _window_drift(window_p: np.ndarray, age: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares drift of positions over a window and its standard error [m], (k,) each.
+
+    Args:
+        window_p: positions over the window, by ring slot [m], (k, w, 3).
+        age: steps since each slot was written, (w,) (0: the newest).
+
+    Per axis, the slope b of p = a + b t fitted over the window, times its span (w − 1 steps),
+    and the standard error of that product from the fit's residuals (w − 2 degrees of
+    freedom); both reported as norms over the axes.
+    """
+    t = -age.astype(float)
+    t -= t.mean()
+    sxx = t @ t
+    mean = window_p.mean(axis=1, keepdims=True)
+    slope = np.einsum("kwa,w->ka", window_p - mean, t) / sxx
+    residual = window_p - mean - slope[:, None, :] * t[None, :, None]
+    dof = max(1, window_p.shape[1] - 2)
+    se = np.sqrt((residual**2).sum(axis=1) / dof / sxx)
+    span = window_p.shape[1] - 1
+    return np.linalg.norm(slope, axis=1) * span, np.linalg.norm(se, axis=1) * span

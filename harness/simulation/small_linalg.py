@@ -126,17 +126,17 @@ ROUTINES_STAMP = int.from_bytes(
 )
 
 
-def kernel_cache(build: Callable[[int, int], Any]) -> Callable[[int], Any]:
-    """A factory of compiled kernels, one per number of joints, built on first use.
+def kernel_cache(build: Callable[..., Any]) -> Callable[..., Any]:
+    """A factory of compiled kernels, one per number of joints (and flags), built on first use.
 
-    ``build(nv, stamp)`` returns a kernel whose loops run over the constant ``nv`` and which
-    refers to ``stamp`` (:data:`ROUTINES_STAMP`); Numba caches it on disk keyed by both, so a
-    worker process loads it instead of compiling it, and an edit of the routines here
-    recompiles it.
+    ``build(nv, *flags, stamp)`` returns a kernel whose loops run over the constant ``nv``,
+    specialised for ``flags``, and which refers to ``stamp`` (:data:`ROUTINES_STAMP`); Numba
+    caches it on disk keyed by all of them, so a worker process loads it instead of compiling
+    it, and an edit of the routines here recompiles it.
     """
 
     @functools.cache
-    def kernel(nv: int) -> Any:
-        return build(nv, ROUTINES_STAMP)
+    def kernel(nv: int, *flags: Any) -> Any:
+        return build(nv, *flags, ROUTINES_STAMP)
 
     return kernel

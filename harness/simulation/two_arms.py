@@ -2,7 +2,7 @@
 
 The episodes are those of one arm (:mod:`harness.simulation.episodes`, whose lockstep loop
 runs them): hold, a load step, release, each episode on its own clock. What differs is the
-plant (:class:`TwoArmPlant`):
+driver (:class:`TwoArmDriver`):
 
 - each arm runs its own controller, which knows only its own arm: its kinematics are read from
   its own block of the model (:class:`~harness.robot.kinematics.KinematicsReader` with its dof
@@ -36,7 +36,7 @@ import numpy as np
 from controllers import Controller
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.two_arms import END_SITES, HOOK_SITE, INTERFACE, TOOL_SITES, TwoArmScene
-from harness.simulation.episodes import EpisodeResults, Status, Timeline, _batch, run_lockstep
+from harness.simulation.episodes import EpisodeResults, Status, Timeline, _batch, run_lockstep, step_batch
 
 
 @dataclass(frozen=True)
@@ -65,8 +65,8 @@ class TwoArmResults:
     weld_rotation_final: np.ndarray
 
 
-class TwoArmPlant:
-    """The plant of :func:`simulate_two_arm_episodes` (see the module's docstring).
+class TwoArmDriver:
+    """The lockstep driver of :func:`simulate_two_arm_episodes` (see the module's docstring).
 
     Args:
         scene: the two arms and the interface.
@@ -86,6 +86,7 @@ class TwoArmPlant:
         qpos: np.ndarray,
     ) -> None:
         n = len(qpos)
+        self._batch = batch
         self._controllers = controllers
         self._dofs = scene.dofs
         self._qpos, self._qvel = batch.bind("qpos"), batch.bind("qvel")
@@ -143,6 +144,9 @@ class TwoArmPlant:
         wrench[:, 4] += a[:, 2] * f[:, 0] - a[:, 0] * f[:, 2]
         wrench[:, 5] += a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0]
         self._xfrc_applied[rows, self._body] = wrench[rows]
+
+    def advance(self, ids: np.ndarray | None) -> np.ndarray:
+        return step_batch(self._batch, ids)
 
     def update(self, ids: np.ndarray | None) -> None:
         self._kin = tuple(reader.update(ids) for reader in self._readers)
@@ -216,22 +220,22 @@ def simulate_two_arm_episodes(
     model = scene.mujoco_model(timeline.dt)
     batch = _batch(model, len(qpos), nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-    plant = TwoArmPlant(scene, model, batch, controllers, qpos)
+    driver = TwoArmDriver(scene, model, batch, controllers, qpos)
     results = run_lockstep(
-        model, batch, plant, wrench_world, timeline, settle_tol=settle_tol, max_joint_speed=max_joint_speed
+        model, batch, driver, wrench_world, timeline, settle_tol=settle_tol, max_joint_speed=max_joint_speed
     )
     moving = (results.status == Status.ok) & ~(results.hold_spread <= settle_tol)
     results.status[moving] = Status.not_settled
     lost = (results.status == Status.joint_limit) | (results.status == Status.unstable)
-    for array in (plant.p_tcp_final, plant.tau_final, plant.weld_final, plant.weld_rotation_final):
+    for array in (driver.p_tcp_final, driver.tau_final, driver.weld_final, driver.weld_rotation_final):
         array[lost] = np.nan
     return TwoArmResults(
         episodes=results,
-        p_tcp_before=plant.p_tcp_before,
-        p_tcp_final=plant.p_tcp_final,
-        tau_before=plant.tau_before,
-        tau_final=plant.tau_final,
-        weld_before=plant.weld_before,
-        weld_final=plant.weld_final,
-        weld_rotation_final=plant.weld_rotation_final,
+        p_tcp_before=driver.p_tcp_before,
+        p_tcp_final=driver.p_tcp_final,
+        tau_before=driver.tau_before,
+        tau_final=driver.tau_final,
+        weld_before=driver.weld_before,
+        weld_final=driver.weld_final,
+        weld_rotation_final=driver.weld_rotation_final,
     )
