@@ -69,7 +69,7 @@ def test_predictor_cost_benchmark_times_the_predictor_inside_a_real_run(tmp_path
     )
     assert set(figures["controllers"]) == {"cartesian_ct", "jacobian_transpose"}
     for entry in (*figures["controllers"].values(), figures["all"]):
-        assert entry["predict_exact_s"] > 0 and entry["simulate_s"] > 0
+        assert entry["predict_exact_s"] > 0 and entry["simulate_s"] > 0 and entry["predict_limits_s"] > 0
         assert 0 < entry["predict_over_shard"] < 1
     assert (out / "summary.json").is_file()
 

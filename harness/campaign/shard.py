@@ -251,6 +251,11 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         controller, dynamics, np.where(collision_free[:, None], results.q_fixed, np.nan), force_world
     )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
+    limits_start = time.perf_counter()
+    limit_columns = _limit_columns(
+        scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
+    )
+    predict_limits_s = time.perf_counter() - limits_start
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
     episodes = pa.table(
         {
@@ -277,9 +282,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
             "dev_fixed": store.vectors(dev_fixed),
             "dev_pred_fixed": store.vectors(pred_fixed),
             **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
-            **_limit_columns(
-                scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
-            ),
+            **limit_columns,
         }
     )
     traces = _trace_table(
@@ -298,7 +301,11 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         traces=traces,
         status_counts=counts,
         wall_s=time.perf_counter() - start,
-        timings={"simulate_s": simulate_s, "predict_exact_s": predict_exact_s},
+        timings={
+            "simulate_s": simulate_s,
+            "predict_exact_s": predict_exact_s,
+            "predict_limits_s": predict_limits_s,
+        },
     )
 
 
