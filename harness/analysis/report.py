@@ -758,8 +758,11 @@ def _limits_section(campaign: Campaign) -> str:
     same = (
         f"<p>On the {pair['episodes']} episodes that both <code>cartesian_ct</code> and "
         "<code>cartesian_qp</code> keep with no joint at a limit, their eq. 13 a-priori errors differ "
-        f"by {figures.si_length(pair['max_abs'])} at most: without an active constraint the QP is "
-        "<code>cartesian_ct</code>.</p>"
+        f"by {figures.si_length(pair['median_abs'])} in the median and {figures.si_length(pair['p99_abs'])} "
+        f"at the 99th percentile: without an active constraint the QP is <code>cartesian_ct</code> "
+        f"but for its regularisation's bias. In {pair['other_rest']} of them the two came to rest "
+        f"more than {statistics.OTHER_REST_RAD * 1e3:g} mrad apart, at different equilibria (largest "
+        f"difference {figures.si_length(pair['max_abs'])}).</p>"
         if pair and pair["max_abs"] is not None
         else ""
     )

@@ -121,18 +121,32 @@ def _describe_any(values: np.ndarray) -> dict[str, float | int] | None:
     return describe(values) if np.isfinite(values).any() else None
 
 
+OTHER_REST_RAD = 1e-3  # [rad]: two rests this far apart in a joint are different equilibria
+
+
 def qp_against_cartesian_ct(kept: pd.DataFrame) -> dict[str, Any]:
     """eq. 13's a-priori error of ``cartesian_qp`` minus that of ``cartesian_ct`` on the same
     episodes (configuration, force), where both are kept with no joint at a limit [m]: the QP
-    without an active constraint is ``cartesian_ct``."""
+    without an active constraint is ``cartesian_ct``, but for its regularisation's bias.
+
+    Returns:
+        ``episodes``, ``median_abs``, ``p99_abs`` and ``max_abs`` of the difference's absolute
+        value [m] (None when no episode), and ``other_rest``: the episodes where the two came
+        to rest more than :data:`OTHER_REST_RAD` apart (another equilibrium, in the null space).
+    """
     free = kept[[not np.any(flags) for flags in kept["limit_active"]]]
     key = ["config_id", "axis", "force_n"]
     pair = free[free["controller"] == "cartesian_qp"].merge(
         free[free["controller"] == "cartesian_ct"], on=key, suffixes=("_qp", "_ct")
     )
-    gap = (pair["err_apriori_qp"] - pair["err_apriori_ct"]).to_numpy()
-    gap = gap[np.isfinite(gap)]
-    return {"episodes": len(gap), "max_abs": float(np.abs(gap).max()) if len(gap) else None}
+    gap = np.abs((pair["err_apriori_qp"] - pair["err_apriori_ct"]).to_numpy())
+    finite = np.isfinite(gap)
+    apart = np.abs(_matrix(pair, "q_final_qp") - _matrix(pair, "q_final_ct")).max(axis=1, initial=0.0)
+    stats = {
+        name: float(np.percentile(gap[finite], q)) if finite.any() else None
+        for name, q in (("median_abs", 50), ("p99_abs", 99), ("max_abs", 100))
+    }
+    return {"episodes": int(finite.sum()), **stats, "other_rest": int((apart > OTHER_REST_RAD).sum())}
 
 
 def exact_prediction_summary(episodes: pd.DataFrame) -> dict[str, Any]:
