@@ -70,6 +70,18 @@ def test_pinocchio_kinematics_are_the_simulators(mj_model, kinematics, rng):
         np.testing.assert_allclose(a.torque(mine, q, zero), b.torque(theirs, q, zero), atol=1e-8)
 
 
+def test_a_configuration_that_is_not_finite_has_no_pose(mj_model, kinematics, rng):
+    """A rest that was not found (NaN) gets NaN kinematics, never those of a default
+    configuration: a deviation computed from it is NaN, not the tool's distance from the zero
+    pose. The finite rows are unaffected."""
+    q = random_configurations(mj_model, rng, 3)
+    q[1] = np.nan
+    kin = kinematics.at_rest(q)
+    for name in ("p_world_tcp", "R_world_tcp", "J_world_tcp", "M", "gravity"):
+        assert np.isnan(getattr(kin, name)[1]).all(), name
+    np.testing.assert_allclose(kin.p_world_tcp[[0, 2]], kinematics_at(mj_model, q[[0, 2]]).p_world_tcp, atol=1e-12)
+
+
 def test_static_torque_derivative_holds_the_wrench_fixed_in_the_world(kinematics, rng, mj_model):
     """∂(g - Jᵀ w)/∂q from Pinocchio's analytic derivatives, corrected for a wrench fixed in
     the world (Pinocchio's own holds it fixed in the joint's frame), equals central differences."""

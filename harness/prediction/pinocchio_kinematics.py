@@ -46,8 +46,12 @@ class PinocchioKinematics:
         self._joint = self._model.frames[self._frame].parentJoint
 
     def at_rest(self, q: np.ndarray) -> BatchKinematics:
-        """The kinematics at configurations q [rad] (n, nv), at rest (q̇ = 0)."""
+        """The kinematics at configurations q [rad] (n, nv), at rest (q̇ = 0); NaN in the rows
+        of configurations that are not finite (a rest not found has no pose)."""
         kin = BatchKinematics.zeros(len(q), self.nv)
+        missing = ~np.isfinite(q).all(axis=1)
+        for field in (kin.p_world_tcp, kin.R_world_tcp, kin.J_world_tcp, kin.M, kin.gravity):
+            field[missing] = np.nan
         self.update(kin, q, np.arange(len(q)))
         return kin
 
