@@ -79,7 +79,8 @@ def test_a_configuration_that_is_not_finite_has_no_pose(mj_model, kinematics, rn
     kin = kinematics.at_rest(q)
     for name in ("p_world_tcp", "R_world_tcp", "J_world_tcp", "M", "gravity"):
         assert np.isnan(getattr(kin, name)[1]).all(), name
-    np.testing.assert_allclose(kin.p_world_tcp[[0, 2]], kinematics_at(mj_model, q[[0, 2]]).p_world_tcp, atol=1e-12)
+    theirs = kinematics_at(mj_model, q[[0, 2]])
+    np.testing.assert_allclose(kin.p_world_tcp[[0, 2]], theirs.p_world_tcp, atol=1e-12)
 
 
 def test_static_torque_derivative_holds_the_wrench_fixed_in_the_world(kinematics, rng, mj_model):

@@ -4,6 +4,7 @@ same data as the local one."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import signal
@@ -17,7 +18,7 @@ import psutil
 import pytest
 
 from harness.campaign import store
-from harness.campaign.runner import run_campaign
+from harness.campaign.runner import Progress, run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.errors import HarnessError, OutputError
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
@@ -35,6 +36,15 @@ def reference(tmp_path_factory) -> tuple[Path, Path]:
     out = root / "out"
     run_campaign(load_scenario(path), out, workers=1, shard_configs=1)
     return path, out
+
+
+def _resume(worker: psutil.Process) -> None:
+    """SIGCONT to a worker the test stopped, unless it is already gone: once the campaign
+    has reacted (shutting its pool down, or restarting it after the other worker's death),
+    whether a stopped worker still exists is not what these tests check; they check what the
+    campaign then does."""
+    with contextlib.suppress(psutil.NoSuchProcess):
+        worker.resume()
 
 
 def _command(scenario: Path, out: Path, *extra: str) -> list[str]:
@@ -130,7 +140,7 @@ def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
     while not any("interrupted: stopping the workers" in line for line in seen):
         seen.append(lines.get(timeout=60))
     for worker in workers:
-        worker.resume()
+        _resume(worker)
     process.wait(timeout=60)
     reader.join(timeout=10)
     stderr = "".join(seen) + "".join(lines.queue)
@@ -152,6 +162,24 @@ def test_damaged_shard_is_recomputed_on_resume(reference, tmp_path):
     run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1, log=lines.append)
     assert any(victim.stem in line and "damaged" in line and "recomputing" in line for line in lines)
     assert any("resuming: 11 of 12 shards already done" in line for line in lines)
+    assert_same_dataset(out, expected)
+
+
+def test_resumed_run_estimates_its_time_from_the_shards_it_computes(reference, tmp_path):
+    """On a resumed run the shards kept from before took no time in this one: the estimate
+    of the time left is this run's elapsed time per shard it computed, times the shards left,
+    never diluted by the kept ones."""
+    scenario, expected = reference
+    out = tmp_path / "out"
+    run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1)
+    for victim in sorted((out / store.EPISODES).glob("*.parquet"))[:3]:
+        victim.unlink()
+    seen: list[Progress] = []
+    run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1, progress=seen.append)
+    assert [(p.done, p.total, p.kept_before) for p in seen] == [(10, 12, 9), (11, 12, 9), (12, 12, 9)]
+    assert seen[0].eta_s(6.0) == pytest.approx(12.0)  # 1 shard computed in 6 s, 2 left
+    assert seen[1].eta_s(12.0) == pytest.approx(6.0)
+    assert seen[2].eta_s(18.0) == 0.0
     assert_same_dataset(out, expected)
 
 
@@ -213,7 +241,7 @@ def test_local_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path
     for worker in workers:
         worker.suspend()
     workers[0].kill()
-    workers[1].resume()
+    _resume(workers[1])
     thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
@@ -241,7 +269,7 @@ def test_dask_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path)
         for worker in workers:
             worker.suspend()
         workers[0].kill()
-        workers[1].resume()
+        _resume(workers[1])
         thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
