@@ -78,6 +78,17 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
             process.terminate()
     for process in processes:
         process.join(timeout=10)
+    # A worker ended while it was sending a result leaves the pool's manager thread waiting
+    # for the rest of that message, forever, and the interpreter waits for that thread at
+    # exit (Python 3.11's concurrent.futures). With the workers gone, closing this process's
+    # end of the results pipe, the last writer, gives that thread end-of-file: it ends.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        manager.join(timeout=1)
+        writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+        if manager.is_alive() and writer is not None:
+            writer.close()
+            manager.join(timeout=10)
 
 
 def run_dask(

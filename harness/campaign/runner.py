@@ -200,7 +200,10 @@ def run_campaign(
     manifest.update(complete=False, executor=executor, workers=workers)
     store.write_json(manifest, out_dir / store.MANIFEST)
     kept_before = done
-    with interrupt_flag(log) as interrupted:
+    # Shards run in this process only with one local worker: Ctrl-C may then interrupt the
+    # shard at once; a pool or a cluster is left to stop on the flag at a safe point.
+    in_process = executor == "local" and workers <= 1
+    with interrupt_flag(log, raise_at_once=in_process) as interrupted:
         try:
             for output in _execute(todo, executor, workers, scheduler, interrupted):
                 store.write_shard(out_dir, output.name, output.episodes, output.traces)
@@ -254,14 +257,18 @@ class Progress:
 
 
 @contextmanager
-def interrupt_flag(log: Callable[[str], None]) -> Iterator[threading.Event]:
+def interrupt_flag(log: Callable[[str], None], *, raise_at_once: bool) -> Iterator[threading.Event]:
     """Ctrl-C (SIGINT) recorded for the duration of a campaign, so that none is ever lost.
 
-    The handler sets the event before raising KeyboardInterrupt as Python's own does. Python
-    may run a handler where an exception is ignored (a finalizer, a weakref callback), so the
-    campaign also stops on the event itself: the executors check it while they wait, the
-    loop after each shard. Outside the main thread (where no handler can be installed) the
-    event is never set and Ctrl-C keeps Python's default.
+    The handler sets the event; the executors check it while they wait, the loop after each
+    shard, and stop. With ``raise_at_once`` it also raises KeyboardInterrupt, as Python's own
+    handler does, for shards running in this process. Not otherwise: an exception raised
+    wherever the main thread happens to be can leave a lock of the process pool held (inside
+    ``concurrent.futures.wait``, say), and its manager thread, which the interpreter waits for
+    at exit, then waits forever. Python may also run a handler where an exception is ignored
+    (a finalizer, a weakref callback), which the event survives. Outside the main thread
+    (where no handler can be installed) the event is never set and Ctrl-C keeps Python's
+    default.
     """
     event = threading.Event()
 
@@ -269,7 +276,8 @@ def interrupt_flag(log: Callable[[str], None]) -> Iterator[threading.Event]:
         if not event.is_set():
             log("interrupted: stopping the workers; the finished shards are kept")
         event.set()
-        raise KeyboardInterrupt
+        if raise_at_once:
+            raise KeyboardInterrupt
 
     try:
         previous = signal.signal(signal.SIGINT, handler)
