@@ -417,7 +417,15 @@ def _trace_table(
     q_on = trace_q[:, on].reshape(-1, trace_q.shape[2])
     f_on = np.repeat(force_world, on.sum(), axis=0)
     pred[:, on] = predict_deviation(controller, dynamics, q_on, f_on).reshape(n, -1, 3)
-    pred[np.isnan(trace_dev[:, :, 0])] = np.nan
+    return trace_samples(ids, timeline, trace_dev, pred)
+
+
+def trace_samples(ids: np.ndarray, timeline: Timeline, trace_dev: np.ndarray, pred: np.ndarray) -> pa.Table:
+    """The traces table of episodes ``ids``: simulated and predicted deviations [m] (n,
+    samples, 3) at the timeline's samples, and ``err`` = ‖ε̂(t)‖ − ‖ε_s(t)‖ [m]; NaN where
+    the simulation recorded nothing."""
+    n, n_samples = trace_dev.shape[:2]
+    pred = np.where(np.isnan(trace_dev[:, :, :1]), np.nan, pred)
     err = np.linalg.norm(pred, axis=2) - np.linalg.norm(trace_dev, axis=2)
     columns = {
         "episode_id": np.repeat(ids, n_samples),

@@ -23,8 +23,7 @@ import pyarrow as pa
 from controllers import CONTROLLERS, CartesianComputedTorque, Controller
 from controllers.base import TASK_DIM, critical_damping_full
 from harness.campaign import store
-from harness.campaign.scenario import AXES
-from harness.campaign.shard import TRACE_SCHEMA, ShardOutput, timeline_of
+from harness.campaign.shard import ShardOutput, timeline_of, trace_samples
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.multi_arm import closed_loop_poles, compensation_adjoint, compensation_paper
 from harness.prediction.two_arm import (
@@ -488,15 +487,4 @@ def _trace_table(
                 wrench[rows],
             )
             pred[part[:, 0], part[:, 1]] = online.hook[:, :3]
-    pred[np.isnan(trace_dev[:, :, 0])] = np.nan
-    err = np.linalg.norm(pred, axis=2) - np.linalg.norm(trace_dev, axis=2)
-    columns = {
-        "episode_id": np.repeat(ids, n_samples),
-        "t": np.tile(timeline.sample_times, n).astype(np.float32),
-    }
-    for k, a in enumerate(AXES):
-        columns[f"dev_sim_{a}"] = trace_dev[:, :, k].reshape(-1).astype(np.float32)
-    for k, a in enumerate(AXES):
-        columns[f"dev_pred_{a}"] = pred[:, :, k].reshape(-1).astype(np.float32)
-    columns["err"] = err.reshape(-1).astype(np.float32)
-    return pa.table(columns, schema=TRACE_SCHEMA)
+    return trace_samples(ids, timeline, trace_dev, pred)
