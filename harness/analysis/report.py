@@ -840,7 +840,8 @@ def _linearity_section(campaign: Campaign, report_dir: Path) -> str:
     )
 
 
-_CSS = """
+# The reports' style sheet; the two-arm report adds to it.
+PAGE_CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1b1b;
        max-width: 1420px; margin: 1.5em auto; padding: 0 1.5em; line-height: 1.45; }
 h1 { font-size: 1.6em; margin-bottom: 0.1em; }
@@ -925,7 +926,7 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
 <head>
 <meta charset="utf-8">
 <title>Campaign {_e(name)}: static deviation predictions</title>
-<style>{_CSS}</style>
+<style>{PAGE_CSS}</style>
 </head>
 <body>
 <h1>Campaign <code>{_e(name)}</code>: predicted against simulated static deviations</h1>

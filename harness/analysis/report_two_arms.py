@@ -30,6 +30,7 @@ import pyarrow as pa
 
 from harness.analysis import two_arm_figures
 from harness.analysis.figures import si_length
+from harness.analysis.report import PAGE_CSS
 from harness.analysis.two_arm_statistics import PAPER_COMPENSATION, PAPER_EQ22_ERROR
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
@@ -541,20 +542,9 @@ def _weld_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> str:
     )
 
 
-_CSS = """
-body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1b1b;
-       max-width: 1420px; margin: 1.5em auto; padding: 0 1.5em; line-height: 1.45; }
-h1 { font-size: 1.6em; margin-bottom: 0.1em; }
-h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
-.sub { color: #555; margin-top: 0; }
-nav a { margin-right: 1.2em; }
-.wide { overflow-x: auto; }
-table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
-th, td { padding: 0.28em 0.6em; border-bottom: 1px solid #e3e3e3; text-align: left; vertical-align: top; }
-th { background: #f3f5f8; font-weight: 600; }
-td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
-figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
-figcaption { color: #333; font-size: 0.93em; }
+_CSS = (
+    PAGE_CSS
+    + """
 .note { color: #555; font-size: 0.9em; }
-code { font-family: ui-monospace, "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 0.9em; }
 """
+)
