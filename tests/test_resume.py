@@ -8,11 +8,13 @@ import contextlib
 import os
 import queue
 import signal
+import struct
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any, cast
 
 import psutil
 import pytest
@@ -282,3 +284,41 @@ def test_dask_without_the_extra_says_how_to_install_it(reference, tmp_path, monk
     with pytest.raises(HarnessError, match=r'pip install -e "\.\[cluster\]"'):
         run_campaign(load_scenario(reference[0]), tmp_path / "out", executor="dask", shard_configs=1)
     assert not list((tmp_path / "out" / store.EPISODES).glob("*.parquet"))
+
+
+def _send_half_a_result_and_die() -> None:
+    """In a pool worker: start a message on the results pipe (a header promising 1 MiB, then a
+    few bytes) and die, as a worker killed while sending its shard does."""
+    import gc
+    import multiprocessing.queues
+
+    results = next(o for o in gc.get_objects() if isinstance(o, multiprocessing.queues.SimpleQueue))
+    cast(Any, results)._writer._send(struct.pack("!i", 1 << 20) + b"partial")
+    os._exit(1)
+
+
+def test_a_worker_dead_while_sending_its_result_does_not_hang_the_exit():
+    """The pool's manager thread, which the interpreter waits for at exit, blocks reading the
+    rest of a message that will never come; stopping the pool ends it, so the campaign's
+    process can exit. Deterministic: the worker has written a partial message and died before
+    the pool is stopped."""
+    import concurrent.futures
+    import multiprocessing
+
+    from harness.campaign import executors
+
+    pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+    # The pool's private parts, as executors._stop reaches them (typeshed types them loosely).
+    results = cast(Any, pool)._result_queue
+    future = pool.submit(_send_half_a_result_and_die)
+    manager_thread = cast(threading.Thread, cast(Any, pool)._executor_manager_thread)
+    try:
+        (worker,) = list(pool._processes.values())  # started by the submission
+        worker.join(timeout=60)
+        assert worker.exitcode == 1
+        manager_thread.join(timeout=1)
+        assert manager_thread.is_alive() and not future.done()  # stuck in the message
+        executors._stop(pool)
+        assert not manager_thread.is_alive()
+    finally:
+        results._writer.close()  # what the fix does: never leave this test's process hanging

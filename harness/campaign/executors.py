@@ -72,6 +72,9 @@ def run_local(
 def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Shut the pool down now, ending the shards still running (they wrote nothing)."""
     processes = list(getattr(pool, "_processes", {}).values())
+    # Taken before the shutdown, which drops the pool's references to them.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    results = getattr(pool, "_result_queue", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():
@@ -82,10 +85,9 @@ def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     # for the rest of that message, forever, and the interpreter waits for that thread at
     # exit (Python 3.11's concurrent.futures). With the workers gone, closing this process's
     # end of the results pipe, the last writer, gives that thread end-of-file: it ends.
-    manager = getattr(pool, "_executor_manager_thread", None)
     if manager is not None:
         manager.join(timeout=1)
-        writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+        writer = getattr(results, "_writer", None)
         if manager.is_alive() and writer is not None:
             writer.close()
             manager.join(timeout=10)
