@@ -236,7 +236,9 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     except HarnessError as exc:
         print(f"run-campaign: error: {exc}", file=sys.stderr)
         return 2
-    if summary.get("kind") == "two_arms":
+    from harness.campaign import store
+
+    if summary.get("kind") == store.TWO_ARM_KIND:
         from harness.analysis.report_two_arms import summary_table as two_arm_table
 
         print(two_arm_table(summary))

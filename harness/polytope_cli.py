@@ -432,10 +432,6 @@ def _simulate(
 # -- output -----------------------------------------------------------------------------------
 
 
-def _vec(values: np.ndarray, fmt: str = "{:.6g}") -> list[float]:
-    return [float(fmt.format(v)) for v in values]
-
-
 def to_json(request: Request, analyses: list[ControllerAnalysis]) -> dict[str, Any]:
     """The JSON object of the command: one controller's keys, or ``controllers`` for ``all``."""
     objects = {a.name: _analysis_json(request, a) for a in analyses}

@@ -150,7 +150,7 @@ def read_campaign(out_dir: Path) -> Campaign:
         raise RegressionInputError(f"{manifest_path}: lacks 'scenario.name' or 'scenario_digest'")
     if manifest.get("complete") is not True:
         raise RegressionInputError(f"{manifest_path}: the campaign is not complete; rerun it to the end")
-    if scenario.get("kind") == "two_arms":
+    if scenario.get("kind") == store.TWO_ARM_KIND:
         raise RegressionInputError(
             f"{manifest_path}: a two-arm campaign; the regression gate covers single-arm campaigns only"
         )

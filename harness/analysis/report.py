@@ -954,7 +954,7 @@ def is_two_arm_campaign(out_dir: Path) -> bool:
     except (OSError, ValueError):
         return False
     scenario = manifest.get("scenario") if isinstance(manifest, dict) else None
-    return isinstance(scenario, dict) and scenario.get("kind") == "two_arms"
+    return isinstance(scenario, dict) and scenario.get("kind") == store.TWO_ARM_KIND
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,18 +35,11 @@ from harness.analysis.two_arm_statistics import PAPER_COMPENSATION, PAPER_EQ22_E
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
 
-KIND = "two_arms"
 _ARM_NAMES = {"panda": "Franka Pandas", "ur5": "UR5s", "xarm7": "xArm7s", "kinova": "Kinova Jaco 2s"}
 
 
 class TwoArmReportError(HarnessError):
     """A two-arm campaign directory the report cannot use; the message names the file."""
-
-
-def is_two_arm(manifest: dict[str, Any]) -> bool:
-    """Whether a manifest is a two-arm campaign's."""
-    scenario = manifest.get("scenario")
-    return isinstance(scenario, dict) and scenario.get("kind") == KIND
 
 
 def _length(value: float | None, digits: int = 3) -> str:
@@ -134,7 +127,7 @@ def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> s
 def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame, pd.DataFrame]:
     manifest = store.read_json_object(out_dir / store.MANIFEST, TwoArmReportError, "a campaign file")
     summary = store.read_json_object(out_dir / store.SUMMARY, TwoArmReportError, "a campaign file")
-    if summary.get("kind") != KIND:
+    if summary.get("kind") != store.TWO_ARM_KIND:
         raise TwoArmReportError(f"{out_dir / store.SUMMARY}: not a two-arm campaign's summary")
     for name in (store.EPISODES, store.CONFIGS, store.TRACES):
         if not (out_dir / name).exists():

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from harness.analysis.statistics import describe
+from harness.campaign import store
 from harness.campaign.store import column_matrix
 from harness.campaign.two_arm_scenario import NONE, TwoArmScenario
 
@@ -55,7 +56,7 @@ def summarize(episodes: pd.DataFrame, scenario: TwoArmScenario) -> dict[str, Any
     """The summary of a two-arm campaign (see the module's docstring)."""
     ok = episodes["status"] == "ok"
     summary: dict[str, Any] = {
-        "kind": "two_arms",
+        "kind": store.TWO_ARM_KIND,
         "unit": "m",
         "scenario": scenario.name,
         "configs": {

@@ -39,6 +39,8 @@ PROFILE = "profile.parquet"
 SUMMARY = "summary.json"
 POLYTOPES = "polytopes.parquet"
 TABLE1 = "table1.parquet"
+# The "kind" that a two-arm campaign's manifest scenario and summary carry.
+TWO_ARM_KIND = "two_arms"
 
 
 def _umask() -> int:

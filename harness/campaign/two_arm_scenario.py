@@ -25,6 +25,7 @@ import numpy as np
 
 from controllers import CONTROLLERS, CartesianComputedTorque
 from controllers.base import TASK, gain_length
+from harness.campaign import store
 from harness.campaign.scenario import _NAME, TWO_ARMS, Criteria, Timing, _Parser
 from harness.errors import RobotModelError, ScenarioError
 from harness.robot.closed_chain import (
@@ -37,7 +38,6 @@ from harness.robot.closed_chain import (
 from harness.robot.model import RobotDescription
 from harness.robot.two_arms import InterfaceGeometry, TwoArmDescription, WeldParameters, load_scene
 
-KIND = "two_arms"
 STANDARD_GRAVITY = 9.81  # [m/s²], MuJoCo's default gravity, for a load given as a mass
 COMPENSATIONS = ("paper", "adjoint")
 NONE = "none"
@@ -192,11 +192,11 @@ class TwoArmScenario:
     def resolved(self) -> dict[str, Any]:
         """Every setting in force (JSON-ready); the solved configurations are not settings."""
         out: dict[str, Any] = {
-            "kind": KIND,
+            "kind": store.TWO_ARM_KIND,
             "name": self.name,
             "seed": self.seed,
             "robot": self.robot.resolved(),
-            "two_arms": self.scene.resolved()
+            TWO_ARMS: self.scene.resolved()
             | {"limit_margin": self.limit_margin, "q_preferred": list(self.q_preferred)},
             "configurations": [
                 {"name": p.name, "interface_pose": list(p.interface_pose)}

@@ -45,13 +45,6 @@ class IKSolution:
     iterations: int
 
 
-def tool_pose(robot: Robot, q: np.ndarray) -> pinocchio.SE3:
-    """The world pose of ``robot``'s tool frame at configuration q [rad] (nv,)."""
-    data = robot.pin_model.createData()
-    pinocchio.framesForwardKinematics(robot.pin_model, data, robot.pin_configuration(q))
-    return data.oMf[robot.tcp_frame_id].copy()
-
-
 def solve_ik(
     robot: Robot,
     T_world_target: pinocchio.SE3,
