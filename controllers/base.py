@@ -247,22 +247,86 @@ def critical_damping(kp: np.ndarray) -> np.ndarray:
     return 2.0 * np.sqrt(kp)
 
 
+# A gain matrix's eigenvalue counts as real when its imaginary part is at most this fraction of
+# its modulus: the poles -√λ of its critically damped mode then have a damping ratio within 1e-13
+# of 1, while the rounding of the eigenvalues of a (nearly) defective matrix, of order √ε ≈ 1e-8,
+# stays a hundred times below it, on any LAPACK kernel.
+REAL_EIGENVALUE_RTOL = 1e-6
+# An eigenvalue at most this fraction of the largest is not positive: a spring that much weaker
+# in one direction than in another cannot be meant, and rounding would decide its sign.
+POSITIVE_EIGENVALUE_RTOL = 1e-10
+# The principal square root X is accepted when ‖X X − K‖ is at most this fraction of ‖X‖².
+SQUARE_ROOT_RTOL = 1e-8
+
+
 def critical_damping_full(K: np.ndarray) -> np.ndarray:
     """Damping 2 K^½ [1/s] that makes every mode of ë + D ė + K e = 0 critically damped, for
-    full matrices K [1/s²], (m, m) or (k, m, m), with real positive eigenvalues: the principal
-    square root V Σ^½ V⁻¹ of K = V Σ V⁻¹, which commutes with K and has the square roots of its
-    eigenvalues, so that each eigenvector of K is a critically damped mode. (A diagonal K gives
-    V = I and D = 2√K exactly.)
+    full matrices K [1/s²], (m, m) or (k, m, m), with real positive eigenvalues.
+
+    K^½ is the principal square root: the one whose eigenvalues are the square roots of K's. It
+    is a polynomial in K, so it commutes with K and ë + D ė + K e = (d/dt + K^½)² e: on every
+    eigenvector, and on every Jordan chain of a defective K, the error decays as
+    (a + b t) e^(−√λ t), without overshoot. It is computed without diagonalising K, so that
+    repeated or nearly repeated eigenvalues (a compensated two-arm gain has them) give the same
+    D on every CPU, whatever basis LAPACK picks for their eigenvectors:
+
+    - a diagonal K: 2 √diag(K), exactly;
+    - a symmetric K: V 2 √Σ Vᵀ from ``eigh`` (an orthogonal V, well conditioned always);
+    - any other: the Schur method (``scipy.linalg.sqrtm``), checked by ‖X X − K‖.
 
     Raises:
-        ValueError: some K has a complex or non-positive eigenvalue (no real square root damps
-            it critically), or cannot be diagonalised.
+        ValueError: some K has an eigenvalue that is complex (its mode would oscillate whatever
+            the damping 2 K^½) or not positive (no real square root): the message names the
+            matrix's index in the batch and its eigenvalues.
     """
-    w, V = np.linalg.eig(K)
-    scale = np.abs(w).max(axis=-1, keepdims=True)
-    if np.any(np.abs(w.imag) > 1e-9 * scale) or np.any(w.real <= 0):
-        raise ValueError(f"a full gain matrix needs real positive eigenvalues for critical damping, got {w}")
-    V = V.real
-    if np.any(np.linalg.cond(V) > 1e8):
-        raise ValueError("a full gain matrix that cannot be diagonalised has no critical damping")
-    return 2.0 * np.matmul(V * np.sqrt(w.real)[..., None, :], np.linalg.inv(V))
+    K = np.asarray(K, dtype=float)
+    m = K.shape[-1]
+    flat = K.reshape(-1, m, m)
+    D = np.empty_like(flat)
+    for i, k in enumerate(flat):
+        where = "" if K.ndim == 2 else f" (matrix {i} of {len(flat)})"
+        D[i] = 2.0 * _principal_square_root(k, where)
+    return D.reshape(K.shape)
+
+
+def _principal_square_root(K: np.ndarray, where: str) -> np.ndarray:
+    """K^½ of one (m, m) matrix with real positive eigenvalues (see :func:`critical_damping_full`)."""
+    import scipy.linalg
+
+    def shown(w: np.ndarray) -> str:
+        return np.array2string(np.sort_complex(w), precision=6)
+
+    def refuse(w: np.ndarray) -> ValueError:
+        return ValueError(
+            f"a full gain matrix needs real positive eigenvalues for critical damping{where}, got {shown(w)}"
+        )
+
+    if not np.isfinite(K).all():
+        raise ValueError(f"a full gain matrix must be finite for critical damping{where}")
+    diagonal = np.diag(K)
+    if np.array_equal(K, np.diag(diagonal)):
+        if not (diagonal > POSITIVE_EIGENVALUE_RTOL * np.abs(diagonal).max()).all():
+            raise refuse(diagonal.astype(complex))
+        return np.diag(np.sqrt(diagonal))
+    if np.array_equal(K, K.T):
+        w, V = np.linalg.eigh(K)
+        if not w[0] > POSITIVE_EIGENVALUE_RTOL * np.abs(w).max():
+            raise refuse(w.astype(complex))
+        X = (V * np.sqrt(w)) @ V.T
+        return 0.5 * (X + X.T)
+    w = np.linalg.eigvals(K)
+    scale = np.abs(w).max()
+    if np.any(np.abs(w.imag) > REAL_EIGENVALUE_RTOL * np.abs(w)) or np.any(
+        w.real <= POSITIVE_EIGENVALUE_RTOL * scale
+    ):
+        raise refuse(w)
+    X = scipy.linalg.sqrtm(K)
+    if np.iscomplexobj(X):
+        X = X.real  # the principal root of a real matrix without negative eigenvalues is real
+    residual = np.abs(X @ X - K).max()
+    if not residual <= SQUARE_ROOT_RTOL * max(np.abs(X).max() ** 2 * len(K), np.abs(K).max()):
+        raise ValueError(
+            f"a full gain matrix has no accurate principal square root for critical damping{where} "
+            f"(‖X X − K‖ = {residual:.3g}): its eigenvalues {shown(w)} are too close to a defective set"
+        )
+    return X

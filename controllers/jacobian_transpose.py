@@ -88,7 +88,7 @@ class JacobianTranspose(Controller):
         if self.kd is None:
             J = kin.J_world_tcp
             A = np.matmul(J, np.linalg.solve(kin.M, J.transpose(0, 2, 1)))  # Λ⁻¹
-            self._D = critical_damping_matrix(np.linalg.inv(A), self.kp)
+            self._D = critical_damping_matrix(A, self.kp)
         else:
             self._D = np.broadcast_to(np.diag(self.kd), (len(q_star), 6, 6)).copy()
 
@@ -134,18 +134,32 @@ class JacobianTranspose(Controller):
         return np.broadcast_to(np.diag(1.0 / self.kp), (len(M), 6, 6)).copy()
 
 
-def _sqrtm_spd(A: np.ndarray) -> np.ndarray:
-    """Square roots of symmetric positive-definite matrices, (n, k, k)."""
-    w, V = np.linalg.eigh(A)
-    return np.matmul(V * np.sqrt(w)[:, None, :], V.transpose(0, 2, 1))
+# An eigenvalue of Λ⁻¹ = J M⁻¹ Jᵀ at most this fraction of its largest is zero: a direction the
+# tool cannot move in (a singular J), left undamped (its task force never reaches the joints).
+SINGULAR_RTOL = 1e-12
 
 
-def critical_damping_matrix(apparent_mass: np.ndarray, kp: np.ndarray) -> np.ndarray:
-    """D = 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ for Λ (n, 6, 6) and K = diag(kp): critical damping."""
-    L_half = _sqrtm_spd(apparent_mass)
-    L_minus_half = np.linalg.inv(L_half)
-    S = np.matmul(L_minus_half * kp[None, None, :], L_minus_half)  # Λ^-½ K Λ^-½
-    return 2.0 * np.matmul(np.matmul(L_half, _sqrtm_spd(S)), L_half)
+def critical_damping_matrix(inverse_apparent_mass: np.ndarray, kp: np.ndarray) -> np.ndarray:
+    """D = 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ [N·s/m, N·m·s/rad], (n, 6, 6), for K = diag(kp) and Λ⁻¹
+    = A = J M⁻¹ Jᵀ (n, 6, 6): every mode of Λ ẍ + D ẋ + K x = 0 critically damped.
+
+    Written with A's own square roots, D = 2 A^-½ (A^½ K A^½)^½ A^-½, from one ``eigh`` of the
+    symmetric A and one of the symmetric A^½ K A^½ (orthogonal eigenvectors: no conditioning
+    to depend on, no inverse of Λ's square root). At a singular J, A^-½ is the pseudo-inverse
+    square root: the directions the tool cannot move in get no damping, which they need not,
+    since J q̇ has no component there and Jᵀ D J q̇ none of D's either."""
+    A = 0.5 * (inverse_apparent_mass + inverse_apparent_mass.transpose(0, 2, 1))
+    a, U = np.linalg.eigh(A)
+    moving = a > SINGULAR_RTOL * a[:, -1:]
+    root = np.sqrt(np.where(moving, a, 0.0))
+    inverse_root = np.where(moving, 1.0 / np.where(moving, root, 1.0), 0.0)
+    A_half = np.matmul(U * root[:, None, :], U.transpose(0, 2, 1))
+    A_minus_half = np.matmul(U * inverse_root[:, None, :], U.transpose(0, 2, 1))
+    S = np.matmul(A_half * kp[None, None, :], A_half)  # A^½ K A^½, symmetric positive semi-definite
+    s, V = np.linalg.eigh(0.5 * (S + S.transpose(0, 2, 1)))
+    S_half = np.matmul(V * np.sqrt(np.clip(s, 0.0, None))[:, None, :], V.transpose(0, 2, 1))
+    D = 2.0 * np.matmul(np.matmul(A_minus_half, S_half), A_minus_half)
+    return 0.5 * (D + D.transpose(0, 2, 1))
 
 
 @kernel_cache

@@ -9,10 +9,16 @@ import mujoco
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import settings
 
 from harness.campaign import store
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.robot.model import Robot, load_robot
+
+# Property-based tests are deterministic (the same examples on every run and machine, no example
+# database) and bounded (60 examples each, no per-example deadline on a loaded CI machine).
+settings.register_profile("harness", derandomize=True, database=None, deadline=None, max_examples=60)
+settings.load_profile("harness")
 
 SMALL_SCENARIO = """
 name = "tiny"

@@ -446,7 +446,14 @@ def zonotopes(H: np.ndarray, box: Box) -> Zonotopes:
         volume = 8.0 * np.abs(dets).sum(axis=1)
     else:
         volume = np.zeros(k)
-    rank = np.linalg.matrix_rank(H) if k else np.zeros(0, dtype=int)
+    # The rank at the module's own tolerance, not LAPACK's round-off one: an H that is exactly
+    # rank-deficient (locked joints, a short arm) has round-off singular values near ε, whose
+    # comparison with numpy's default 3ε threshold would differ from one CPU to another.
+    rank = (
+        np.linalg.matrix_rank(H, tol=COPLANAR_RTOL * np.linalg.norm(H, 2, axis=(1, 2)))
+        if k
+        else np.zeros(0, dtype=int)
+    )
     full_dim = rank == 3
     general = full_dim & ~(coplanar & ok).any(axis=1)
     # A pair of parallel generators (both non-zero) leaves the facets of general position.

@@ -27,6 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# A mode counts as asymptotically stable only with this margin: Re λ < −rtol · max |λ| in
+# continuous time, |z| < 1 − rtol sampled (a time constant under 10⁶ steps). A marginal mode
+# (no stiffness and no damping in some direction: a double eigenvalue at 0, or at 1 sampled) is
+# computed at ±√ε ≈ 1e-8 of its place, with a sign that depends on the CPU's LAPACK kernel.
+STABILITY_RTOL = 1e-6
+
 
 @dataclass(frozen=True)
 class Stability:
@@ -79,10 +85,12 @@ def linear_stability(M: np.ndarray, K: np.ndarray, D: np.ndarray, dt: float | No
     with np.errstate(divide="ignore"):
         if dt is None:
             slowest = eigenvalues.real.max(axis=1)
-            stable[rows] = slowest < 0.0
-            time_constant[rows] = np.where(slowest < 0.0, -1.0 / slowest, np.inf)
+            decays = slowest < -STABILITY_RTOL * np.abs(eigenvalues).max(axis=1)
+            stable[rows] = decays
+            time_constant[rows] = np.where(decays, -1.0 / slowest, np.inf)
         else:
             radius = np.abs(eigenvalues).max(axis=1)
-            stable[rows] = radius < 1.0
-            time_constant[rows] = np.where(radius < 1.0, -dt / np.log(radius), np.inf)
+            decays = radius < 1.0 - STABILITY_RTOL
+            stable[rows] = decays
+            time_constant[rows] = np.where(decays, -dt / np.log(radius), np.inf)
     return Stability(stable, time_constant)
