@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from harness.command_line import ArgumentParser
 from harness.errors import CampaignInterruptedError, HarnessError
 
 if TYPE_CHECKING:
@@ -148,7 +148,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     from harness.campaign.two_arm_campaign import TWO_ARM_SHARD_CONFIGS
     from harness.campaign.two_arm_scenario import TwoArmScenario
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="run-campaign",
         description="Run a force-step validation campaign and print its static-error table. "
         "Run again on the same output directory to resume an interrupted campaign.",

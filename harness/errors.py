@@ -38,6 +38,10 @@ class RobotModelError(HarnessError):
         self.key = key
 
 
+class CommandLineError(HarnessError):
+    """A command-line value a command cannot use; the message names the option."""
+
+
 class RegressionInputError(HarnessError):
     """A regression check that cannot be made: a missing or unreadable campaign or baseline file,
     or a baseline recorded for another scenario. The message names the file."""

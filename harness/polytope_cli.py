@@ -34,13 +34,14 @@ import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
 from controllers import CONTROLLERS, Controller
 from controllers.base import JOINT, TASK, gain_length
-from harness.errors import HarnessError
+from harness.command_line import ArgumentParser, parse_numbers
+from harness.errors import CommandLineError, HarnessError
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.gains import ToleranceGains, gains_for_tolerance
 from harness.prediction.polytopes import (
@@ -57,30 +58,12 @@ PROG = "deviation-polytope"
 AXES = ("x", "y", "z")
 
 
-class PolytopeInputError(HarnessError):
+class PolytopeInputError(CommandLineError):
     """Input the command cannot use; the message names the option and the problem."""
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error as one line and exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
-def _numbers(text: str, option: str) -> np.ndarray:
-    try:
-        values = np.array([float(v) for v in text.split(",")], dtype=float)
-    except ValueError:
-        raise PolytopeInputError(f"{option}: not a comma-separated list of numbers: {text!r}") from None
-    if not np.isfinite(values).all():
-        raise PolytopeInputError(f"{option}: values must be finite, got {text!r}")
-    return values
-
-
 def _positive_box(text: str, option: str, unit: str) -> Box:
-    values = _numbers(text, option)
+    values = parse_numbers(text, option)
     if len(values) != 3:
         raise PolytopeInputError(f"{option}: needs 3 values (x, y, z) [{unit}], got {len(values)}")
     if not (values > 0).all():
@@ -176,7 +159,7 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     from harness.campaign.scenario import load_scenario
     from harness.cli import DEFAULT_SCENARIO
 
-    parser = _Parser(
+    parser = ArgumentParser(
         prog=PROG,
         description="The deviation polytope (eq. 19) of a controller at a configuration for a box of "
         "forces, the admissible forces for a deviation box (eq. 20), and the smallest gains for a "
@@ -187,8 +170,8 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
         required=True,
         help=f"one of {', '.join(CONTROLLERS)}, or all (every one of the scenario's)",
     )
-    parser.add_argument("--q", required=True, help="the configuration, comma-separated [rad]")
-    parser.add_argument(
+    parser.add_numbers_argument("--q", required=True, help="the configuration, comma-separated [rad]")
+    parser.add_numbers_argument(
         "--kp",
         help="stiffness gains: one per joint for joint_ct [1/s²]; 6 (x, y, z, then rotation) for "
         "cartesian_ct [1/s²] and jacobian_transpose [N/m, N·m/rad], or 3: the translational ones, "
@@ -199,27 +182,27 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
         help="scenario TOML whose robot, gains, timing and criteria to use "
         f"(default: {DEFAULT_SCENARIO.name})",
     )
-    parser.add_argument(
+    parser.add_numbers_argument(
         "--force-box", required=True, help="FX,FY,FZ: forces within ±FX, ±FY, ±FZ along world x, y, z [N]"
     )
-    parser.add_argument(
+    parser.add_numbers_argument(
         "--torque-box", help="TX,TY,TZ: tool torques within ± these [N·m]: the compliance becomes 3 × 6"
     )
-    parser.add_argument(
+    parser.add_numbers_argument(
         "--max-deviation", help="EX,EY,EZ: print the forces keeping the deviation within ± these [m]"
     )
-    parser.add_argument(
+    parser.add_numbers_argument(
         "--tolerance",
         help="EX,EY,EZ: compute the smallest gains keeping the deviation polytope within ± these [m]",
     )
-    parser.add_argument(
+    parser.add_numbers_argument(
         "--margin",
         type=float,
         default=0.0,
         help="fit the polytope scaled by 1 + MARGIN, for the change of H over the deviation "
         "(summary.json's margin_apriori_scale) [dimensionless, default 0: off]",
     )
-    parser.add_argument(
+    parser.add_numbers_argument(
         "--min-gain", type=float, default=0.0, help="floor on computed gains [the gain's unit, default 0]"
     )
     parser.add_argument(
@@ -250,7 +233,7 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     from harness.robot.model import load_robot
 
     robot = load_robot(scenario.robot)
-    q = _numbers(args.q, "--q")
+    q = parse_numbers(args.q, "--q")
     if len(q) != robot.nv:
         raise PolytopeInputError(f"--q: the {robot.name} has {robot.nv} joints, got {len(q)} values")
     outside = robot.limited & ((q < robot.q_lower) | (q > robot.q_upper))
@@ -305,7 +288,7 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
 
 
 def _kp(text: str, controller: str, n_joints: int, current: tuple[float, ...]) -> tuple[float, ...]:
-    values = _numbers(text, "--kp")
+    values = parse_numbers(text, "--kp")
     kind = CONTROLLERS[controller].gains["kp"]
     length = gain_length(kind, n_joints)
     if kind == TASK and len(values) == 3:

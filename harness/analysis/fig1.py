@@ -15,7 +15,6 @@ largest deviation) and prints the same figures, or one JSON object with ``--json
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import CONTROLLERS
+from harness.command_line import ArgumentParser
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Box, Zonotopes, zonotopes
 from harness.robot.model import load_robot
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     """``paper-fig1 [--out FILE.png] [--json]``."""
     from harness.analysis.polytope_figures import Panel, polytope_grid_figure
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="paper-fig1",
         description="Redraw the paper's Fig. 1 (deviation polytopes for a unit force cube, two "
         "configurations, three controllers) and print each panel's volume and largest deviation.",

@@ -23,7 +23,6 @@ Exit status: 0 every figure holds, 1 some regressed (listed), 2 unusable input.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -32,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.campaign import store
+from harness.command_line import ArgumentParser
 from harness.errors import HarnessError, RegressionInputError
 
 BASELINE_DIR = Path(__file__).resolve().parents[2] / "results" / "baseline"
@@ -346,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
         0 every figure holds (or the baseline was written), 1 some regressed, 2 unusable input.
     """
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="check-regression",
         description="Compare a campaign's static error statistics and kept counts with a committed "
         "baseline; exit 0 when all hold, 1 when some regressed, 2 on unusable input.",

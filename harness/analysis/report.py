@@ -22,7 +22,6 @@ Lengths are stored in metres and shown with an SI prefix.
 
 from __future__ import annotations
 
-import argparse
 import html
 import math
 import sys
@@ -42,6 +41,7 @@ from harness.analysis.report_sweep import is_sweep, render_sweep_report
 from harness.analysis.report_table1 import table1_section
 from harness.campaign import store
 from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
+from harness.command_line import ArgumentParser
 from harness.errors import HarnessError, OutputError
 
 REPORT_DIR = "report"
@@ -963,7 +963,7 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
         0 once written, 2 on unusable input (one line on stderr naming the file).
     """
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="campaign-report",
         description="Write DIR/report/index.html: the campaign's scenario, exclusions, the paper's Fig. 2, "
         "static statistics beside the paper's and the static error distributions.",

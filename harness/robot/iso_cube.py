@@ -27,7 +27,6 @@ prints the cube, the four test points and their configurations, as the ``[sampli
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio
 
+from harness.command_line import ArgumentParser
 from harness.robot.collision import SelfCollisionChecker
 from harness.robot.model import Robot, load_robot
 
@@ -160,16 +160,31 @@ def largest_cube(
     return best
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+def argument_parser() -> ArgumentParser:
+    """The command line of ``iso-cube``."""
+    parser = ArgumentParser(
         prog="iso-cube",
         description="The ISO 9283 test cube of the Panda with the tool down, its test points P2-P5 "
         "and their configurations by inverse kinematics (the paper's Table I protocol).",
     )
-    parser.add_argument("--margin", type=float, default=0.1, help="distance to the joint limits [rad]")
-    parser.add_argument("--floor", type=float, default=0.05, help="lowest tool-point height [m]")
+    parser.add_numbers_argument(
+        "--margin", type=float, default=0.1, help="distance to the joint limits [rad], >= 0"
+    )
+    parser.add_numbers_argument(
+        "--floor", type=float, default=0.05, help="lowest tool-point height [m] (may be negative)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``iso-cube [--margin RAD] [--floor M] [--json]``."""
+    parser = argument_parser()
     args = parser.parse_args(argv)
+    if not np.isfinite(args.margin) or args.margin < 0:
+        parser.error(f"--margin: must be a number >= 0 [rad], got {args.margin}")
+    if not np.isfinite(args.floor):
+        parser.error(f"--floor: must be a finite height [m], got {args.floor}")
     robot = load_robot()
     ik = ToolDownIK(robot, margin=args.margin)
     cube = largest_cube(ik, floor=args.floor)
