@@ -188,7 +188,7 @@ def run_campaign(
         log(f"removed {removed} partly written files of an interrupted run")
     todo = []
     for task in tasks:
-        damage = store.shard_damage(out_dir, task.name, task.expected_rows)
+        damage = store.shard_damage(out_dir, task.name, task.expected_rows, task.episode_ids)
         if damage is None:
             continue
         if damage != "missing":

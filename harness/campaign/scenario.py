@@ -457,7 +457,9 @@ class _Parser:
             n_configs = len(configurations) * repetitions
         trajectory = None
         if "trajectory" in data:
-            trajectory = self.trajectory(self.table(data, "trajectory", ("duration", "start")), arm.nv)
+            trajectory = self.trajectory(
+                self.table(data, "trajectory", ("duration", "start")), arm.nv, arm.q_lower, arm.q_upper
+            )
         plant_table = self.table(data, "plant", tuple(PLANT_KEYS))
         plant = parse_plant(plant_table, arm.nv, robot.name, self.error)
         sweep = None
@@ -527,7 +529,9 @@ class _Parser:
         )
         return tuple(configurations), repetitions
 
-    def trajectory(self, data: dict[str, Any], nv: int) -> Trajectory:
+    def trajectory(
+        self, data: dict[str, Any], nv: int, q_lower: np.ndarray, q_upper: np.ndarray
+    ) -> Trajectory:
         if "duration" not in data:
             raise self.error("trajectory.duration", "is required: the move's duration [s]")
         duration = self.number(data, "duration", "trajectory.duration", 0.0)
@@ -538,6 +542,14 @@ class _Parser:
             ):
                 raise self.error(
                     "trajectory.start", f"must be '{MID_RANGE}' or {nv} numbers [rad], got {start!r}"
+                )
+            outside = (np.asarray(start) < q_lower) | (np.asarray(start) > q_upper)
+            if outside.any():
+                j = int(np.flatnonzero(outside)[0])
+                raise self.error(
+                    "trajectory.start",
+                    f"is outside the joint limits: joint {j + 1} = {start[j]:g} is not in "
+                    f"[{q_lower[j]:g}, {q_upper[j]:g}]",
                 )
             return Trajectory(duration=duration, start=tuple(float(v) for v in start))
         if start != MID_RANGE:
@@ -726,8 +738,22 @@ class _Parser:
                 for key in kinds
                 if key in table
             )
-            specs.append(ControllerSpec(name=name, gains=gains, n_joints=n_joints, limits=limits, dt=dt))
+            spec = ControllerSpec(name=name, gains=gains, n_joints=n_joints, limits=limits, dt=dt)
+            self.check_builds(spec, full, tuple(kinds))
+            specs.append(spec)
         return tuple(specs)
+
+    def check_builds(self, spec: ControllerSpec, full: str, gain_names: tuple[str, ...]) -> None:
+        """Build the controller once, so that a constraint of its own (a QP's limit damper
+        against the control period, say) is refused here, naming the gain where its message
+        starts with one, rather than in a worker."""
+        try:
+            spec.build()
+        except ValueError as exc:
+            message = str(exc)
+            first = re.match(r"(?:gain )?(\w+)", message)
+            key = f"{full}.{first.group(1)}" if first and first.group(1) in gain_names else full
+            raise self.error(key, message) from None
 
     def gain(self, value: Any, full: str, length: int, note: str, positive: bool) -> tuple[float, ...]:
         values = value if isinstance(value, list) else [value]

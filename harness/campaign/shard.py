@@ -79,6 +79,13 @@ class ShardTask:
         traced = int((~self.self_collision).sum()) * n_forces
         return len(self.self_collision) * n_forces, traced * n_samples
 
+    @property
+    def episode_ids(self) -> range:
+        """The ids of the shard's episodes (see :func:`episode_ids`): consecutive."""
+        n_forces = len(self.scenario.forces.steps())
+        first = self.shard.controller_index * self.scenario.n_configs + self.shard.first_config
+        return range(first * n_forces, (first + self.shard.stop_config - self.shard.first_config) * n_forces)
+
 
 @dataclass(frozen=True)
 class ShardOutput:
@@ -181,6 +188,9 @@ class SelfRunningTask(Protocol):
 
     @property
     def expected_rows(self) -> tuple[int, int]: ...
+
+    @property
+    def episode_ids(self) -> range: ...
 
     def run(self, nthread: int = 1) -> ShardOutput: ...
 

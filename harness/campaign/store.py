@@ -97,23 +97,52 @@ def shard_files(out_dir: Path, name: str) -> tuple[Path, Path]:
     return out_dir / EPISODES / f"{name}.parquet", out_dir / TRACES / f"{name}.parquet"
 
 
-def shard_damage(out_dir: Path, name: str, expected_rows: tuple[int, int]) -> str | None:
+def shard_damage(
+    out_dir: Path, name: str, expected_rows: tuple[int, int], episode_ids: range | None = None
+) -> str | None:
     """Why a shard written earlier cannot be kept, or None if it is whole.
+
+    Args:
+        out_dir: the campaign's directory.
+        name: the shard's file name stem.
+        expected_rows: the rows its (episodes, traces) tables must have.
+        episode_ids: the episodes it must hold, or None not to check them: its episodes table
+            must hold each once, its traces table none other (a file copied from another
+            shard has the right schema and row count, not the right episodes).
 
     Returns:
         ``"missing"`` when its episodes file does not exist (it never finished), else a
-        description of the damage (unreadable or truncated file, wrong row count).
+        description of the damage (unreadable or truncated file, wrong row count, other
+        episodes).
     """
     paths = shard_files(out_dir, name)
     if not paths[0].exists():
         return "missing"
+    tables = []
     for path, rows in zip(paths, expected_rows, strict=True):
         try:
-            found = pq.read_table(path).num_rows
+            table = pq.read_table(path)
         except (OSError, pa.ArrowException) as exc:
             return f"{path.name} in {path.parent.name}/ is unreadable ({exc.__class__.__name__})"
-        if found != rows:
-            return f"{path.name} in {path.parent.name}/ has {found} rows instead of {rows}"
+        if table.num_rows != rows:
+            return f"{path.name} in {path.parent.name}/ has {table.num_rows} rows instead of {rows}"
+        tables.append(table)
+    if episode_ids is None:
+        return None
+    wanted = np.arange(episode_ids.start, episode_ids.stop)
+    for path, table, exact in zip(paths, tables, (True, False), strict=True):
+        if "episode_id" not in table.column_names:
+            return f"{path.name} in {path.parent.name}/ has no episode_id column"
+        ids = table["episode_id"].to_numpy()
+        whole = np.array_equal(np.sort(ids), wanted) if exact else bool(np.isin(ids, wanted).all())
+        if not whole:
+            held = f"{ids.min()}-{ids.max()}" if len(ids) else "none"
+            if exact and len(np.unique(ids)) < len(ids):
+                held += ", some twice"
+            return (
+                f"{path.name} in {path.parent.name}/ holds episodes {held}, not "
+                f"{episode_ids.start}-{episode_ids.stop - 1} (another shard's file?)"
+            )
     return None
 
 

@@ -22,6 +22,7 @@ with the message naming the sweep key.
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 import time
 from collections.abc import Callable
@@ -121,6 +122,7 @@ def parse_sweep(
             'must be a table of dotted plant keys and value lists, e.g. "plant.friction_scale" = [0, 1]',
         )
     points: list[SweepPoint] = []
+    items: list[str] = []  # each point's key, sweep."<entry>"[i]
     for entry, values in data.items():
         full = f'sweep."{entry}"'
         keys = tuple(k.strip() for k in entry.split(","))
@@ -152,10 +154,22 @@ def parse_sweep(
                 for key, v in zip(keys, point_values, strict=True)
             )
             points.append(SweepPoint(name=name, entry=entry, keys=keys, values=point_values, plant=plant))
-    names = [p.name for p in points]
-    duplicate = next((n for n in names if names.count(n) > 1), None)
-    if duplicate is not None:
-        raise error("sweep", f"two points are the same ({duplicate})")
+            items.append(item)
+    # Two points whose plants resolve alike are one campaign twice (0 delay and 0 bias are both
+    # the ideal plant); two whose folders would be one overwrite each other.
+    seen: dict[str, int] = {}
+    folders: dict[str, int] = {}
+    for i, point in enumerate(points):
+        resolved = json.dumps(point.plant.resolved(), sort_keys=True)
+        if resolved in seen:
+            raise error(
+                items[i],
+                f"resolves to the same plant as {items[seen[resolved]]} "
+                f"({point.plant.resolved() or 'the ideal plant'}): the two points are one campaign",
+            )
+        if point.name in folders:
+            raise error(items[i], f"would share the folder {point.name!r} with {items[folders[point.name]]}")
+        seen[resolved], folders[point.name] = i, i
     return Sweep(points=tuple(points))
 
 
@@ -244,8 +258,7 @@ def run_sweep(
     for i, point in enumerate(sweep.points):
         point_dir = out_dir / point.name
         log(f"sweep point {i + 1}/{len(sweep.points)}: {point.name}")
-        done = _finished(point_dir, point_scenario(scenario, point).digest())
-        if done:
+        if not overwrite and _finished(point_scenario(scenario, point), point_dir):
             log(f"  {point.name} already finished in {point_dir}")
             continue
         run_point(
@@ -259,13 +272,21 @@ def run_sweep(
     return table
 
 
-def _finished(point_dir: Path, digest: str) -> bool:
-    """Whether a point's campaign is complete under this digest."""
+def _finished(scenario: Scenario, point_dir: Path) -> bool:
+    """Whether a point's campaign is complete under its scenario's digest and every shard of it
+    is whole, as a campaign run again checks them; a damaged shard makes the point run again,
+    which recomputes that shard only."""
+    from harness.campaign.runner import plan_campaign, shard_tasks
+
     try:
         manifest = store.read_json(point_dir / store.MANIFEST)
-    except (OSError, ValueError):
+        shard_configs = int(manifest["shard_configs"])
+    except (OSError, ValueError, KeyError, TypeError):
         return False
-    return bool(manifest.get("complete")) and manifest.get("scenario_digest") == digest
+    if not manifest.get("complete") or manifest.get("scenario_digest") != scenario.digest():
+        return False
+    tasks = shard_tasks(scenario, plan_campaign(scenario, shard_configs))
+    return all(store.shard_damage(point_dir, t.name, t.expected_rows, t.episode_ids) is None for t in tasks)
 
 
 def sweep_table(out_dir: Path, manifest: dict[str, Any]) -> pd.DataFrame:
@@ -274,7 +295,14 @@ def sweep_table(out_dir: Path, manifest: dict[str, Any]) -> pd.DataFrame:
     quantiles, ``iqr``, ``abs_p95`` (95th percentile of |err|), ``dev_median`` (median ‖ε_s‖)."""
     rows = []
     for order, point in enumerate(manifest["points"]):
-        episodes = store.read_episodes(out_dir / point["name"])
+        point_dir = out_dir / point["name"]
+        try:
+            episodes = store.read_episodes(point_dir)
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            raise OutputError(
+                f"{point_dir}: its episodes cannot be read ({exc.__class__.__name__}): run the sweep "
+                "again, which recomputes the damaged shards"
+            ) from None
         kept = statistics.kept_episodes(episodes)
         for controller, group in episodes.groupby("controller", sort=False):
             rows_kept = group[kept[group.index]]

@@ -63,6 +63,12 @@ class TwoArmShardTask:
         episodes = (self.stop_config - self.first_config) * len(self.scenario.variants())
         return episodes, episodes * len(timeline_of(self.scenario).sample_steps)
 
+    @property
+    def episode_ids(self) -> range:
+        """The ids of the shard's episodes, configuration-major then variant: consecutive."""
+        n_variants = len(self.scenario.variants())
+        return range(self.first_config * n_variants, self.stop_config * n_variants)
+
     def run(self, nthread: int = 1) -> ShardOutput:
         """Simulate and predict the shard's episodes."""
         return run_two_arm_shard(self, nthread)

@@ -36,7 +36,8 @@ class PinocchioDynamics:
         frame = pinocchio.ReferenceFrame.LOCAL_WORLD_ALIGNED
         for i, qi in enumerate(self.robot.pin_configuration(q)):
             M[i] = pinocchio.crba(self._model, self._data, qi)
-            J[i] = pinocchio.computeFrameJacobian(self._model, self._data, qi, self._frame, frame)
+            J_i = pinocchio.computeFrameJacobian(self._model, self._data, qi, self._frame, frame)
+            J[i] = J_i.reshape(6, -1)  # a one-joint arm's 6 × 1 comes back as a vector
         # crba fills the upper triangle only.
         lower = np.tril_indices(nv, -1)
         M[:, lower[0], lower[1]] = M[:, lower[1], lower[0]]

@@ -70,7 +70,8 @@ class PinocchioKinematics:
             placement = pinocchio.updateFramePlacement(model, data, frame)
             kin.p_world_tcp[row] = placement.translation
             kin.R_world_tcp[row] = placement.rotation
-            kin.J_world_tcp[row] = pinocchio.getFrameJacobian(model, data, frame, world_aligned)
+            J = pinocchio.getFrameJacobian(model, data, frame, world_aligned)
+            kin.J_world_tcp[row] = J.reshape(6, -1)  # a one-joint arm's 6 × 1 comes back as a vector
             kin.M[row] = pinocchio.crba(model, data, qi)
             kin.gravity[row] = pinocchio.computeGeneralizedGravity(model, data, qi)
         # crba fills the upper triangle only.
@@ -102,7 +103,7 @@ class PinocchioKinematics:
         for i, qi in enumerate(self.robot.pin_configuration(q)):
             pinocchio.computeJointJacobians(model, data, qi)
             R = pinocchio.updateFramePlacement(model, data, frame).rotation
-            J[i] = pinocchio.getFrameJacobian(model, data, frame, world_aligned)
+            J[i] = pinocchio.getFrameJacobian(model, data, frame, world_aligned).reshape(6, -1)
             # The wrench at the tool point in the tool frame's axes, then in its joint's frame.
             local = pinocchio.Force(R.T @ wrench_world[i, :3], R.T @ wrench_world[i, 3:])
             fext[self._joint] = self._frame_in_joint.act(local)

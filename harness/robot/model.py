@@ -22,10 +22,15 @@ matrix, the tool Jacobian, gravity and the tool pose for every shipped robot. Co
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
+import os
 import re
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -191,10 +196,9 @@ class Robot:
         if srdf is not None and not srdf.is_file():
             raise RobotModelError(f"no SRDF at {srdf}", key="srdf")
         self._urdf, self._srdf = urdf, srdf
-        try:
-            full = pinocchio.buildModelFromUrdf(str(urdf))
-        except (RuntimeError, ValueError) as exc:
-            raise RobotModelError(f"{urdf} cannot be read as a URDF ({exc})", key="urdf") from None
+        full = _read_urdf(urdf)
+        # The SRDF is read now, so that a bad one is refused with the scenario, not in a worker.
+        self._disabled_pairs = frozenset() if srdf is None else _read_srdf(srdf)
         all_joints = list(full.names)[1:]
         locked = dict(description.locked_joints)
         unknown = [name for name in locked if name not in all_joints]
@@ -210,7 +214,18 @@ class Robot:
                 raise RobotModelError(
                     f"joint {name!r} cannot be locked: only 1-dof joints can", "locked_joints"
                 )
+            lower, upper = full.lowerPositionLimit[joint.idx_q], full.upperPositionLimit[joint.idx_q]
+            if not lower <= value <= upper:
+                raise RobotModelError(
+                    f"joint {name!r} locked at {value:g} is outside its range [{lower:g}, {upper:g}]",
+                    key=f"locked_joints.{name}",
+                )
             q_ref[joint.idx_q] = value
+        if len(locked) == len(all_joints):
+            raise RobotModelError(
+                f"every joint of {urdf.name} is locked ({', '.join(all_joints)}): at least one must move",
+                key="locked_joints",
+            )
         model = pinocchio.buildReducedModel(full, [full.getJointId(n) for n in locked], q_ref)
         if not model.existFrame(description.tcp_frame):
             frames = sorted({f.name for f in model.frames} - {"universe"})
@@ -292,15 +307,7 @@ class Robot:
 
     def disabled_collision_pairs(self) -> frozenset[frozenset[str]]:
         """Link pairs whose collisions the SRDF disables (adjacent or never in contact)."""
-        if self._srdf is None:
-            return frozenset()
-        try:
-            root = ET.parse(self._srdf).getroot()
-        except (OSError, ET.ParseError) as exc:
-            raise RobotModelError(f"{self._srdf} cannot be read as an SRDF ({exc})", key="srdf") from None
-        return frozenset(
-            frozenset((e.attrib["link1"], e.attrib["link2"])) for e in root.iter("disable_collisions")
-        )
+        return self._disabled_pairs
 
     def mujoco_model(self, dt: float, *, contacts: bool = False, stops: bool = False) -> mujoco.MjModel:
         """The MuJoCo model of the arm, built once per time step and setting.
@@ -394,6 +401,76 @@ class Robot:
             f'balanceinertia="false" meshdir="{self._urdf.parent}"/></mujoco>'
         )
         return re.sub(r"(<robot[^>]*>)", r"\1" + compiler, text, count=1)
+
+
+def _read_urdf(urdf: Path) -> pinocchio.Model:
+    """Pinocchio's model of a URDF file.
+
+    The file is parsed as XML first, so that a file that is not XML is refused with the
+    parser's line and column; urdfdom, which Pinocchio reads URDFs with, prints its own
+    diagnostics on the process's stderr from C++, so they are caught around the call and folded
+    into the message when it fails, and passed on unchanged when it succeeds.
+
+    Raises:
+        RobotModelError: the file is not XML, or not a URDF Pinocchio can read (key ``urdf``).
+    """
+    try:
+        ET.parse(urdf)
+    except (OSError, ET.ParseError) as exc:
+        raise RobotModelError(f"{urdf} cannot be read as a URDF: it is not XML ({exc})", key="urdf") from None
+    with _captured_stderr() as said:
+        try:
+            model = pinocchio.buildModelFromUrdf(str(urdf))
+        except (RuntimeError, ValueError) as exc:
+            failure: Exception | None = exc
+        else:
+            failure = None
+    if failure is not None:
+        # urdfdom's lines, less their "Error:" prefixes and its own source locations.
+        detail = " ".join(line.strip() for line in said().splitlines() if line.strip())
+        detail = re.sub(r"\s*at line \d+ in \S+", "", re.sub(r"Error:\s*", "", detail)).strip()
+        reason = f"urdfdom: {detail}" if detail else str(failure)
+        raise RobotModelError(f"{urdf} cannot be read as a URDF ({reason})", key="urdf") from None
+    sys.stderr.write(said())
+    return model
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[Callable[[], str]]:
+    """What the process writes on file descriptor 2 (C++ libraries included) while inside;
+    the function yielded returns it once the block has ended."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    text = ""
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lambda: text
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read().decode(errors="replace")
+
+
+def _read_srdf(srdf: Path) -> frozenset[frozenset[str]]:
+    """The link pairs an SRDF's ``disable_collisions`` tags name.
+
+    Raises:
+        RobotModelError: the file is not XML, or a tag lacks a link (key ``srdf``).
+    """
+    try:
+        root = ET.parse(srdf).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise RobotModelError(f"{srdf} cannot be read as an SRDF ({exc})", key="srdf") from None
+    pairs = []
+    for element in root.iter("disable_collisions"):
+        if "link1" not in element.attrib or "link2" not in element.attrib:
+            raise RobotModelError(
+                f"{srdf}: a disable_collisions tag needs link1 and link2, got {element.attrib}", key="srdf"
+            )
+        pairs.append(frozenset((element.attrib["link1"], element.attrib["link2"])))
+    return frozenset(pairs)
 
 
 def _pose_matrix(pose: tuple[float, ...]) -> pinocchio.SE3:

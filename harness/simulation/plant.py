@@ -54,6 +54,8 @@ class PlantKey:
         default: the value when the key is absent (a joint value as its scalar).
         minimum: the smallest value allowed, or None.
         strict: the minimum itself is excluded.
+        maximum: the largest value allowed (a bound on what can be meant), or None.
+        why_maximum: the reason for the maximum, for the message and the documentation.
         unit: the unit, for messages and the documentation.
         choices: the allowed values of a ``choice``.
     """
@@ -64,6 +66,8 @@ class PlantKey:
     strict: bool = False
     unit: str = ""
     choices: tuple[str, ...] = ()
+    maximum: float | None = None
+    why_maximum: str = ""
 
 
 PLANT_KEYS: dict[str, PlantKey] = {
@@ -80,8 +84,15 @@ PLANT_KEYS: dict[str, PlantKey] = {
     "torque_bias_nm": PlantKey("joint", 0.0, unit="N·m"),
     "joint_noise_rad": PlantKey("joint", 0.0, minimum=0.0, unit="rad"),
     "velocity_filter_hz": PlantKey("optional", None, minimum=0.0, strict=True, unit="Hz"),
-    "control_delay_steps": PlantKey("integer", 0, minimum=0),
-    "physics_substeps": PlantKey("integer", 1, minimum=1),
+    # A delay of a second at 1 kHz is past any torque loop's stability; the delay line holds
+    # one torque per step of it for every simulation.
+    "control_delay_steps": PlantKey(
+        "integer", 0, minimum=0, maximum=1000, why_maximum="1 s at 1 kHz: a longer delay cannot be meant"
+    ),
+    # 100 substeps integrate at 10 µs for a 1 kHz loop, and cost 100 times the plain step.
+    "physics_substeps": PlantKey(
+        "integer", 1, minimum=1, maximum=100, why_maximum="10 µs steps at 1 kHz, 100 times the cost"
+    ),
     "joint_limits": PlantKey("choice", "off", choices=JOINT_LIMITS),
 }
 
@@ -271,6 +282,8 @@ def _value(name: str, value: Any, nv: int, robot: str, error: Callable[[str, str
             raise error(full, f"must be an integer, got {value!r}")
         if spec.minimum is not None and value < spec.minimum:
             raise error(full, f"must be >= {spec.minimum:g}, got {value!r}")
+        if spec.maximum is not None and value > spec.maximum:
+            raise error(full, f"must be <= {spec.maximum:g} ({spec.why_maximum}), got {value!r}")
         return value
     if spec.kind == "vector3":
         if not isinstance(value, list) or len(value) != 3:
