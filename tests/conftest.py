@@ -78,6 +78,45 @@ def random_configurations(
     return rng.uniform(lower, upper, size=(n, model.nv))
 
 
+def pinocchio_mass_and_jacobian(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """M [kg·m²] (k, nv, nv) and the world-aligned tool Jacobian (k, 6, nv) at q (k, nv), by
+    Pinocchio's own calls, for tests that check a formula apart from the harness's wrappers."""
+    import pinocchio
+
+    model = robot.pin_model
+    data = model.createData()
+    M, J = [], []
+    for qi in robot.pin_configuration(q):
+        Mi = pinocchio.crba(model, data, qi)
+        M.append(np.triu(Mi) + np.triu(Mi, 1).T)  # crba fills the upper triangle
+        J.append(
+            pinocchio.computeFrameJacobian(
+                model, data, qi, robot.tcp_frame_id, pinocchio.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            ).reshape(6, -1)
+        )
+    return np.array(M), np.array(J)
+
+
+def paper_compliance(controller: str, kp: np.ndarray, M: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """The paper's static compliance H [m/N] (k, 3, 3) of a controller with diagonal stiffness
+    gains ``kp`` (a joint's, or the task's x, y, z first), written out from its equations:
+
+    - eq. 8, joint computed torque: H = J_p K_Pq⁻¹ M⁻¹ J_pᵀ;
+    - eq. 13, Cartesian computed torque (and the QP, which reduces to it): H = K_Px⁻¹ Λ⁻¹ on
+      the position, Λ⁻¹ = J M⁻¹ Jᵀ, so H = diag(1/kp_xyz) (J M⁻¹ Jᵀ)_pp;
+    - eq. 18, Jacobian transpose: H = K_Px⁻¹ = diag(1/kp_xyz).
+    """
+    kp = np.asarray(kp, dtype=float)
+    Jp, M_inv = J[:, :3, :], np.linalg.inv(M)
+    if controller == "joint_ct":
+        return Jp @ (M_inv / kp[None, :, None]) @ Jp.transpose(0, 2, 1)
+    if controller in ("cartesian_ct", "cartesian_qp"):
+        return (Jp @ M_inv @ Jp.transpose(0, 2, 1)) / kp[None, :3, None]
+    if controller == "jacobian_transpose":
+        return np.broadcast_to(np.diag(1.0 / kp[:3]), (len(M), 3, 3)).copy()
+    raise ValueError(f"no paper formula for {controller}")
+
+
 def write_scenario(tmp_path: Path, text: str = SMALL_SCENARIO, name: str = "scenario.toml") -> Path:
     path = tmp_path / name
     path.write_text(textwrap.dedent(text))

@@ -10,14 +10,13 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from controllers import CONTROLLERS
 from harness.analysis.report import load_campaign, render_report
 from harness.campaign import store
 from harness.campaign.runner import plan_campaign, run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.errors import ScenarioError
 from harness.prediction.polytopes import Box
-from tests.conftest import write_scenario
+from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario
 
 BOX_SCENARIO = """
 name = "box"
@@ -136,7 +135,7 @@ def test_force_is_rebuilt_for_episodes_written_before_it(tmp_path, box_campaign)
     np.testing.assert_array_equal(np.stack(read["force"].to_numpy()), [[20.0, 0.0, 0.0], [0.0, 0.0, -5.0]])
 
 
-def test_polytopes_table_matches_predictions_and_simulation(box_campaign, pin_dynamics):
+def test_polytopes_table_matches_predictions_and_simulation(box_campaign, panda):
     """polytopes.parquet has one row per configuration × controller; its a-priori vertices are
     H(q*) times the box's vertex forces; online, the exact laws (eq. 13, 18) put every settled
     deviation of a kept configuration in the polytope at its settled configuration, vertex
@@ -159,10 +158,11 @@ def test_polytopes_table_matches_predictions_and_simulation(box_campaign, pin_dy
     ):
         assert column in table
     q_star = plan_campaign(scenario).q_star
-    M, J = pin_dynamics.mass_and_jacobian(q_star)
+    M, J = pinocchio_mass_and_jacobian(panda, q_star)
     vertices = Box.symmetric(scenario.forces.box_n).vertices()
     for spec in scenario.controllers:
-        H = CONTROLLERS[spec.name](7, **dict(spec.gains)).compliance(M, J)
+        # H of eq. 13 and 18 from Pinocchio's M and J, apart from the controllers' code.
+        H = paper_compliance(spec.name, np.array(dict(spec.gains)["kp"]), M, J)
         rows = table[table["controller"] == spec.name].sort_values("config_id")
         np.testing.assert_allclose(
             np.stack(rows["vertices_apriori"].to_numpy()).reshape(-1, 8, 3),

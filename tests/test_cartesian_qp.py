@@ -36,35 +36,39 @@ def _random_qps(rng, k, n=7, m=28):
 
 
 def test_active_set_solver_meets_the_kkt_conditions_and_agrees_with_proxsuite(rng):
-    """On random strictly convex QPs with 28 inequalities, the solution is feasible, its
-    gradient is a non-negative combination of the active constraints' normals (KKT), and it
-    is proxsuite's; solving again from the previous active set (warm start) gives the same."""
+    """On random strictly convex QPs with 28 inequalities, every one is solved; the solution is
+    feasible, its gradient is a non-negative combination of the active constraints' normals
+    (KKT), and it is proxsuite's; solving again from the previous active set (warm start) gives
+    the same.
+
+    Tolerances: about ten times the largest errors measured on these 300 QPs (12/2026), for
+    solutions of size up to 4: feasibility −3e-14, KKT residual 9e-14, active rows 6e-14, warm
+    start 3e-14 (the solver's round-off); against proxsuite 1.4e-10 (proxsuite's own accuracy at
+    eps_abs 1e-11). The smallest multiplier, 3.3e-3, is far from zero: no degenerate vertex."""
     k = 300
     H, g, C, d = _random_qps(rng, k)
     X = np.zeros((k, 7))
     status = np.zeros(k, dtype=np.int64)
     active, n_active = np.zeros((k, 7), dtype=np.int64), np.zeros((k, 1), dtype=np.int64)
     _solve_all(H, g, C, d, X, status, active, n_active)
-    solved = np.flatnonzero(status == QP_OPTIMAL)
-    assert len(solved) > 0.9 * k
-    for s in solved:
+    assert (status == QP_OPTIMAL).all()
+    for s in range(k):
         x, rows = X[s], active[s, : n_active[s, 0]]
-        assert (C[s] @ x - d[s]).min() > -1e-9
+        assert (C[s] @ x - d[s]).min() > -1e-12
         gradient = H[s] @ x + g[s]
         multipliers = np.linalg.lstsq(C[s, rows].T, gradient, rcond=None)[0]
-        np.testing.assert_allclose(C[s, rows].T @ multipliers, gradient, atol=1e-8)
-        assert (multipliers > -1e-9).all()
-        np.testing.assert_allclose(C[s, rows] @ x, d[s, rows], atol=1e-9)
-    for s in solved[:40]:
+        np.testing.assert_allclose(C[s, rows].T @ multipliers, gradient, rtol=0, atol=1e-12)
+        assert (multipliers > 0).all()
+        np.testing.assert_allclose(C[s, rows] @ x, d[s, rows], rtol=0, atol=1e-12)
         qp = proxsuite.proxqp.dense.QP(7, 0, C.shape[1])
         qp.settings.eps_abs = 1e-11
         qp.settings.eps_rel = 0.0
         qp.init(H[s], g[s], None, None, C[s], d[s], np.full(C.shape[1], 1e20))
         qp.solve()
-        np.testing.assert_allclose(X[s], qp.results.x, atol=1e-6)
+        np.testing.assert_allclose(X[s], qp.results.x, rtol=0, atol=2e-9)
     warm = np.zeros_like(X)
     _solve_all(H, g, C, d, warm, status, active, n_active)
-    np.testing.assert_allclose(warm[solved], X[solved], atol=1e-10)
+    np.testing.assert_allclose(warm, X, rtol=0, atol=1e-12)
 
 
 def test_contradictory_constraints_are_reported_infeasible():

@@ -58,9 +58,14 @@ def _run(model, controller, plant=None, q=Q, force=F, timeline=TIMELINE, settle_
     )
 
 
+# The ideal plant's joint computed torque, settled to 0.1 nm over the window: the reference the
+# effects' static deviations are compared with.
+SETTLED = 1e-10
+
+
 @pytest.fixture(scope="module")
 def ideal_joint(mj_model):
-    return _run(mj_model, _joint_ct())
+    return _run(mj_model, _joint_ct(), settle_tol=SETTLED)
 
 
 def test_an_ideal_plant_section_runs_the_ideal_loop_bit_for_bit(mj_model):
@@ -96,24 +101,32 @@ def test_the_controllers_own_model_equals_mujocos(mj_model, rng):
 
 
 @pytest.mark.parametrize(
-    "plant",
+    ("plant", "atol"),
     [
-        Plant(friction="coulomb", viscous_nms=0.5),
-        Plant(armature=0.1),
-        Plant(velocity_filter_hz=100.0),
-        Plant(control_delay_steps=2),
-        Plant(physics_substeps=3),
+        # Slower transients: the settled state is within the settling criterion's reach of the
+        # rest, about settle_tol · τ / window for a mode of time constant τ (measured 2.0 nm
+        # at settle_tol 1e-9, 0.20 nm at 1e-10: proportional). Armature the controller does
+        # not know leaves the wrist's modes underdamped and slow (measured 22 nm, 2.0 nm).
+        (Plant(friction="coulomb", viscous_nms=0.5), 2e-9),
+        (Plant(armature=0.1), 2e-8),
+        # The same rest reached the same way at rest: measured 1.8e-13, 3.3e-14, 2.8e-14 m.
+        (Plant(velocity_filter_hz=100.0), 2e-12),
+        (Plant(control_delay_steps=2), 2e-12),
+        (Plant(physics_substeps=3), 2e-12),
     ],
     ids=["viscous", "armature", "velocity-filter", "delay", "substeps"],
 )
-def test_effects_without_a_static_torque_leave_the_static_deviation_unchanged(mj_model, ideal_joint, plant):
+def test_effects_without_a_static_torque_leave_the_static_deviation_unchanged(
+    mj_model, ideal_joint, plant, atol
+):
     """Viscous damping, rotor inertia the controller does not know, a velocity filter, a delay
-    and finer integration act only while the robot moves:
-    at rest the torques balance as in the ideal plant, so the settled deviation is the same to
-    within the settling tolerance (1 nm over 0.1 s), the transients aside."""
-    result = _run(mj_model, _joint_ct(), plant)
+    and finer integration act only while the robot moves: at rest the torques balance as in
+    the ideal plant, so the settled deviation is the same, to what settling leaves (0.1 nm
+    over 0.1 s here) for the effects that slow the transients, to round-off for the others.
+    Tolerances: ten times the largest difference measured (12/2026)."""
+    result = _run(mj_model, _joint_ct(), plant, settle_tol=SETTLED)
     assert (result.status == Status.ok).all()
-    np.testing.assert_allclose(result.dev_sim, ideal_joint.dev_sim, atol=5e-8)
+    np.testing.assert_allclose(result.dev_sim, ideal_joint.dev_sim, rtol=0, atol=atol)
 
 
 def test_coulomb_friction_shrinks_the_deviation_within_the_stiction_bound(

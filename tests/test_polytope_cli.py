@@ -8,12 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from controllers import CONTROLLERS
 from harness.analysis import fig1
 from harness.campaign.scenario import load_scenario
 from harness.polytope_cli import main
 from harness.prediction.polytopes import Box
-from tests.conftest import write_scenario
+from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario
 
 Q1 = "1.91,1.08,-0.13,-1.18,0.03,2.19,1.87"
 Q1_ARRAY = np.array([float(v) for v in Q1.split(",")])
@@ -31,15 +30,17 @@ def _json(capsys, *args: str) -> dict:
     return json.loads(out)
 
 
-def test_json_is_the_polytope_of_the_controllers_compliance(capsys, pin_dynamics):
+def test_json_is_the_polytope_of_the_controllers_compliance(capsys, panda):
     """The JSON's vertices are H(q) times the box's vertex forces, in the box's order, with H
     the controller's compliance at q and the gains given (3 values: the translational ones,
     the rotation keeping the scenario's); the volume is |det H| times the box's, the largest
     deviation the longest vertex, its direction that vertex's."""
     doc = _json(capsys, "--controller", "cartesian_ct", "--q", Q1, "--kp", "1,2,3", "--force-box", "20,10,5")
     assert doc["kp"] == [1.0, 2.0, 3.0, 500.0, 500.0, 500.0]
-    M, J = pin_dynamics.mass_and_jacobian(Q1_ARRAY[None])
-    H = CONTROLLERS["cartesian_ct"](7, kp=doc["kp"]).compliance(M, J)[0]
+    # H of eq. 13 from Pinocchio's M and J, apart from the controller's own compliance.
+    H = paper_compliance(
+        "cartesian_ct", np.array(doc["kp"]), *pinocchio_mass_and_jacobian(panda, Q1_ARRAY[None])
+    )[0]
     forces = Box.symmetric([20.0, 10.0, 5.0]).vertices()
     np.testing.assert_allclose(doc["vertex_forces"], forces)
     np.testing.assert_allclose(doc["vertices"], forces @ H.T, rtol=1e-12)
@@ -49,7 +50,7 @@ def test_json_is_the_polytope_of_the_controllers_compliance(capsys, pin_dynamics
     np.testing.assert_allclose(doc["max_direction"], (forces @ H.T)[norms.argmax()] / norms.max())
 
 
-def test_max_deviation_gives_the_admissible_forces(capsys, pin_dynamics):
+def test_max_deviation_gives_the_admissible_forces(capsys, panda):
     """With --max-deviation the admissible force vertices map through H onto the corners of
     the deviation box (eq. 20 against eq. 19), and the largest admissible force along each
     axis puts the deviation on the box's boundary."""
@@ -64,8 +65,9 @@ def test_max_deviation_gives_the_admissible_forces(capsys, pin_dynamics):
         "--max-deviation",
         "0.002,0.001,0.003",
     )
-    M, J = pin_dynamics.mass_and_jacobian(Q1_ARRAY[None])
-    H = CONTROLLERS["joint_ct"](7, kp=500.0).compliance(M, J)[0]
+    H = paper_compliance("joint_ct", np.full(7, 500.0), *pinocchio_mass_and_jacobian(panda, Q1_ARRAY[None]))[
+        0
+    ]
     tolerance = Box.symmetric([0.002, 0.001, 0.003])
     np.testing.assert_allclose(
         np.array(doc["admissible_force_vertices"]) @ H.T, tolerance.vertices(), atol=1e-15

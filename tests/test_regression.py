@@ -74,9 +74,14 @@ def test_update_creates_a_baseline_the_campaign_then_passes(campaign, baseline, 
     manifest = store.read_json(campaign / store.MANIFEST)
     assert doc["scenario"] == "tiny" and doc["scenario_digest"] == manifest["scenario_digest"]
     assert "tolerance_rule" in doc
+    # The rule the file states, written out here: an error's tolerance is the larger of 1 nm
+    # and 20 % of its value, a kept count's one configuration.
     for name, figure in doc["figures"].items():
-        assert figure["tolerance"] == regression.default_tolerance(name, figure["value"])
-    assert doc["figures"]["cartesian_ct.kept_configs"]["tolerance"] == regression.KEPT_TOLERANCE
+        expected_tolerance = (
+            1 if name.endswith(".kept_configs") else max(1e-9, 0.2 * abs(figure["value"] or 0.0))
+        )
+        assert figure["tolerance"] == pytest.approx(expected_tolerance, rel=1e-15), name
+    assert "max(1e-09 m, 0.2 x |baseline value|)" in doc["tolerance_rule"]
     summary = store.read_json(campaign / store.SUMMARY)
     expected = {f"{c}.kept_configs" for c in summary["controllers"]} | {
         f"{c}.{axis}.{kind}.{stat}"

@@ -4,6 +4,7 @@ same data as the local one."""
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import os
 import queue
@@ -13,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, cast
 
@@ -78,14 +80,53 @@ def _wait_for_shards(out: Path, count: int, process: subprocess.Popen, timeout: 
     raise AssertionError(f"no {count} shards in {out} in time (exit {process.poll()})")
 
 
-def _pool_workers(pid: int) -> list[psutil.Process]:
-    """The worker processes of a local pool started by ``pid`` (its children that run
-    multiprocessing's spawned main, not its resource tracker)."""
+def _campaign_pool_workers(pid: int) -> list[psutil.Process]:
+    """The worker processes of the local pool of a campaign run as its own process ``pid``
+    (a fresh ``run-campaign``, which starts no other multiprocessing children): its children
+    that run multiprocessing's spawned main, not its resource tracker."""
     return [
         child
         for child in psutil.Process(pid).children()
         if any("spawn_main" in part for part in child.cmdline())
     ]
+
+
+@contextlib.contextmanager
+def _recorded_pools(
+    monkeypatch: pytest.MonkeyPatch,
+) -> Iterator[list[concurrent.futures.ProcessPoolExecutor]]:
+    """The process pools the local executor starts in this process, as they are made: their
+    own worker processes, not any other child of the test process (a Dask worker left by an
+    earlier test runs multiprocessing's spawned main too)."""
+    pools: list[concurrent.futures.ProcessPoolExecutor] = []
+
+    class Recorded(concurrent.futures.ProcessPoolExecutor):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            pools.append(self)
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", Recorded)
+    yield pools
+
+
+def _workers_of(pool: concurrent.futures.ProcessPoolExecutor) -> list[psutil.Process]:
+    """A pool's live worker processes (from the pool's own table of them)."""
+    return [psutil.Process(p.pid) for p in list(cast(Any, pool)._processes.values()) if p.is_alive()]
+
+
+def _release(processes: list[psutil.Process]) -> None:
+    """Let stopped processes go on, whatever the test's outcome (a failed assertion must not
+    leave them stopped for the rest of the session)."""
+    for process in processes:
+        _resume(process)
+
+
+def _end(process: subprocess.Popen) -> None:
+    """Kill a campaign's process group if it still runs (after a failed assertion)."""
+    if process.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=60)
 
 
 def test_killed_campaign_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
@@ -97,11 +138,14 @@ def test_killed_campaign_resumes_to_the_uninterrupted_dataset(reference, tmp_pat
     scenario, expected = reference
     out = tmp_path / "out"
     process = _start(_command(scenario, out, "--workers", "1"))
-    _wait_for_shards(out, 3, process)
-    os.kill(process.pid, signal.SIGSTOP)
-    kept = len(list((out / store.EPISODES).glob("*.parquet")))
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
+    try:
+        _wait_for_shards(out, 3, process)
+        os.kill(process.pid, signal.SIGSTOP)
+        kept = len(list((out / store.EPISODES).glob("*.parquet")))
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+    finally:
+        _end(process)
     assert process.returncode == -signal.SIGKILL
     assert 3 <= kept < 12
     resumed = subprocess.run(
@@ -132,18 +176,22 @@ def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
 
     reader = threading.Thread(target=read_stderr, daemon=True)
     reader.start()
-    _wait_for_shards(out, 2, process)
-    workers = _pool_workers(process.pid)
-    assert len(workers) == 2
-    for worker in workers:
-        worker.suspend()
-    os.killpg(process.pid, signal.SIGINT)
-    seen: list[str] = []
-    while not any("interrupted: stopping the workers" in line for line in seen):
-        seen.append(lines.get(timeout=60))
-    for worker in workers:
-        _resume(worker)
-    process.wait(timeout=60)
+    workers: list[psutil.Process] = []
+    try:
+        _wait_for_shards(out, 2, process)
+        workers = _campaign_pool_workers(process.pid)
+        assert len(workers) == 2
+        for worker in workers:
+            worker.suspend()
+        os.killpg(process.pid, signal.SIGINT)
+        seen: list[str] = []
+        while not any("interrupted: stopping the workers" in line for line in seen):
+            seen.append(lines.get(timeout=60))
+        _release(workers)
+        process.wait(timeout=60)
+    finally:
+        _release(workers)
+        _end(process)
     reader.join(timeout=10)
     stderr = "".join(seen) + "".join(lines.queue)
     assert process.returncode == 130, stderr
@@ -230,21 +278,27 @@ def _wait_for_files(out: Path, count: int, thread: threading.Thread) -> None:
         time.sleep(0.01)
 
 
-def test_local_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path):
+def test_local_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path, monkeypatch):
     """SIGKILL one of the local worker processes while the campaign runs: the pool is started
     again, the lost shards rerun, and the dataset equals the uninterrupted one."""
     scenario, expected = reference
     out = tmp_path / "out"
-    thread, errors = _run_in_thread(scenario=load_scenario(scenario), out_dir=out, workers=2, shard_configs=1)
-    _wait_for_files(out, 2, thread)
-    # Both workers stopped first: the campaign cannot end before the kill.
-    workers = _pool_workers(os.getpid())
-    assert len(workers) == 2
-    for worker in workers:
-        worker.suspend()
-    workers[0].kill()
-    _resume(workers[1])
-    thread.join(timeout=120)
+    workers: list[psutil.Process] = []
+    with _recorded_pools(monkeypatch) as pools:
+        thread, errors = _run_in_thread(
+            scenario=load_scenario(scenario), out_dir=out, workers=2, shard_configs=1
+        )
+        try:
+            _wait_for_files(out, 2, thread)
+            # Both workers stopped first: the campaign cannot end before the kill.
+            workers = _workers_of(pools[0])
+            assert len(workers) == 2
+            for worker in workers:
+                worker.suspend()
+            workers[0].kill()
+        finally:
+            _release(workers)
+            thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
 
@@ -265,14 +319,16 @@ def test_dask_worker_killed_mid_shard_only_loses_that_shard(reference, tmp_path)
             scheduler=cluster.scheduler_address,
             shard_configs=1,
         )
-        _wait_for_files(out, 2, thread)
-        # Both workers stopped first: the campaign cannot end before the kill.
         workers = [psutil.Process(pid) for pid in pids]
-        for worker in workers:
-            worker.suspend()
-        workers[0].kill()
-        _resume(workers[1])
-        thread.join(timeout=120)
+        try:
+            _wait_for_files(out, 2, thread)
+            # Both workers stopped first: the campaign cannot end before the kill.
+            for worker in workers:
+                worker.suspend()
+            workers[0].kill()
+        finally:
+            _release(workers)
+            thread.join(timeout=120)
     assert not errors, errors
     assert_same_dataset(out, expected)
 

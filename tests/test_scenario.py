@@ -150,3 +150,63 @@ def test_the_default_robot_leaves_the_digest_unchanged(tmp_path):
         )
     )
     assert "robot" not in implicit.resolved() and implicit.digest() == explicit.digest()
+
+
+def _facts_limits(s) -> None:
+    assert s.n_configs == 1000 and s.plant.joint_limits == "stop"
+    assert [c.name for c in s.controllers] == [
+        "joint_ct",
+        "cartesian_ct",
+        "jacobian_transpose",
+        "cartesian_qp",
+    ]
+
+
+def _facts_linearity(s) -> None:
+    assert s.n_configs == 200 and s.forces.magnitudes_n == (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0)
+    assert [c.name for c in s.controllers] == ["joint_ct", "cartesian_ct", "jacobian_transpose"]
+
+
+def _facts_table1_stiff(s) -> None:
+    assert s.configurations is not None and len(s.configurations) == 4 and s.repetitions == 10
+    assert s.trajectory is not None and s.trajectory.start == "mid_range"
+    assert [c.name for c in s.controllers] == ["cartesian_ct"]
+    assert dict(s.controllers[0].gains)["kp"] == (1233.0,) * 6
+    assert s.sweep is not None
+    assert [p.name for p in s.sweep.points] == ["friction-none", "friction-coulomb", "friction_scale-3"]
+
+
+def _facts_two_arms_random(s) -> None:
+    assert s.n_configs == 50 and not s.named and len(s.variants()) == 10
+    assert s.controller == "cartesian_ct" and s.wrench[2] == pytest.approx(-2.0 * 9.81, rel=1e-3)
+
+
+def _facts_arm(model: str, nv: int):
+    def check(s) -> None:
+        assert s.robot.model == model and s.n_configs == 200
+        assert [c.name for c in s.controllers] == ["joint_ct", "cartesian_ct", "jacobian_transpose"]
+        assert all(c.n_joints == nv for c in s.controllers)
+
+    return check
+
+
+SHIPPED_FACTS = {
+    "limits": _facts_limits,
+    "linearity": _facts_linearity,
+    "paper-table1-stiff": _facts_table1_stiff,
+    "two-arms-random": _facts_two_arms_random,
+    "ur5-random": _facts_arm("ur5", 6),
+    "xarm7-random": _facts_arm("xarm7", 7),
+}
+
+
+@pytest.mark.parametrize("name", SHIPPED_FACTS, ids=list(SHIPPED_FACTS))
+def test_the_shipped_scenarios_no_other_test_reads_parse_as_their_comments_say(name):
+    """Each of these shipped scenarios is read without error (robot built, configurations
+    solved, every controller constructed) and holds what its file says: its size, robot,
+    controllers, sweep points."""
+    from harness.campaign.scenario import load_campaign_scenario
+
+    scenario = load_campaign_scenario(f"scenarios/{name}.toml")
+    assert scenario.name == name
+    SHIPPED_FACTS[name](scenario)
