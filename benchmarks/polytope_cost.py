@@ -46,6 +46,12 @@ FORCE_BOX = Box.symmetric([20.0, 20.0, 20.0])
 WRENCH_BOX = Box.symmetric([20.0, 20.0, 20.0, 2.0, 2.0, 2.0])
 
 
+def _formula(H: np.ndarray | None) -> np.ndarray:
+    """A built-in's compliance formula (the three timed here all have one)."""
+    assert H is not None
+    return H
+
+
 def polytope_costs(configs: int, repeat: int) -> dict[str, object]:
     robot = load_robot()
     dynamics = PinocchioDynamics(robot)
@@ -58,13 +64,13 @@ def polytope_costs(configs: int, repeat: int) -> dict[str, object]:
         t0 = time.perf_counter()
         M, J = dynamics.mass_and_jacobian(q)
         t1 = time.perf_counter()
-        Hs = [c.compliance(M, J) for c in controllers]
+        Hs = [_formula(c.compliance(M, J)) for c in controllers]
         t2 = time.perf_counter()
         for H in Hs:
             zonotopes(H, FORCE_BOX).max_deviation()
         t3 = time.perf_counter()
         for c in controllers:
-            zonotopes(c.wrench_compliance(M, J), WRENCH_BOX).max_deviation()
+            zonotopes(_formula(c.wrench_compliance(M, J)), WRENCH_BOX).max_deviation()
         t4 = time.perf_counter()
         P = zonotopes(Hs[1], FORCE_BOX)
         points = np.concatenate([P.vertex_points * 1.01, P.vertex_points * 0.5], axis=1)  # 16 each
@@ -88,7 +94,7 @@ def polytope_costs(configs: int, repeat: int) -> dict[str, object]:
     except ImportError:
         return out
     M, J = dynamics.mass_and_jacobian(q)
-    Hs = [c.compliance(M, J) for c in controllers]
+    Hs = [_formula(c.compliance(M, J)) for c in controllers]
     start = time.perf_counter()
     for H in Hs:
         for i in range(len(q)):

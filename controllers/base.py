@@ -1,9 +1,39 @@
-"""What every controller provides: a batched control law and its static compliance."""
+"""What every controller provides: a batched control law, its gains declared once, and
+optionally a formula for its static compliance.
+
+The contract of a controller, which the harness relies on and ``tests/test_controller_contract.py``
+checks for every registered one:
+
+- **Gains** are declared once, in :attr:`Controller.gains` (and boolean :attr:`Controller.flags`):
+  the base class binds the constructor's arguments to them (positionally in declaration order,
+  or by name), fills the defaults, repeats scalars, checks lengths and signs, sets each as an
+  attribute of the instance, and writes the :meth:`Controller.resolved_gains` record.
+- :meth:`Controller.reset` starts a batch of ``n`` episodes holding their commanded
+  configurations q* (n, nv): the base class keeps them in :attr:`Controller.q_star`, sizes the
+  torque buffer :attr:`Controller.tau` (n, nv) and clears :attr:`Controller.failed`; a
+  controller that needs more (targets, gravity at q*) extends it and calls ``super().reset``.
+- :meth:`Controller.torque` receives the batch's kinematics (world frame, tool point: position
+  [m] (n, 3), orientation (n, 3, 3), Jacobian, linear rows first, (n, 6, nv), and the fields
+  named in :attr:`Controller.needs`), the joint positions [rad] and velocities [rad/s], (n, nv),
+  and the rows to compute; it returns joint torques [N·m], (n, nv), the rows of ``ids`` computed
+  and the others left as they were (the returned array may be :attr:`Controller.tau`, which the
+  next call overwrites: the caller copies what it keeps).
+- Between calls it may keep what :meth:`~Controller.reset` set (targets, gains, buffers), the
+  reference of :meth:`~Controller.track`, and caches that change no torque (a QP's warm start),
+  but no state that evolves with the calls (no integrator, no filter): the harness evaluates the
+  same law at arbitrary states, in any order, to predict its rest (finite differences, Newton).
+  The torque is a deterministic function of its arguments and of what ``reset`` set.
+- It must not read the simulator's state beyond its arguments (no ``MjData``, no batch): the
+  same code then runs on Pinocchio's kinematics for the predictions, and on a noisy, delayed or
+  filtered view of the plant in the simulation.
+- A compliance formula is optional: a controller whose :meth:`Controller.compliance` returns
+  None gets one computed from its ``torque`` (:mod:`harness.prediction.compliance`).
+"""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -16,7 +46,18 @@ from harness.robot.kinematics import BatchKinematics
 TASK = "task"
 JOINT = "joint"
 SCALAR = "scalar"
+GAIN_KINDS = (TASK, JOINT, SCALAR)
 TASK_DIM = 6
+
+
+class _Required:
+    """The default of a gain a scenario must set."""
+
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
 
 
 def gain_length(kind: str, n_joints: int) -> int:
@@ -54,47 +95,211 @@ def gain_matrix(values: object, size: int, name: str) -> np.ndarray:
     return array.copy()
 
 
+@dataclass(frozen=True)
+class Gain:
+    """One gain of a controller, declared once: parsed, checked and recorded by :class:`Controller`.
+
+    Attributes:
+        name: its key in a scenario's ``[controllers.<name>]`` table, its constructor keyword
+            and the attribute that holds it.
+        kind: :data:`TASK` (6 values: x, y, z, then rotation), :data:`JOINT` (one per joint) or
+            :data:`SCALAR` (one number); a single number is repeated over the gain's length.
+        unit: its SI unit, e.g. ``"1/s²"``, ``"N·m/rad"``; a task gain's translation unit, then
+            its rotation's after a comma when they differ (``"N/m, N·m/rad"``).
+        default: the value when none is given: a number, or the gain's length of them; None:
+            the controller computes it (critical damping), :attr:`computed` saying how;
+            :data:`REQUIRED`: it must be given.
+        positive: it must be > 0 (otherwise >= 0).
+        stiffness: it is a stiffness, the compliance falling as it grows: the gains-for-a-
+            tolerance search (:mod:`harness.prediction.gains`) tunes it.
+        computed: what a None value stands for, written in :meth:`Controller.resolved_gains`
+            while the value stays None.
+        matrix: it may also be a full m × m matrix (m its length), or one per simulation,
+            (k, m, m), given in code only (no scenario gives one); no sign check then.
+    """
+
+    name: str
+    kind: str
+    unit: str
+    default: Any = REQUIRED
+    positive: bool = False
+    stiffness: bool = False
+    computed: str = ""
+    matrix: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in GAIN_KINDS:
+            raise ValueError(
+                f"gain {self.name}: kind must be one of {', '.join(GAIN_KINDS)}, got {self.kind!r}"
+            )
+
+    @property
+    def required(self) -> bool:
+        """Whether a scenario must set it."""
+        return self.default is REQUIRED
+
+    def length(self, n_joints: int) -> int:
+        """Its number of values for an arm of ``n_joints``."""
+        return gain_length(self.kind, n_joints)
+
+    def parse(self, value: Any, n_joints: int) -> np.ndarray | float:
+        """The gain's value as the controller holds it: a vector of its length, a float for a
+        scalar gain, or a matrix for a :attr:`matrix` gain given as one.
+
+        Raises:
+            ValueError: a wrong number of values, a value that is not finite, or of the wrong sign.
+        """
+        length = self.length(n_joints)
+        if self.matrix and np.ndim(value) >= 2:
+            return gain_matrix(value, length, self.name)
+        vector = gain_vector(value, length, self.name)
+        if not np.isfinite(vector).all():
+            raise ValueError(f"gain {self.name} must be finite, got {vector.tolist()}")
+        if np.any(vector <= 0 if self.positive else vector < 0):
+            bound = "> 0" if self.positive else ">= 0"
+            raise ValueError(f"gain {self.name} must be {bound}, got {vector.tolist()}")
+        return float(vector[0]) if self.kind == SCALAR else vector
+
+
+@dataclass(frozen=True)
+class Flag:
+    """A yes/no option of a controller (a scenario writes ``true`` or ``false``).
+
+    Attributes:
+        name: its scenario key, constructor keyword and attribute.
+        default: its value when not given.
+        doc: what it switches, in a few words.
+    """
+
+    name: str
+    default: bool
+    doc: str = ""
+
+
+def _record(value: object) -> object:
+    """A gain's value, JSON-ready."""
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
 class Controller(ABC):
     """A torque controller holding a batch of episodes at their commanded configurations.
 
+    A subclass declares its :attr:`gains` (and :attr:`flags`), what it reads (:attr:`needs`)
+    and its law (:meth:`torque`); see the module's docstring for the contract. Its constructor
+    takes the robot's joints, then the gains, positionally in declaration order or by name.
+
     Attributes:
-        name: the controller's name in scenarios and in the data.
-        gains: the gains a scenario may set, each with its kind, :data:`TASK` (6 values) or
-            :data:`JOINT` (one per joint); a scalar is repeated. ``kp`` is required, the others
-            have defaults.
+        name: the name the harness registers it under (``pyproject.toml``'s entry point), for
+            messages; optional for a plugin.
+        gains: the gains a scenario may set (see :class:`Gain`).
+        flags: its yes/no options (see :class:`Flag`).
         needs: the fields of :class:`~harness.robot.kinematics.BatchKinematics` the control law
             reads beyond the tool pose and Jacobian (see :data:`harness.robot.kinematics.NEEDS`).
         step_needs: those it reads at every step when fewer than ``needs`` (which includes what
             :meth:`reset` reads); None: ``needs``.
+        takes_limits: whether the constructor takes the robot's joint limits and the control
+            period (keywords ``limits`` and ``dt``).
+        tracks: whether the law follows a moving reference (:meth:`track`).
+        reduces_to: the registered controller whose law this one is when none of its
+            constraints is active (the campaign's summary compares the two); None.
+        q_star: the commanded configurations of the batch [rad], (n, nv), from :meth:`reset`.
+        tau: the torque buffer [N·m], (n, nv).
+        failed: whether the law could not be computed for a simulation (a QP that failed),
+            since the reset, (n,).
     """
 
-    name: ClassVar[str]
-    gains: ClassVar[Mapping[str, str]]
-    needs: ClassVar[frozenset[str]]
-    # Whether the constructor takes the robot's joint limits and the control period
-    # (keywords ``limits`` and ``dt``).
+    name: ClassVar[str] = ""
+    gains: ClassVar[tuple[Gain, ...]] = ()
+    flags: ClassVar[tuple[Flag, ...]] = ()
+    needs: ClassVar[frozenset[str]] = frozenset()
     takes_limits: ClassVar[bool] = False
-    # The gains that must be > 0 (the others must be >= 0).
-    positive_gains: ClassVar[frozenset[str]] = frozenset({"kp"})
     step_needs: ClassVar[frozenset[str] | None] = None
-    # Whether the law follows a moving reference (:meth:`track`).
     tracks: ClassVar[bool] = True
+    reduces_to: ClassVar[str | None] = None
 
-    def __init__(self, n_joints: int, **gains: Any) -> None:
-        """Args: n_joints: the robot's joints; gains: as :attr:`gains` names them."""
+    def __init__(self, n_joints: int, *values: Any, **named: Any) -> None:
+        """Args: n_joints: the robot's joints; values, named: the gains and flags, positionally
+        in the order of :attr:`gains` or by name.
+
+        Raises:
+            TypeError: an unknown or repeated argument, or a required gain missing.
+            ValueError: a gain of the wrong length or sign, or not finite.
+        """
+        cls = type(self)
+        if len(values) > len(cls.gains):
+            raise TypeError(f"{cls.__name__} takes {len(cls.gains)} gains positionally, got {len(values)}")
+        given = dict(zip((g.name for g in cls.gains), values, strict=False))
+        for key, value in named.items():
+            if key in given:
+                raise TypeError(f"{cls.__name__} got gain {key!r} twice")
+            given[key] = value
+        known = {g.name for g in cls.gains} | {f.name for f in cls.flags}
+        unknown = sorted(set(given) - known)
+        if unknown:
+            raise TypeError(
+                f"{cls.__name__} has no gain {unknown[0]!r}; its gains: {', '.join(sorted(known))}"
+            )
         self.n_joints = n_joints
-        self._q_star = np.zeros((0, n_joints))
-        self._tau = np.zeros((0, n_joints))
-        self._all = np.zeros(0, dtype=np.int64)
+        for gain in cls.gains:
+            value = given.get(gain.name, gain.default)
+            if value is REQUIRED:
+                raise TypeError(f"{cls.__name__} needs gain {gain.name!r}")
+            setattr(self, gain.name, None if value is None else gain.parse(value, n_joints))
+        for flag in cls.flags:
+            value = given.get(flag.name, flag.default)
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"flag {flag.name} must be true or false, got {value!r}")
+            setattr(self, flag.name, bool(value))
+        self.q_star = np.zeros((0, n_joints))
+        self.tau = np.zeros((0, n_joints))
         self.failed = np.zeros(0, dtype=bool)
+        self._all = np.zeros(0, dtype=np.int64)
         self._reference: Reference | None = None
 
-    def _start(self, q_star: np.ndarray) -> None:
-        """Hold ``q_star`` (n, nv): the commanded configurations, the torque buffer, and
-        :attr:`failed`: whether the law could not be computed for a simulation (a QP that
-        failed), since the reset."""
-        self._q_star = np.ascontiguousarray(q_star, dtype=float).copy()
-        self._tau = np.zeros_like(self._q_star)
+    @classmethod
+    def gain(cls, name: str) -> Gain:
+        """The declaration of gain ``name``.
+
+        Raises:
+            KeyError: it has no such gain.
+        """
+        for gain in cls.gains:
+            if gain.name == name:
+                return gain
+        raise KeyError(name)
+
+    @classmethod
+    def has_compliance_formula(cls) -> bool:
+        """Whether it gives its force compliance by formula (defines :meth:`compliance`)."""
+        return cls.compliance is not Controller.compliance
+
+    @classmethod
+    def stiffness_gains(cls) -> tuple[Gain, ...]:
+        """The gains declared as stiffnesses, in declaration order."""
+        return tuple(g for g in cls.gains if g.stiffness)
+
+    def resolved_gains(self) -> dict[str, object]:
+        """Every gain in force, defaults and critical damping included, and every flag, for the
+        manifest (what a None gain stands for, :attr:`Gain.computed`, while it stays None)."""
+        record: dict[str, object] = {}
+        for gain in type(self).gains:
+            value = getattr(self, gain.name)
+            record[gain.name] = gain.computed if value is None else _record(value)
+        for flag in type(self).flags:
+            record[flag.name] = getattr(self, flag.name)
+        return record
+
+    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
+        """Start a batch of episodes holding the commanded configurations: :attr:`q_star`, the
+        torque buffer :attr:`tau` and :attr:`failed` sized for the batch.
+
+        Args:
+            q_star: commanded joint configurations [rad], (n, nv).
+            kin: the batch's kinematics at those configurations (tool pose targets are read
+                from it).
+        """
+        self.q_star = np.ascontiguousarray(q_star, dtype=float).copy()
+        self.tau = np.zeros_like(self.q_star)
         self._all = np.arange(len(q_star))
         self.failed = np.zeros(len(q_star), dtype=bool)
 
@@ -105,23 +310,9 @@ class Controller(ABC):
         computed without the zero terms."""
         self._reference = reference
 
-    def _rows(self, ids: np.ndarray | None) -> np.ndarray:
-        """The simulations a torque call computes: ``ids``, or all of them."""
+    def rows(self, ids: np.ndarray | None) -> np.ndarray:
+        """The simulations a torque call computes: ``ids``, or all of them (int64 indices)."""
         return self._all if ids is None else ids
-
-    @abstractmethod
-    def resolved_gains(self) -> dict[str, object]:
-        """Every gain in force, defaults and critical damping included, for the manifest."""
-
-    @abstractmethod
-    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        """Start a batch of episodes holding the commanded configurations.
-
-        Args:
-            q_star: commanded joint configurations [rad], (n, nv).
-            kin: the batch's kinematics at those configurations (tool pose targets are read
-                from it).
-        """
 
     @abstractmethod
     def torque(
@@ -130,18 +321,21 @@ class Controller(ABC):
         """Joint torques [N·m], (n, nv), from the current state of the batch.
 
         Args:
-            kin: the batch's kinematics.
+            kin: the batch's kinematics (world frame, at the tool point; the fields of
+                :attr:`needs` current).
             qpos, qvel: joint positions [rad] and velocities [rad/s], (n, nv).
             ids: the simulations to compute (int64 indices); all when None. The rows of the
                 others are left as they were.
 
         Returns:
-            The controller's torque buffer, overwritten by the next call.
+            The torques, rows ``ids`` computed: the controller's buffer :attr:`tau` as a rule,
+            overwritten by the next call.
         """
 
-    @abstractmethod
-    def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
-        """Static compliance H of the tool point [m/N], (k, 3, 3).
+    def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray | None:
+        """Static compliance H of the tool point [m/N], (k, 3, 3), by formula; None (the
+        default): no formula, the harness computes it from :meth:`torque`
+        (:func:`harness.prediction.compliance.tangent_compliance`).
 
         Args:
             M: joint-space inertia [kg·m²], (k, nv, nv).
@@ -149,11 +343,14 @@ class Controller(ABC):
 
         Returns:
             H such that the static deviation of the tool point is ``H f`` for a force ``f``
-            [N] applied at the tool point (world frame, position only).
+            [N] applied at the tool point (world frame, position only), to first order at the
+            configuration the controller holds.
         """
+        return None
 
-    def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
-        """Static compliance of the tool point to a whole wrench [m/N, m/(N·m)], (k, 3, 6).
+    def wrench_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray | None:
+        """Static compliance of the tool point to a whole wrench [m/N, m/(N·m)], (k, 3, 6), by
+        formula; None: none (computed from :meth:`torque`).
 
         Args:
             M: joint-space inertia [kg·m²], (k, nv, nv).
@@ -164,10 +361,11 @@ class Controller(ABC):
             ``H w`` for a wrench ``w = (f, τ)`` applied at the tool point, force [N] then
             torque [N·m], both in world axes. Its first three columns are :meth:`compliance`.
         """
-        raise NotImplementedError(f"controller {self.name!r} gives no wrench compliance")
+        return None
 
-    def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
-        """Static compliance of the whole tool pose to a whole wrench, (k, 6, 6).
+    def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray | None:
+        """Static compliance of the whole tool pose to a whole wrench, (k, 6, 6), by formula;
+        None: none (computed from :meth:`torque`).
 
         Args:
             M: joint-space inertia [kg·m²], (k, nv, nv).
@@ -180,7 +378,22 @@ class Controller(ABC):
             Its inverse is the tool's 6-D stiffness, the ``K_i`` that several arms holding
             one object sum (eq. 21), once moved to a common point.
         """
-        raise NotImplementedError(f"controller {self.name!r} gives no pose compliance")
+        return None
+
+    def stiffness_parts(self, M: np.ndarray, J_world_tcp: np.ndarray, wrench: bool) -> np.ndarray | None:
+        """The compliance's dependence on the stiffness gains, when it is H = Σ_j G_j / k_j over
+        the values k_j of :meth:`stiffness_gains` (the other gains fixed); None (the default):
+        it is not, or not known, and the gains-for-a-tolerance search is numerical.
+
+        Args:
+            M: joint-space inertia at one configuration [kg·m²], (nv, nv).
+            J_world_tcp: world-aligned tool Jacobian there, linear rows first, (6, nv).
+            wrench: the compliance to a wrench (m = 6) instead of a force (m = 3).
+
+        Returns:
+            G, (number of stiffness values, 3, m).
+        """
+        return None
 
 
 @dataclass(frozen=True)

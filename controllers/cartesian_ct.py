@@ -27,8 +27,6 @@ arm that compensates another's loss of stiffness (eq. 23) are. Eq. 13 holds as i
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from types import MappingProxyType
 from typing import ClassVar
 
 import numpy as np
@@ -39,11 +37,10 @@ from controllers.base import (
     TASK,
     TASK_DIM,
     Controller,
+    Gain,
     ToolPoseTarget,
     critical_damping,
     critical_damping_full,
-    gain_matrix,
-    gain_vector,
 )
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 from harness.simulation.small_linalg import (
@@ -75,63 +72,44 @@ class CartesianComputedTorque(Controller):
 
     name = "cartesian_ct"
     needs = frozenset((TWIST, JDOT_QDOT, MASS_MATRIX, BIAS))
-    gains: ClassVar[Mapping[str, str]] = MappingProxyType(
-        {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
+    gains: ClassVar[tuple[Gain, ...]] = (
+        Gain("kp", TASK, "1/s²", positive=True, stiffness=True, matrix=True),
+        Gain("kd", TASK, "1/s", None, computed="critical: 2 K_Px^½ per simulation", matrix=True),
+        Gain("posture_kp", JOINT, "1/s²", 100.0),
+        Gain("posture_kd", JOINT, "1/s", None, computed="critical: 2√posture_kp"),
     )
+    kp: np.ndarray
+    kd: np.ndarray | None
+    posture_kp: np.ndarray
+    posture_kd: np.ndarray
 
-    def __init__(
-        self,
-        n_joints: int,
-        kp: float | Sequence[float] | Sequence[Sequence[float]] | np.ndarray,
-        kd: float | Sequence[float] | Sequence[Sequence[float]] | np.ndarray | None = None,
-        posture_kp: float | Sequence[float] = 100.0,
-        posture_kd: float | Sequence[float] | None = None,
-    ) -> None:
-        super().__init__(n_joints)
-        self.full_gains = np.ndim(kp) >= 2
-        if self.full_gains:
-            self.kp = gain_matrix(kp, TASK_DIM, "kp")
-            if kd is not None:
-                self.kd = gain_matrix(kd, TASK_DIM, "kd")
-            elif self.kp.ndim == 2:
-                self.kd = critical_damping_full(self.kp)
-            else:
-                self.kd = np.zeros(0)  # per simulation: computed by reset
-            self._kd_critical = kd is None
-            self._gain_rows = (np.zeros((0, 6, 6)), np.zeros((0, 6, 6)))
-        else:
-            self.kp = gain_vector(kp, TASK_DIM, "kp")  # type: ignore[arg-type]
-            self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, TASK_DIM, "kd")  # type: ignore[arg-type]
-        self.posture_kp = gain_vector(posture_kp, n_joints, "posture_kp")
-        self.posture_kd = (
-            critical_damping(self.posture_kp)
-            if posture_kd is None
-            else gain_vector(posture_kd, n_joints, "posture_kd")
-        )
+    def __init__(self, n_joints: int, *gains: object, **named: object) -> None:
+        super().__init__(n_joints, *gains, **named)
+        self.full_gains = self.kp.ndim >= 2
+        if self.full_gains and self.kd is not None and self.kd.ndim < 2:
+            raise ValueError(f"with a full kp, kd is a full matrix too, got shape {self.kd.shape}")
+        if not self.full_gains and self.kd is not None and self.kd.ndim >= 2:
+            raise ValueError(f"with a diagonal kp, kd is diagonal too, got shape {self.kd.shape}")
+        if self.kd is None and self.kp.ndim == 1:
+            self.kd = critical_damping(self.kp)
+        elif self.kd is None and self.kp.ndim == 2:
+            self.kd = critical_damping_full(self.kp)
+        # per-simulation kp without kd: critical damping computed by reset, for its batch
+        self._gain_rows = (np.zeros((0, 6, 6)), np.zeros((0, 6, 6)))
+        if self.posture_kd is None:
+            self.posture_kd = critical_damping(self.posture_kp)
         self.has_null_space = n_joints > TASK_DIM
         self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
-    def resolved_gains(self) -> dict[str, object]:
-        return {
-            "kp": self.kp.tolist(),
-            "kd": self.kd.tolist() if len(self.kd) else "critical: 2 K_Px^½ per simulation",
-            "posture_kp": self.posture_kp.tolist(),
-            "posture_kd": self.posture_kd.tolist(),
-        }
-
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        self._start(q_star)
+        super().reset(q_star, kin)
         self._target = ToolPoseTarget.hold(kin)
         if self.full_gains:
             n = len(q_star)
             if self.kp.ndim == 3 and len(self.kp) != n:
                 raise ValueError(f"{len(self.kp)} gain matrices for a batch of {n} simulations")
-            if self.kp.ndim == 3 and self._kd_critical and len(self.kd) != n:
-                self.kd = critical_damping_full(self.kp)
-            self._gain_rows = (
-                np.broadcast_to(self.kp, (n, 6, 6)),
-                np.broadcast_to(self.kd, (n, 6, 6)),
-            )
+            kd = critical_damping_full(self.kp) if self.kd is None else self.kd
+            self._gain_rows = (np.broadcast_to(self.kp, (n, 6, 6)), np.broadcast_to(kd, (n, 6, 6)))
 
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
@@ -141,7 +119,7 @@ class CartesianComputedTorque(Controller):
             raise ValueError("with full gain matrices the Cartesian controller holds its pose only")
         kernel = _cartesian_kernel_full_gains(self.n_joints) if self.full_gains else None
         (kernel or _cartesian_kernel(self.n_joints, ref is not None))(
-            self._rows(ids),
+            self.rows(ids),
             kin.J_world_tcp,
             kin.twist,
             kin.Jdot_qdot,
@@ -153,17 +131,17 @@ class CartesianComputedTorque(Controller):
             self._target.R_world if ref is None else ref.R_world,
             qpos,
             qvel,
-            self._q_star if ref is None else ref.q,
+            self.q_star if ref is None else ref.q,
             *(self._gain_rows if self.full_gains else (self.kp, self.kd)),
             self.posture_kp,
             self.posture_kd,
-            self._tau,
+            self.tau,
             NO_VECTORS if ref is None else ref.twist,
             NO_VECTORS if ref is None else ref.acc,
             NO_VECTORS if ref is None else ref.qd,
             NO_VECTORS if ref is None else ref.qdd,
         )
-        return self._tau
+        return self.tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         if self.full_gains:
@@ -190,6 +168,24 @@ class CartesianComputedTorque(Controller):
         if self.full_gains:
             return np.linalg.solve(np.broadcast_to(self.kp, A.shape), A)
         return A / self.kp[:, None]
+
+    def stiffness_parts(self, M: np.ndarray, J_world_tcp: np.ndarray, wrench: bool) -> np.ndarray | None:
+        """Eq. 13 is diag(1/k) A, A = (J M⁻¹ Jᵀ)_{1:3, :}: part i is row i of A alone, for the
+        three translational gains; the rotational ones move no tool point (zero parts). None
+        with full gain matrices."""
+        if self.full_gains:
+            return None
+        unit = type(self)(self.n_joints, kp=[1.0] * TASK_DIM)
+        compliance = unit.wrench_compliance if wrench else unit.compliance
+        return row_parts(compliance(M[None], J_world_tcp[None])[0])
+
+
+def row_parts(A: np.ndarray) -> np.ndarray:
+    """The parts G_i = e_i A_i, (6, 3, m), of a compliance diag(1/k_1..3) A (3, m) over six task
+    gains, the rotational three with zero parts."""
+    G = np.zeros((TASK_DIM, 3, A.shape[1]))
+    G[np.arange(3), np.arange(3)] = A
+    return G
 
 
 @kernel_cache

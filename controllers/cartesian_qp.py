@@ -46,13 +46,12 @@ The static compliance is eq. 13's, as for ``cartesian_ct``, when no constraint i
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from types import MappingProxyType
+import dataclasses
 from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, SCALAR, TASK, Reference, ToolPoseTarget, gain_vector
+from controllers.base import JOINT, SCALAR, Gain, Reference
 from controllers.cartesian_ct import CartesianComputedTorque
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 from harness.robot.kinematics import pose_error as pose_error_numpy
@@ -93,41 +92,29 @@ class CartesianQP(CartesianComputedTorque):
 
     name = "cartesian_qp"
     needs = frozenset((TWIST, JDOT_QDOT, MASS_MATRIX, BIAS))
-    gains: ClassVar[Mapping[str, str]] = MappingProxyType(
-        {
-            "kp": TASK,
-            "kd": TASK,
-            "posture_kp": JOINT,
-            "posture_kd": JOINT,
-            "omega_reg": SCALAR,
-            "reg_kd": JOINT,
-            "limit_damper": SCALAR,
-        }
+    gains: ClassVar[tuple[Gain, ...]] = (
+        # cartesian_ct's, diagonal only: the QP's kernel takes no full gain matrix
+        *(dataclasses.replace(g, matrix=False) for g in CartesianComputedTorque.gains),
+        Gain("omega_reg", SCALAR, "1/kg", 1e-9, positive=True),
+        Gain("reg_kd", JOINT, "N·m·s/rad", 0.0),
+        Gain("limit_damper", SCALAR, "s", 0.05, positive=True),
     )
     takes_limits = True
     tracks = False  # its QP holds the pose of reset(); moves are cartesian_ct's
-    positive_gains = frozenset({"kp", "omega_reg", "limit_damper"})
+    reduces_to = "cartesian_ct"  # without an active constraint, but for its regularisation's bias
+    omega_reg: float
+    reg_kd: np.ndarray
+    limit_damper: float
 
     def __init__(
         self,
         n_joints: int,
-        kp: float | Sequence[float],
-        kd: float | Sequence[float] | None = None,
-        posture_kp: float | Sequence[float] = 100.0,
-        posture_kd: float | Sequence[float] | None = None,
-        omega_reg: float | Sequence[float] = 1e-9,
-        reg_kd: float | Sequence[float] = 0.0,
-        limit_damper: float | Sequence[float] = 0.05,
-        *,
+        *gains: object,
         limits: JointLimits | None = None,
         dt: float | None = None,
+        **named: object,
     ) -> None:
-        super().__init__(n_joints, kp, kd, posture_kp, posture_kd)
-        self.omega_reg = float(gain_vector(omega_reg, 1, "omega_reg")[0])
-        self.reg_kd = gain_vector(reg_kd, n_joints, "reg_kd")
-        self.limit_damper = float(gain_vector(limit_damper, 1, "limit_damper")[0])
-        if self.omega_reg <= 0:
-            raise ValueError(f"omega_reg must be > 0, got {self.omega_reg}")
+        super().__init__(n_joints, *gains, **named)
         if dt is not None and self.limit_damper < dt:
             raise ValueError(
                 f"limit_damper must be at least one control period ({dt} s), got {self.limit_damper}"
@@ -140,9 +127,6 @@ class CartesianQP(CartesianComputedTorque):
 
     def resolved_gains(self) -> dict[str, object]:
         return super().resolved_gains() | {
-            "omega_reg": self.omega_reg,
-            "reg_kd": self.reg_kd.tolist(),
-            "limit_damper": self.limit_damper,
             "limits": None if self.limits is None else self.limits.resolved(),
         }
 
@@ -155,8 +139,7 @@ class CartesianQP(CartesianComputedTorque):
             raise ValueError(
                 "cartesian_qp needs the robot's joint limits and the control period (limits, dt)"
             )
-        self._start(q_star)
-        self._target = ToolPoseTarget.hold(kin)
+        super().reset(q_star, kin)
         self._active = np.zeros((len(q_star), self.n_joints), dtype=np.int64)
         self._n_active = np.zeros((len(q_star), 1), dtype=np.int64)
         self.iterations = np.zeros(len(q_star), dtype=np.int64)
@@ -167,7 +150,7 @@ class CartesianQP(CartesianComputedTorque):
         limits = self.limits
         assert limits is not None and self.dt is not None  # checked at reset
         _qp_kernel(self.n_joints)(
-            self._rows(ids),
+            self.rows(ids),
             kin.J_world_tcp,
             kin.twist,
             kin.Jdot_qdot,
@@ -179,7 +162,7 @@ class CartesianQP(CartesianComputedTorque):
             self._target.R_world,
             qpos,
             qvel,
-            self._q_star,
+            self.q_star,
             self.kp,
             self.kd,
             self.posture_kp if self.has_null_space else np.zeros(self.n_joints),
@@ -196,9 +179,9 @@ class CartesianQP(CartesianComputedTorque):
             self._n_active,
             self.iterations,
             self.failed,
-            self._tau,
+            self.tau,
         )
-        return self._tau
+        return self.tau
 
 
 @kernel_cache
@@ -352,7 +335,7 @@ def qp_problem(
     b = controller.kp * e - controller.kd * kin.twist - kin.Jdot_qdot
     posture = controller.has_null_space
     qdd_p = (
-        (controller.posture_kp * (controller._q_star - qpos) - controller.posture_kd * qvel)
+        (controller.posture_kp * (controller.q_star - qpos) - controller.posture_kd * qvel)
         if posture
         else 0.0 * qpos
     )

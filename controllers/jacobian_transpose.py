@@ -20,13 +20,12 @@ or fewer has no null space (P = 0): the posture is not computed and its gains ar
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from types import MappingProxyType
 from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, NO_VECTORS, TASK, TASK_DIM, Controller, ToolPoseTarget, gain_vector
+from controllers.base import JOINT, NO_VECTORS, TASK, TASK_DIM, Controller, Gain, ToolPoseTarget
+from controllers.cartesian_ct import row_parts
 from harness.robot.kinematics import GRAVITY, MASS_MATRIX, TWIST, BatchKinematics
 from harness.simulation.small_linalg import cholesky, cholesky_solve, jit, kernel_cache, pose_error
 
@@ -52,38 +51,25 @@ class JacobianTranspose(Controller):
     # M only at reset, for the critical damping; the control law itself is model-free.
     needs = frozenset((TWIST, GRAVITY, MASS_MATRIX))
     step_needs = frozenset((TWIST, GRAVITY))
-    gains: ClassVar[Mapping[str, str]] = MappingProxyType(
-        {"kp": TASK, "kd": TASK, "posture_kp": JOINT, "posture_kd": JOINT}
+    gains: ClassVar[tuple[Gain, ...]] = (
+        Gain("kp", TASK, "N/m, N·m/rad", positive=True, stiffness=True),
+        Gain("kd", TASK, "N·s/m, N·m·s/rad", None, computed="critical: 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ at q*"),
+        Gain("posture_kp", JOINT, "N·m/rad", 10.0),
+        Gain("posture_kd", JOINT, "N·m·s/rad", 10.0),
     )
+    kp: np.ndarray
+    kd: np.ndarray | None
+    posture_kp: np.ndarray
+    posture_kd: np.ndarray
 
-    def __init__(
-        self,
-        n_joints: int,
-        kp: float | Sequence[float],
-        kd: float | Sequence[float] | None = None,
-        posture_kp: float | Sequence[float] = 10.0,
-        posture_kd: float | Sequence[float] = 10.0,
-    ) -> None:
-        super().__init__(n_joints)
-        self.kp = gain_vector(kp, TASK_DIM, "kp")
-        self.kd = None if kd is None else gain_vector(kd, TASK_DIM, "kd")
-        self.posture_kp = gain_vector(posture_kp, n_joints, "posture_kp")
-        self.posture_kd = gain_vector(posture_kd, n_joints, "posture_kd")
+    def __init__(self, n_joints: int, *gains: object, **named: object) -> None:
+        super().__init__(n_joints, *gains, **named)
         self.has_null_space = n_joints > TASK_DIM
         self._D = np.zeros((0, 6, 6))
         self._target = ToolPoseTarget(np.zeros((0, 3)), np.zeros((0, 3, 3)))
 
-    def resolved_gains(self) -> dict[str, object]:
-        kd = "critical: 2 Λ^½ (Λ^-½ K Λ^-½)^½ Λ^½ at q*" if self.kd is None else self.kd.tolist()
-        return {
-            "kp": self.kp.tolist(),
-            "kd": kd,
-            "posture_kp": self.posture_kp.tolist(),
-            "posture_kd": self.posture_kd.tolist(),
-        }
-
     def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        self._start(q_star)
+        super().reset(q_star, kin)
         self._target = ToolPoseTarget.hold(kin)
         if self.kd is None:
             J = kin.J_world_tcp
@@ -97,7 +83,7 @@ class JacobianTranspose(Controller):
     ) -> np.ndarray:
         ref = self._reference
         _jacobian_transpose_kernel(self.n_joints, ref is not None)(
-            self._rows(ids),
+            self.rows(ids),
             kin.J_world_tcp,
             kin.twist,
             kin.gravity,
@@ -107,16 +93,16 @@ class JacobianTranspose(Controller):
             self._target.R_world if ref is None else ref.R_world,
             qpos,
             qvel,
-            self._q_star if ref is None else ref.q,
+            self.q_star if ref is None else ref.q,
             self.kp,
             self._D,
             self.posture_kp,
             self.posture_kd,
-            self._tau,
+            self.tau,
             NO_VECTORS if ref is None else ref.twist,
             NO_VECTORS if ref is None else ref.qd,
         )
-        return self._tau
+        return self.tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         H = np.diag(1.0 / self.kp[:3])
@@ -132,6 +118,11 @@ class JacobianTranspose(Controller):
     def pose_compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         """Eq. 18 on the whole pose, K_Px⁻¹: at rest K (x* ⊖ x) = −w coordinate by coordinate."""
         return np.broadcast_to(np.diag(1.0 / self.kp), (len(M), 6, 6)).copy()
+
+    def stiffness_parts(self, M: np.ndarray, J_world_tcp: np.ndarray, wrench: bool) -> np.ndarray:
+        """Eq. 18 is diag(1/k) [I 0]: part i is e_i e_iᵀ for the translational gains, zero for
+        the rotational ones."""
+        return row_parts(np.eye(3, 6 if wrench else 3))
 
 
 def _sqrtm_spd(A: np.ndarray) -> np.ndarray:

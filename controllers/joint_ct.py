@@ -14,13 +14,11 @@ the forward kinematics.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from types import MappingProxyType
 from typing import ClassVar
 
 import numpy as np
 
-from controllers.base import JOINT, NO_VECTORS, Controller, critical_damping, gain_vector
+from controllers.base import JOINT, NO_VECTORS, Controller, Gain, critical_damping
 from harness.robot.kinematics import BIAS, MASS_MATRIX, BatchKinematics
 from harness.simulation.small_linalg import jit, kernel_cache
 
@@ -36,20 +34,17 @@ class JointComputedTorque(Controller):
 
     name = "joint_ct"
     needs = frozenset((MASS_MATRIX, BIAS))
-    gains: ClassVar[Mapping[str, str]] = MappingProxyType({"kp": JOINT, "kd": JOINT})
+    gains: ClassVar[tuple[Gain, ...]] = (
+        Gain("kp", JOINT, "1/s²", positive=True, stiffness=True),
+        Gain("kd", JOINT, "1/s", None, computed="critical: 2√kp"),
+    )
+    kp: np.ndarray
+    kd: np.ndarray
 
-    def __init__(
-        self, n_joints: int, kp: float | Sequence[float], kd: float | Sequence[float] | None = None
-    ) -> None:
-        super().__init__(n_joints)
-        self.kp = gain_vector(kp, n_joints, "kp")
-        self.kd = critical_damping(self.kp) if kd is None else gain_vector(kd, n_joints, "kd")
-
-    def resolved_gains(self) -> dict[str, object]:
-        return {"kp": self.kp.tolist(), "kd": self.kd.tolist()}
-
-    def reset(self, q_star: np.ndarray, kin: BatchKinematics) -> None:
-        self._start(q_star)
+    def __init__(self, n_joints: int, *gains: object, **named: object) -> None:
+        super().__init__(n_joints, *gains, **named)
+        if self.kd is None:
+            self.kd = critical_damping(self.kp)
 
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
@@ -57,12 +52,12 @@ class JointComputedTorque(Controller):
         ref = self._reference
         if ref is None:
             _joint_kernel(self.n_joints, False)(
-                self._rows(ids), kin.M, kin.bias, qpos, qvel, self._q_star, self.kp, self.kd, self._tau,
+                self.rows(ids), kin.M, kin.bias, qpos, qvel, self.q_star, self.kp, self.kd, self.tau,
                 NO_VECTORS, NO_VECTORS,
             )  # fmt: skip
         else:
             _joint_kernel(self.n_joints, True)(
-                self._rows(ids),
+                self.rows(ids),
                 kin.M,
                 kin.bias,
                 qpos,
@@ -70,11 +65,11 @@ class JointComputedTorque(Controller):
                 ref.q,
                 self.kp,
                 self.kd,
-                self._tau,
+                self.tau,
                 ref.qd,
                 ref.qdd,
             )
-        return self._tau
+        return self.tau
 
     def compliance(self, M: np.ndarray, J_world_tcp: np.ndarray) -> np.ndarray:
         J = J_world_tcp[:, :3, :]
@@ -90,6 +85,12 @@ class JointComputedTorque(Controller):
         """Eq. 8 on the whole pose, J K_Pq⁻¹ M⁻¹ Jᵀ (first order in the joint deviation)."""
         dq_per_w = np.linalg.solve(M, J_world_tcp.transpose(0, 2, 1)) / self.kp[:, None]
         return np.matmul(J_world_tcp, dq_per_w)
+
+    def stiffness_parts(self, M: np.ndarray, J_world_tcp: np.ndarray, wrench: bool) -> np.ndarray:
+        """G_j = J_p,:j (M⁻¹ Jᵀ)_j,:, (nv, 3, m): eq. 8 is Σ_j G_j / k_j, each part of rank one."""
+        J_load = J_world_tcp if wrench else J_world_tcp[:3]
+        MinvJt = np.linalg.solve(M, J_load.T)  # (nv, m)
+        return np.einsum("ij,jm->jim", J_world_tcp[:3], MinvJt)
 
 
 @kernel_cache

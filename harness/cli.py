@@ -22,10 +22,16 @@ PAPER_STATIC = {"x": (0.16, 4.61), "y": (0.20, 5.67), "z": (0.10, 3.59)}
 PAPER_CONTROLLER = "cartesian_ct"
 
 
+def _name_width(names: Any) -> int:
+    """The controller column's width: 20, or more for a longer name (a plugin's)."""
+    return max([20, *(len(str(name)) + 2 for name in names)])
+
+
 def summary_table(summary: dict[str, Any]) -> str:
     """The end-of-campaign table: kept counts and static errors [µm] beside the paper's."""
+    w = _name_width(summary["controllers"])
     header = (
-        f"{'controller':<20}{'axis':<6}{'kept':>6}{'n':>7}"
+        f"{'controller':<{w}}{'axis':<6}{'kept':>6}{'n':>7}"
         f"{'online med':>12}{'online IQR':>12}{'apriori med':>13}{'apriori IQR':>13}"
         f"{'exact med':>12}{'exact IQR':>12}{'|dev| med':>11}"
         f"{'paper med':>11}{'paper IQR':>11}"
@@ -43,7 +49,7 @@ def summary_table(summary: dict[str, Any]) -> str:
             exact = stats.get("exact", {"median": math.nan, "iqr": math.nan})
             paper = PAPER_STATIC.get(axis) if controller == PAPER_CONTROLLER else None
             lines.append(
-                f"{controller:<20}{axis:<6}{entry['kept_configs']:>6}{online['n']:>7}"
+                f"{controller:<{w}}{axis:<6}{entry['kept_configs']:>6}{online['n']:>7}"
                 f"{online['median'] * 1e6:>12.4g}{online['iqr'] * 1e6:>12.4g}"
                 f"{apriori['median'] * 1e6:>13.4g}{apriori['iqr'] * 1e6:>13.4g}"
                 f"{exact['median'] * 1e6:>12.4g}{exact['iqr'] * 1e6:>12.4g}"
@@ -51,11 +57,11 @@ def summary_table(summary: dict[str, Any]) -> str:
                 + (f"{paper[0]:>11.2f}{paper[1]:>11.2f}" if paper else f"{'':>11}{'':>11}")
             )
         excluded = {k: v for k, v in entry["episodes_by_status"].items() if k != "ok"}
-        lines.append(f"{'':<20}excluded episodes: {excluded or 'none'}")
+        lines.append(f"{'':<{w}}excluded episodes: {excluded or 'none'}")
         if "exact_prediction" in entry:
-            lines.append(f"{'':<20}{exact_prediction_line(entry['exact_prediction'])}")
+            lines.append(f"{'':<{w}}{exact_prediction_line(entry['exact_prediction'])}")
         if entry.get("limits", {}).get("with_active_limit"):
-            lines.append(f"{'':<20}{limits_line(entry['limits'])}")
+            lines.append(f"{'':<{w}}{limits_line(entry['limits'])}")
     if "linearity" in summary:
         lines += linearity_lines(summary["linearity"])
     return "\n".join(lines)
@@ -102,7 +108,7 @@ def linearity_lines(linearity: dict[str, Any]) -> list[str]:
             text = f"{limit:g} N tested (the {tolerance * 100:g} % crossing interpolated at {crossing:.3g} N)"
         if forces and entry["p95"][0] is not None:
             text += f"; p95 {entry['p95'][0]:.2g} at {forces[0]:g} N"
-        lines.append(f"{controller:<20}{text}")
+        lines.append(f"{controller:<{_name_width(linearity['controllers'])}}{text}")
     return lines
 
 

@@ -53,3 +53,8 @@ class CampaignInterruptedError(HarnessError):
         )
         self.done = done
         self.total = total
+
+
+class ControllerClassError(HarnessError):
+    """A controller that cannot be found or used: an unknown registered name, a module that
+    does not import, a missing attribute, or not a :class:`controllers.Controller` subclass."""

@@ -38,9 +38,10 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from controllers import CONTROLLERS, Controller
-from controllers.base import JOINT, TASK, gain_length
+from controllers import Controller
+from controllers.base import JOINT, TASK, Gain
 from harness.errors import HarnessError
+from harness.prediction.compliance import FORCE, WRENCH, compliance
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.gains import ToleranceGains, gains_for_tolerance
 from harness.prediction.polytopes import (
@@ -185,14 +186,15 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     parser.add_argument(
         "--controller",
         required=True,
-        help=f"one of {', '.join(CONTROLLERS)}, or all (every one of the scenario's)",
+        help="the name of one of the scenario's [controllers.<name>] tables, or all (every one)",
     )
     parser.add_argument("--q", required=True, help="the configuration, comma-separated [rad]")
     parser.add_argument(
         "--kp",
-        help="stiffness gains: one per joint for joint_ct [1/s²]; 6 (x, y, z, then rotation) for "
-        "cartesian_ct [1/s²] and jacobian_transpose [N/m, N·m/rad], or 3: the translational ones, "
-        "the rotation keeping the scenario's (default: the scenario's)",
+        help="the controller's stiffness gain (kp for the built-ins), its declared length: one per "
+        "joint for joint_ct [1/s²]; 6 (x, y, z, then rotation) for cartesian_ct [1/s²] and "
+        "jacobian_transpose [N/m, N·m/rad], or 3: the translational ones, the rotation keeping the "
+        "scenario's (default: the scenario's)",
     )
     parser.add_argument(
         "--scenario",
@@ -238,10 +240,6 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     parser.add_argument("--plot", type=Path, help="write a 3-D picture of the polytope(s) to this PNG")
     args = parser.parse_args(argv)
 
-    if args.controller != "all" and args.controller not in CONTROLLERS:
-        raise PolytopeInputError(
-            f"--controller: unknown controller {args.controller!r}; available: {', '.join(CONTROLLERS)}, all"
-        )
     if not np.isfinite(args.margin) or args.margin < 0:
         raise PolytopeInputError(f"--margin: must be >= 0, got {args.margin}")
     if not np.isfinite(args.min_gain) or args.min_gain < 0:
@@ -279,15 +277,23 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     gains: dict[str, dict[str, Any]] = {}
     for name in names:
         if name not in specs:
+            from controllers.registry import registered
+
+            what = "for its gains" if name in registered() else "(unknown controller)"
             raise PolytopeInputError(
-                f"--controller: the scenario {scenario.name!r} has no [controllers.{name}] table "
-                "for its gains"
+                f"--controller: unknown controller {name!r} in the scenario {scenario.name!r}: it has no "
+                f"[controllers.{name}] table {what}; its controllers: {', '.join(specs)}, all"
             )
         gains[name] = dict(specs[name].gains)
     if args.kp is not None:
         if len(names) != 1:
             raise PolytopeInputError("--kp: give one --controller, not all")
-        gains[names[0]]["kp"] = _kp(args.kp, names[0], robot.nv, gains[names[0]]["kp"])
+        spec = specs[names[0]]
+        gains[names[0]].update(_kp(args.kp, spec.name, spec.build(), robot.nv))
+    if tolerance is not None:
+        for name in names:
+            if not specs[name].controller_class().stiffness_gains():
+                raise PolytopeInputError(f"--tolerance: {name} declares no stiffness gain to tune")
     request = Request(
         controllers=names,
         q=q,
@@ -304,22 +310,37 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     return request, args
 
 
-def _kp(text: str, controller: str, n_joints: int, current: tuple[float, ...]) -> tuple[float, ...]:
+def _kp(text: str, name: str, controller: Controller, n_joints: int) -> dict[str, tuple[float, ...]]:
+    """The controller's stiffness gain set from ``--kp``: {gain name: values}."""
+    stiffness = type(controller).stiffness_gains()
+    if len(stiffness) != 1:
+        raise PolytopeInputError(
+            f"--kp: {name} declares {len(stiffness)} stiffness gains"
+            + (f" ({', '.join(g.name for g in stiffness)}): set them in the scenario" if stiffness else "")
+        )
+    gain = stiffness[0]
     values = _numbers(text, "--kp")
-    kind = CONTROLLERS[controller].gains["kp"]
-    length = gain_length(kind, n_joints)
-    if kind == TASK and len(values) == 3:
-        values = np.concatenate([values, np.asarray(current, dtype=float)[3:]])
+    length = gain.length(n_joints)
+    if gain.kind == TASK and len(values) == 3:
+        values = np.concatenate([values, np.ravel(getattr(controller, gain.name))[3:]])
     elif len(values) != length:
-        what = f"one per joint ({n_joints})" if kind == JOINT else "6 (x, y, z, then rotation) or 3 (x, y, z)"
-        raise PolytopeInputError(f"--kp: {controller} takes {what} values, got {len(values)}")
+        what = (
+            f"one per joint ({n_joints})"
+            if gain.kind == JOINT
+            else "6 (x, y, z, then rotation) or 3 (x, y, z)"
+        )
+        if gain.kind not in (JOINT, TASK):
+            what = str(length)
+        raise PolytopeInputError(f"--kp: {name} takes {what} values, got {len(values)}")
     if not (values > 0).all():
         raise PolytopeInputError(f"--kp: gains must be > 0, got {text!r}")
-    return tuple(float(v) for v in values)
+    return {gain.name: tuple(float(v) for v in values)}
 
 
-def _compliance(controller: Controller, M: np.ndarray, J: np.ndarray, wrench: bool) -> np.ndarray:
-    return controller.wrench_compliance(M, J) if wrench else controller.compliance(M, J)
+def _compliance(
+    controller: Controller, dynamics: PinocchioDynamics, q: np.ndarray, wrench: bool
+) -> np.ndarray:
+    return compliance(controller, dynamics, q, WRENCH if wrench else FORCE)
 
 
 def analyse(request: Request) -> list[ControllerAnalysis]:
@@ -328,32 +349,35 @@ def analyse(request: Request) -> list[ControllerAnalysis]:
 
     robot = load_robot(request.scenario.robot)
     dynamics = PinocchioDynamics(robot)
-    M, J = dynamics.mass_and_jacobian(request.q[None])
+    q = request.q[None]
     wrench = request.load_box.dim == 6
     out = []
     for name in request.controllers:
         gains = request.gains[name]
+        spec = next(s for s in request.scenario.controllers if s.name == name)
+
+        def make(values: Any, spec: Any = spec) -> Controller:
+            return dataclasses.replace(spec, gains=tuple(values.items())).build()
+
         tuned = None
         if request.tolerance is not None:
             tuned = gains_for_tolerance(
-                name,
-                robot.nv,
+                make,
                 gains,
-                M[0],
-                J[0],
+                dynamics,
+                request.q,
                 request.load_box,
                 request.tolerance,
                 margin=request.margin,
                 min_gain=request.min_gain,
             )
             gains = tuned.gains
-        spec = next(s for s in request.scenario.controllers if s.name == name)
-        controller = dataclasses.replace(spec, gains=tuple(gains.items())).build()
-        polytope = zonotopes(_compliance(controller, M, J, wrench), request.load_box)
+        controller = make(gains)
+        polytope = zonotopes(_compliance(controller, dynamics, q, wrench), request.load_box)
         analysis = ControllerAnalysis(name=name, gains=gains, polytope=polytope, tuned=tuned)
         analysis.vertex_deviations["predicted"] = polytope.vertex_points[0]
         if request.max_deviation is not None:
-            analysis.admissible = _admissible(controller, M, J, request, name)
+            analysis.admissible = _admissible(controller, dynamics, request, name)
         if request.exact:
             analysis.vertex_deviations["exact"] = _exact(robot, controller, request)
         if request.simulate:
@@ -364,20 +388,20 @@ def analyse(request: Request) -> list[ControllerAnalysis]:
 
 
 def _admissible(
-    controller: Controller, M: np.ndarray, J: np.ndarray, request: Request, name: str
+    controller: Controller, dynamics: PinocchioDynamics, request: Request, name: str
 ) -> Zonotopes:
     assert request.max_deviation is not None
     box = request.max_deviation
     box = Box(box.lo / (1.0 + request.margin), box.hi / (1.0 + request.margin))
     if request.load_box.dim == 6:
-        H6 = controller.wrench_compliance(M, J)[0]
+        H6 = _compliance(controller, dynamics, request.q[None], True)[0]
         torques = Box(request.load_box.lo[3:], request.load_box.hi[3:])
         try:
             box = eroded_tolerance(box, H6[:, 3:], torques)
         except ValueError as exc:
             raise PolytopeInputError(f"--max-deviation: for {name}, {exc}") from None
     try:
-        return admissible_forces(controller.compliance(M, J), box)
+        return admissible_forces(_compliance(controller, dynamics, request.q[None], False), box)
     except SingularComplianceError as exc:
         q = ", ".join(f"{v:g}" for v in request.q)
         raise PolytopeInputError(
@@ -423,8 +447,9 @@ def _simulate(
     ok = np.isfinite(results.q_final).all(axis=1)
     change = np.full((len(forces), 3), np.nan)
     if ok.any():
-        M, J = dynamics.mass_and_jacobian(results.q_final[ok])
-        online = np.einsum("kij,kj->ki", controller.compliance(M, J), forces[ok])
+        online = np.einsum(
+            "kij,kj->ki", _compliance(controller, dynamics, results.q_final[ok], False), forces[ok]
+        )
         change[ok] = np.abs(online - polytope.vertex_points[0][ok])
     return Simulation(status=status, dev_sim=results.dev_sim, h_change=change)
 
@@ -455,7 +480,7 @@ def _analysis_json(request: Request, a: ControllerAnalysis) -> dict[str, Any]:
         "q": request.q.tolist(),
         "force_box": box.hi[:3].tolist(),
         "torque_box": box.hi[3:].tolist() if box.dim == 6 else None,
-        "kp": [float(v) for v in a.gains["kp"]],
+        "kp": _stiffness_values(request, a),
         "vertices": s.vertices.tolist(),
         "vertex_forces": s.vertex_inputs.tolist(),
         "volume": s.volume,
@@ -507,11 +532,28 @@ def to_text(request: Request, analyses: list[ControllerAnalysis]) -> str:
     return "\n".join(lines)
 
 
+def _stiffness(request: Request, a: ControllerAnalysis) -> tuple[Gain, ...]:
+    spec = next(s for s in request.scenario.controllers if s.name == a.name)
+    return spec.controller_class().stiffness_gains()
+
+
+def _stiffness_values(request: Request, a: ControllerAnalysis) -> list[float]:
+    """The controller's stiffness gains in force, one after the other (its kp, for a built-in)."""
+    if a.tuned is not None:
+        return [float(v) for v in a.tuned.kp]
+    spec = next(s for s in request.scenario.controllers if s.name == a.name)
+    controller = dataclasses.replace(spec, gains=tuple(a.gains.items())).build()
+    return [float(v) for g in _stiffness(request, a) for v in np.ravel(getattr(controller, g.name))]
+
+
 def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
     s = a.summary
     P = a.polytope
-    unit = "N/m, N·m/rad" if a.name == "jacobian_transpose" else "1/s²"
-    lines = [f"== {a.name}: kp {', '.join(f'{v:.6g}' for v in a.gains['kp'])} [{unit}]"]
+    stiffness = _stiffness(request, a)
+    title = " ".join(g.name for g in stiffness) or "no stiffness gain"
+    unit = f" [{'; '.join(g.unit for g in stiffness)}]" if stiffness else ""
+    values = ", ".join(f"{v:.6g}" for v in _stiffness_values(request, a))
+    lines = [f"== {a.name}: {title} {values}{unit}"]
     if a.tuned is not None:
         assert request.tolerance is not None
         tol = ", ".join(f"{v * 1e3:g}" for v in request.tolerance.hi)
@@ -520,13 +562,16 @@ def _controller_text(request: Request, a: ControllerAnalysis) -> list[str]:
             if request.margin
             else ""
         )
-        lines.append(f"gains for a tolerance of ±[{tol}] mm{margin}: the smallest diagonal kp above")
+        lines.append(f"gains for a tolerance of ±[{tol}] mm{margin}: the smallest {title} above")
         if a.tuned.held:
             several = len(a.tuned.held) > 1
-            if a.name == "joint_ct":
+            kinds = {g.kind for g in stiffness}
+            if kinds == {JOINT}:
                 what = "joints" if several else "joint"
-            else:
+            elif kinds == {TASK}:
                 what = "task axes" if several else "task axis"
+            else:
+                what = "gain values" if several else "gain value"
             held = ", ".join(str(i + 1) for i in a.tuned.held)
             verb = "keep their gains" if several else "keeps its gain"
             them = "them" if several else "it"

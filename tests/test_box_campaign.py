@@ -163,6 +163,7 @@ def test_polytopes_table_matches_predictions_and_simulation(box_campaign, pin_dy
     vertices = Box.symmetric(scenario.forces.box_n).vertices()
     for spec in scenario.controllers:
         H = CONTROLLERS[spec.name](7, **dict(spec.gains)).compliance(M, J)
+        assert H is not None
         rows = table[table["controller"] == spec.name].sort_values("config_id")
         np.testing.assert_allclose(
             np.stack(rows["vertices_apriori"].to_numpy()).reshape(-1, 8, 3),

@@ -46,6 +46,7 @@ def test_a_diagonal_matrix_gain_is_the_six_gains(mj_model, rng):
     target = q + 0.05
     for c in (vector, matrix):
         c.reset(target, kin)
+    assert matrix.kd is not None and vector.kd is not None
     np.testing.assert_allclose(matrix.kd, np.diag(vector.kd), rtol=1e-14)
     tau_vector = vector.torque(kin, q, v).copy()
     np.testing.assert_allclose(matrix.torque(kin, q, v), tau_vector, rtol=1e-12, atol=1e-9)

@@ -4,6 +4,7 @@ compliances (3 × 6) the torque boxes use, against MuJoCo's own mapping of a too
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import mujoco
@@ -12,12 +13,7 @@ import pytest
 from scipy.optimize import LinearConstraint, minimize, nnls
 
 from controllers import CONTROLLERS, CartesianComputedTorque, JacobianTranspose, JointComputedTorque
-from harness.prediction.gains import (
-    GainsError,
-    _vertex_constraints,
-    gains_for_tolerance,
-    joint_ct_parts,
-)
+from harness.prediction.gains import GainsError, _vertex_constraints, gains_for_tolerance
 from harness.prediction.polytopes import Box
 from harness.robot.model import TCP_SITE
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
@@ -38,6 +34,13 @@ DEFAULT_GAINS: dict[str, dict[str, Any]] = {
 def fig1_dynamics(pin_dynamics):
     M, J = pin_dynamics.mass_and_jacobian(FIG1_Q[None])
     return M[0], J[0]
+
+
+def _tolerance_gains(name, gains, dynamics, box, tolerance, **options):
+    """gains_for_tolerance for the built-in ``name`` on the Panda at FIG1_Q."""
+    return gains_for_tolerance(
+        lambda values: CONTROLLERS[name](7, **values), gains, dynamics, FIG1_Q, box, tolerance, **options
+    )
 
 
 def test_wrench_compliance_extends_the_force_compliance(pin_dynamics, mj_model, rng):
@@ -75,12 +78,12 @@ def test_wrench_compliance_extends_the_force_compliance(pin_dynamics, mj_model, 
 
 @pytest.mark.parametrize("name", ["cartesian_ct", "jacobian_transpose"])
 @pytest.mark.parametrize("box", [FORCE_BOX, WRENCH_BOX], ids=["force", "wrench"])
-def test_cartesian_gains_touch_the_tolerance_on_every_axis(fig1_dynamics, name, box):
+def test_cartesian_gains_touch_the_tolerance_on_every_axis(fig1_dynamics, pin_dynamics, name, box):
     """Closed form per axis: with the computed gains the polytope is inside the tolerance and
     reaches it on x, y and z; 0.1 % less on any axis and it pokes out. The rotational gains
     keep their values."""
     M, J = fig1_dynamics
-    result = gains_for_tolerance(name, 7, DEFAULT_GAINS[name], M, J, box, TOLERANCE)
+    result = _tolerance_gains(name, DEFAULT_GAINS[name], pin_dynamics, box, TOLERANCE)
     reach = np.abs(result.polytope.vertex_points[0]).max(axis=0)
     np.testing.assert_allclose(reach, TOLERANCE.hi, rtol=1e-12)
     np.testing.assert_array_equal(result.kp[3:], CONTROLLERS[name](7, **DEFAULT_GAINS[name]).kp[3:])  # type: ignore[attr-defined]
@@ -93,23 +96,24 @@ def test_cartesian_gains_touch_the_tolerance_on_every_axis(fig1_dynamics, name, 
             if box.dim == 6
             else controller.compliance(M[None], J[None])
         )
+        assert H is not None
         assert np.abs(box.vertices() @ H[0].T).max(axis=0)[axis] > TOLERANCE.hi[axis]
 
 
 @pytest.mark.filterwarnings("ignore:Singular Jacobian matrix:UserWarning")
 @pytest.mark.parametrize("box", [FORCE_BOX, WRENCH_BOX], ids=["force", "wrench"])
-def test_joint_gains_are_the_minimum(fig1_dynamics, box):
+def test_joint_gains_are_the_minimum(fig1_dynamics, pin_dynamics, box):
     """joint_ct: the gains keep every vertex inside the tolerance, touch it, satisfy the KKT
     conditions of min Σ kp (the gradient is a non-negative combination of the active
     constraints), and for a force box equal an independent interior-point solve; joint 7, which
     turns about the tool axis, keeps its gain."""
     M, J = fig1_dynamics
-    result = gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, box, TOLERANCE)
+    result = _tolerance_gains("joint_ct", {"kp": 500.0}, pin_dynamics, box, TOLERANCE)
     assert result.held == (6,) and result.kp[6] == 500.0
     reach = np.abs(result.polytope.vertex_points[0]).max(axis=0)
     assert (reach <= TOLERANCE.hi * (1 + 1e-12)).all()
     assert reach.max() == pytest.approx(TOLERANCE.hi.max(), rel=1e-12)
-    G = joint_ct_parts(M, J, box.dim == 6)[:6]
+    G = JointComputedTorque(7, 1.0).stiffness_parts(M, J, box.dim == 6)[:6]
     x = 1.0 / result.kp[:6]
     C, d = _vertex_constraints(np.einsum("jim,vm->jvi", G, box.vertices()), TOLERANCE)
     active = C @ x / d > 1 - 1e-7
@@ -129,26 +133,29 @@ def test_joint_gains_are_the_minimum(fig1_dynamics, box):
     assert result.kp[:6].sum() == pytest.approx(np.sum(1.0 / (reference.x * scale)), rel=1e-7)
 
 
-def test_margin_scales_the_gains(fig1_dynamics):
+def test_margin_scales_the_gains(pin_dynamics):
     """A margin m fits the polytope scaled by 1 + m: every computed gain grows by 1 + m."""
-    M, J = fig1_dynamics
     for name, gains in DEFAULT_GAINS.items():
-        plain = gains_for_tolerance(name, 7, gains, M, J, FORCE_BOX, TOLERANCE)
-        wide = gains_for_tolerance(name, 7, gains, M, J, FORCE_BOX, TOLERANCE, margin=0.25)
+        plain = _tolerance_gains(name, gains, pin_dynamics, FORCE_BOX, TOLERANCE)
+        wide = _tolerance_gains(name, gains, pin_dynamics, FORCE_BOX, TOLERANCE, margin=0.25)
         free = np.setdiff1d(np.arange(len(plain.kp)), plain.held)
         np.testing.assert_allclose(wide.kp[free], 1.25 * plain.kp[free], rtol=1e-7)
 
 
-def test_bad_tolerance_requests_are_refused(fig1_dynamics):
-    """A tolerance without zero inside, a negative margin or an unknown controller is refused
-    with a GainsError."""
-    M, J = fig1_dynamics
+def test_bad_tolerance_requests_are_refused(pin_dynamics):
+    """A tolerance without zero inside, a negative margin or a controller without a stiffness
+    gain is refused with a GainsError."""
+    gains = {"kp": 500.0}
     with pytest.raises(GainsError, match="strictly inside"):
-        gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, FORCE_BOX, Box(np.zeros(3), np.full(3, 1e-3)))
+        _tolerance_gains("joint_ct", gains, pin_dynamics, FORCE_BOX, Box(np.zeros(3), np.full(3, 1e-3)))
     with pytest.raises(GainsError, match="margin"):
-        gains_for_tolerance("joint_ct", 7, {"kp": 500.0}, M, J, FORCE_BOX, TOLERANCE, margin=-0.1)
-    with pytest.raises(GainsError, match="unknown controller"):
-        gains_for_tolerance("nope", 7, {"kp": 500.0}, M, J, FORCE_BOX, TOLERANCE)
+        _tolerance_gains("joint_ct", gains, pin_dynamics, FORCE_BOX, TOLERANCE, margin=-0.1)
+
+    class Unstiff(JointComputedTorque):
+        gains = tuple(dataclasses.replace(g, stiffness=False) for g in JointComputedTorque.gains)
+
+    with pytest.raises(GainsError, match="no stiffness gain"):
+        gains_for_tolerance(lambda g: Unstiff(7, **g), gains, pin_dynamics, FIG1_Q, FORCE_BOX, TOLERANCE)
 
 
 # Upper bounds on what the test measures, per controller: the change of H over the deviation
@@ -163,7 +170,7 @@ SIMULATION_BOUNDS = {
 }
 
 
-def test_gains_hold_the_simulated_robot_within_the_tolerance(fig1_dynamics, pin_dynamics, mj_model):
+def test_gains_hold_the_simulated_robot_within_the_tolerance(pin_dynamics, mj_model):
     """With the gains for ±2 mm under ±20 N at the first Fig. 1 configuration, MuJoCo's settled
     deviations under the box's 8 vertex forces stay inside the tolerance to within the change
     of H over the deviation, which is measured ((H(q_final) - H(q*)) f) and printed. For
@@ -172,13 +179,12 @@ def test_gains_hold_the_simulated_robot_within_the_tolerance(fig1_dynamics, pin_
     tolerance is exactly that change; for joint_ct eq. 8's second-order term adds to it.
     cartesian_ct runs with rotational gains of 10⁴ 1/s²: with the default 500 against
     translational gains near 10⁴, this configuration's episodes diverge or do not settle."""
-    M, J = fig1_dynamics
     forces = FORCE_BOX.vertices()
     timeline = Timeline.from_seconds(
         0.001, hold=0.05, force=1.5, release=0.05, record_rate_hz=50, settle_window=0.1
     )
     for name, gains in DEFAULT_GAINS.items():
-        result = gains_for_tolerance(name, 7, gains, M, J, FORCE_BOX, TOLERANCE)
+        result = _tolerance_gains(name, gains, pin_dynamics, FORCE_BOX, TOLERANCE)
         controller = CONTROLLERS[name](7, **result.gains)
         sim = simulate_episodes(
             mj_model,
@@ -192,7 +198,9 @@ def test_gains_hold_the_simulated_robot_within_the_tolerance(fig1_dynamics, pin_
         assert (sim.status == Status.ok).all(), f"{name}: {sim.status}"
         apriori = result.polytope.vertex_points[0]
         Mf, Jf = pin_dynamics.mass_and_jacobian(sim.q_final)
-        online = np.einsum("kij,kj->ki", controller.compliance(Mf, Jf), forces)
+        H = controller.compliance(Mf, Jf)
+        assert H is not None
+        online = np.einsum("kij,kj->ki", H, forces)
         change = np.abs(online - apriori)
         online_error = np.abs(sim.dev_sim - online)
         excess = np.maximum(np.abs(sim.dev_sim) - TOLERANCE.hi, 0.0)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from controllers import CONTROLLERS
+from controllers import CartesianComputedTorque, JointComputedTorque
 from harness.analysis import fig1
 from harness.campaign.scenario import load_scenario
 from harness.polytope_cli import main
@@ -39,7 +39,7 @@ def test_json_is_the_polytope_of_the_controllers_compliance(capsys, pin_dynamics
     doc = _json(capsys, "--controller", "cartesian_ct", "--q", Q1, "--kp", "1,2,3", "--force-box", "20,10,5")
     assert doc["kp"] == [1.0, 2.0, 3.0, 500.0, 500.0, 500.0]
     M, J = pin_dynamics.mass_and_jacobian(Q1_ARRAY[None])
-    H = CONTROLLERS["cartesian_ct"](7, kp=doc["kp"]).compliance(M, J)[0]
+    H = CartesianComputedTorque(7, kp=doc["kp"]).compliance(M, J)[0]
     forces = Box.symmetric([20.0, 10.0, 5.0]).vertices()
     np.testing.assert_allclose(doc["vertex_forces"], forces)
     np.testing.assert_allclose(doc["vertices"], forces @ H.T, rtol=1e-12)
@@ -65,7 +65,7 @@ def test_max_deviation_gives_the_admissible_forces(capsys, pin_dynamics):
         "0.002,0.001,0.003",
     )
     M, J = pin_dynamics.mass_and_jacobian(Q1_ARRAY[None])
-    H = CONTROLLERS["joint_ct"](7, kp=500.0).compliance(M, J)[0]
+    H = JointComputedTorque(7, kp=500.0).compliance(M, J)[0]
     tolerance = Box.symmetric([0.002, 0.001, 0.003])
     np.testing.assert_allclose(
         np.array(doc["admissible_force_vertices"]) @ H.T, tolerance.vertices(), atol=1e-15

@@ -57,7 +57,7 @@ BAD = {
     "unknown controller": (
         ("[controllers.cartesian_ct]", "[controllers.impedance]"),
         "controllers.impedance",
-        "available: joint_ct",
+        "available: cartesian_ct",
     ),
     "unknown gain": (
         ("posture_kp = 100.0", "posture_kp = 100.0\nki = 3.0"),

@@ -33,6 +33,7 @@ import pyarrow as pa
 from harness.analysis import statistics
 from harness.campaign import store
 from harness.campaign.scenario import INTERIOR, VERTEX, Scenario
+from harness.prediction.compliance import compliance
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import zonotopes
 from harness.robot.model import load_robot
@@ -69,7 +70,6 @@ def polytope_table(scenario: Scenario, q_star: np.ndarray, episodes: pd.DataFram
     box_forces = forces.vectors()[box_steps]
     n_configs, n_box = scenario.n_configs, len(box_steps)
     dynamics = PinocchioDynamics(load_robot(scenario.robot))
-    M, J = dynamics.mass_and_jacobian(q_star)
     kept = statistics.kept_episodes(episodes)
     frames = []
     for spec in scenario.controllers:
@@ -83,7 +83,7 @@ def polytope_table(scenario: Scenario, q_star: np.ndarray, episodes: pd.DataFram
         dev = np.where(ok[..., None], dev, np.nan)
         q_final = store.column_matrix(rows, "q_final").reshape(n_configs * n_box, -1)
 
-        apriori = zonotopes(controller.compliance(M, J), box)
+        apriori = zonotopes(compliance(controller, dynamics, q_star), box)
         sd_apriori = _signed_distance(apriori, dev)
         gauge = apriori.gauge(np.where(ok[..., None], dev, 0.0))
         gauge = np.where(ok, gauge, np.nan)
@@ -94,8 +94,7 @@ def polytope_table(scenario: Scenario, q_star: np.ndarray, episodes: pd.DataFram
         vertex_error_flat = np.full(n_configs * n_box, np.nan)
         flat_ok = np.flatnonzero(ok.reshape(-1))
         if len(flat_ok):
-            Mo, Jo = dynamics.mass_and_jacobian(q_final[flat_ok])
-            online = zonotopes(controller.compliance(Mo, Jo), box)
+            online = zonotopes(compliance(controller, dynamics, q_final[flat_ok]), box)
             flat_dev = dev.reshape(-1, 3)[flat_ok]
             sd_flat[flat_ok] = online.signed_distance(flat_dev)
             predicted = np.einsum("kij,kj->ki", online.H, box_forces[flat_ok % n_box])

@@ -82,6 +82,7 @@ def fig1_panels() -> list[Fig1Panel]:
         for name, gains in GAINS.items():
             controller = CONTROLLERS[name](robot.nv, **gains)
             H = controller.compliance(M[row : row + 1], J[row : row + 1])
+            assert H is not None  # the paper's three controllers have their formulas
             panels.append(Fig1Panel(row, name, gains["kp"], zonotopes(H, FORCE_BOX)))
     return panels
 

@@ -405,10 +405,26 @@ def _scenario_section(campaign: Campaign) -> str:
         '<section id="scenario"><h2>Scenario</h2>'
         + warning
         + _table(None, rows, numeric_from=2)
-        + '<p class="note">Gains in SI units as documented in <code>scenarios/README.md</code>: '
-        "joint_ct and cartesian_ct in 1/s² (kp) and 1/s (kd); jacobian_transpose kp in N/m ×3 then "
-        "N·m/rad ×3, posture gains in N·m/rad and N·m·s/rad.</p></section>"
+        + f'<p class="note">Gains in SI units ({_gain_units(s["controllers"])}); see '
+        "<code>scenarios/README.md</code>.</p></section>"
     )
+
+
+def _gain_units(records: dict[str, dict[str, Any]]) -> str:
+    """Each controller's gains with their declared units, and where its compliance comes from
+    (its formula, or its control law), for the controllers whose class imports here."""
+    from controllers.registry import resolve
+
+    parts = []
+    for name, record in records.items():
+        try:
+            _, cls = resolve(str(record.get("class", name)))
+        except HarnessError:
+            continue
+        units = ", ".join(f"{g.name} [{g.unit}]" for g in cls.gains)
+        source = "by formula" if cls.has_compliance_formula() else "computed from its control law"
+        parts.append(f"<code>{_e(name)}</code>: {_e(units)}, compliance {source}")
+    return "; ".join(parts) or "as declared by each controller"
 
 
 def _configurations_section(campaign: Campaign) -> str:
@@ -754,17 +770,17 @@ def _limits_section(campaign: Campaign) -> str:
                 *(cell for name in statistics.LIMIT_PREDICTIONS for cell in stats(limits["limited"][name])),
             ]
         )
-    pair = campaign.summary.get("qp_against_cartesian_ct")
-    same = (
-        f"<p>On the {pair['episodes']} episodes that both <code>cartesian_ct</code> and "
-        "<code>cartesian_qp</code> keep with no joint at a limit, their eq. 13 a-priori errors differ "
-        f"by {figures.si_length(pair['median_abs'])} in the median and {figures.si_length(pair['p99_abs'])} "
-        f"at the 99th percentile: without an active constraint the QP is <code>cartesian_ct</code> "
-        f"but for its regularisation's bias. In {pair['other_rest']} of them the two came to rest "
+    same = "".join(
+        f"<p>On the {pair['episodes']} episodes that both <code>{_e(name)}</code> and "
+        f"<code>{_e(pair['reference'])}</code> keep with no joint at a limit, their a-priori errors "
+        f"differ by {figures.si_length(pair['median_abs'])} in the median and "
+        f"{figures.si_length(pair['p99_abs'])} at the 99th percentile: without an active constraint "
+        f"<code>{_e(name)}</code> is <code>{_e(pair['reference'])}</code>'s law (the QP but for its "
+        f"regularisation's bias). In {pair['other_rest']} of them the two came to rest "
         f"more than {statistics.OTHER_REST_RAD * 1e3:g} mrad apart, at different equilibria (largest "
         f"difference {figures.si_length(pair['max_abs'])}).</p>"
-        if pair and pair["max_abs"] is not None
-        else ""
+        for name, pair in campaign.summary.get("reductions", {}).items()
+        if pair["max_abs"] is not None
     )
     header = ["controller", "kept configs", "kept episodes", "at a limit", "fraction", "lock set predicted"]
     header += ["median", "IQR"] * (1 + len(statistics.LIMIT_PREDICTIONS))

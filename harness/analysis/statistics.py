@@ -7,7 +7,7 @@ episode for that controller ended ``ok`` (the paper kept 767 of 1000 configurati
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -39,8 +39,18 @@ def describe(values: np.ndarray) -> dict[str, float | int]:
     return out
 
 
-def summarize(episodes: pd.DataFrame, n_configs: int) -> dict[str, Any]:
-    """Static-phase statistics per controller x axis, online and a priori, and the counts."""
+def summarize(
+    episodes: pd.DataFrame, n_configs: int, reductions: Mapping[str, str] | None = None
+) -> dict[str, Any]:
+    """Static-phase statistics per controller x axis, online and a priori, and the counts.
+
+    Args:
+        episodes: the episodes table.
+        n_configs: the configurations sampled.
+        reductions: controller -> the campaign's controller whose law it is when none of its
+            constraints is active (``Controller.reduces_to``: ``cartesian_qp`` -> ``cartesian_ct``);
+            each pair is compared in ``reductions`` (:func:`against_reduction`).
+    """
     kept = kept_episodes(episodes)
     configs = episodes.groupby("config_id")["status"].agg(lambda s: (s == "self_collision").all())
     summary: dict[str, Any] = {
@@ -72,8 +82,16 @@ def summarize(episodes: pd.DataFrame, n_configs: int) -> dict[str, Any]:
         summary["controllers"][controller] = entry
     if "dev_pred_exact" in episodes:
         summary["linearity"] = linearity(episodes)
-    if "limit_active" in episodes and {"cartesian_ct", "cartesian_qp"} <= set(summary["controllers"]):
-        summary["qp_against_cartesian_ct"] = qp_against_cartesian_ct(episodes[kept])
+    pairs = {
+        name: reference
+        for name, reference in (reductions or {}).items()
+        if {name, reference} <= set(summary["controllers"])
+    }
+    if "limit_active" in episodes and pairs:
+        summary["reductions"] = {
+            name: {"reference": reference, **against_reduction(episodes[kept], name, reference)}
+            for name, reference in pairs.items()
+        }
     return summary
 
 
@@ -124,10 +142,11 @@ def _describe_any(values: np.ndarray) -> dict[str, float | int] | None:
 OTHER_REST_RAD = 1e-3  # [rad]: two rests this far apart in a joint are different equilibria
 
 
-def qp_against_cartesian_ct(kept: pd.DataFrame) -> dict[str, Any]:
-    """eq. 13's a-priori error of ``cartesian_qp`` minus that of ``cartesian_ct`` on the same
-    episodes (configuration, force), where both are kept with no joint at a limit [m]: the QP
-    without an active constraint is ``cartesian_ct``, but for its regularisation's bias.
+def against_reduction(kept: pd.DataFrame, name: str, reference: str) -> dict[str, Any]:
+    """The a-priori error of controller ``name`` minus that of ``reference``, the law it reduces
+    to without an active constraint, on the same episodes (configuration, force), where both
+    are kept with no joint at a limit [m]: ``cartesian_qp`` without an active constraint is
+    ``cartesian_ct``, but for its regularisation's bias.
 
     Returns:
         ``episodes``, ``median_abs``, ``p99_abs`` and ``max_abs`` of the difference's absolute
@@ -136,12 +155,12 @@ def qp_against_cartesian_ct(kept: pd.DataFrame) -> dict[str, Any]:
     """
     free = kept[[not np.any(flags) for flags in kept["limit_active"]]]
     key = ["config_id", "axis", "force_n"]
-    pair = free[free["controller"] == "cartesian_qp"].merge(
-        free[free["controller"] == "cartesian_ct"], on=key, suffixes=("_qp", "_ct")
+    pair = free[free["controller"] == name].merge(
+        free[free["controller"] == reference], on=key, suffixes=("_a", "_b")
     )
-    gap = np.abs((pair["err_apriori_qp"] - pair["err_apriori_ct"]).to_numpy())
+    gap = np.abs((pair["err_apriori_a"] - pair["err_apriori_b"]).to_numpy())
     finite = np.isfinite(gap)
-    apart = np.abs(_matrix(pair, "q_final_qp") - _matrix(pair, "q_final_ct")).max(axis=1, initial=0.0)
+    apart = np.abs(_matrix(pair, "q_final_a") - _matrix(pair, "q_final_b")).max(axis=1, initial=0.0)
     stats = {
         name: float(np.percentile(gap[finite], q)) if finite.any() else None
         for name, q in (("median_abs", 50), ("p99_abs", 99), ("max_abs", 100))

@@ -311,7 +311,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(episodes))
     profile = statistics.error_profile(episodes, blocks)
     store.write_parquet(pa.Table.from_pandas(profile, preserve_index=False), out_dir / store.PROFILE)
-    summary = statistics.summarize(episodes, scenario.n_configs)
+    summary = statistics.summarize(episodes, scenario.n_configs, scenario.reductions())
     summary["scenario"] = scenario.name
     summary["kept_episodes"] = int(statistics.kept_episodes(episodes).sum())
     if scenario.forces.box_n is not None:

@@ -30,9 +30,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from controllers import CONTROLLERS, Controller
-from controllers.base import JOINT, SCALAR, TASK, gain_length
-from harness.errors import RobotModelError, ScenarioError
+from controllers import Controller
+from controllers.base import JOINT, SCALAR, TASK
+from controllers.registry import builtin_names, load_class, registered, resolve
+from harness.errors import ControllerClassError, RobotModelError, ScenarioError
 from harness.prediction.polytopes import Box
 from harness.robot import catalog
 from harness.robot.model import DEFAULT_ROBOT, JointLimits, RobotDescription, load_robot
@@ -45,6 +46,10 @@ if TYPE_CHECKING:  # the sweep and two-arm modules import this one
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+# A controller's name in the data (file names, columns): a registered name, any other name with
+# its ``class``, or an import path itself.
+_CONTROLLER_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.:-]*$")
+CLASS_KEY = "class"
 
 
 @dataclass(frozen=True)
@@ -215,29 +220,52 @@ class ControllerSpec:
     """A controller and the gains the scenario sets (the others take their defaults).
 
     Attributes:
-        name: one of :data:`controllers.CONTROLLERS`.
-        gains: (gain name, values) pairs, each of the controller's declared length.
+        name: its name in the scenario and in the data: the ``[controllers.<name>]`` table's.
+        gains: (gain name, values) pairs, each of the controller's declared length; a flag's
+            value is a bool.
         n_joints: the robot's joints.
         limits: the robot's joint limits, for the controllers that take them.
         dt: the control period [s], likewise.
+        class_path: the controller class's import path, ``"package.module:Class"``: what a
+            worker imports to build it; empty: the class registered as ``name``.
+        recorded_class: whether the resolved scenario records ``class_path`` (every controller
+            but a built-in under its own registered name).
     """
 
     name: str
-    gains: tuple[tuple[str, tuple[float, ...]], ...]
+    gains: tuple[tuple[str, tuple[float, ...] | bool], ...]
     n_joints: int = 7
     limits: JointLimits | None = None
     dt: float = 0.001
+    class_path: str = ""
+    recorded_class: bool = False
+
+    def controller_class(self) -> type[Controller]:
+        """The controller's class, imported by its path (or looked up by its registered name).
+
+        Raises:
+            ControllerClassError: it cannot be imported here.
+        """
+        return load_class(self.class_path) if self.class_path else resolve(self.name)[1]
 
     def build(self) -> Controller:
         """A fresh controller with these gains (and the robot's limits, if it takes them)."""
-        controller = CONTROLLERS[self.name]
-        gains: dict[str, Any] = {
-            key: values[0] if gain_length(controller.gains[key], self.n_joints) == 1 else values
-            for key, values in self.gains
-        }
+        controller = self.controller_class()
+        gains: dict[str, Any] = {}
+        for key, values in self.gains:
+            if isinstance(values, bool):
+                gains[key] = values
+            else:
+                gains[key] = values[0] if controller.gain(key).length(self.n_joints) == 1 else values
         if controller.takes_limits:
             gains.update(limits=self.limits, dt=self.dt)
         return controller(self.n_joints, **gains)
+
+    def resolved(self) -> dict[str, Any]:
+        """The controller's record in the resolved scenario: its gains in force, and its class
+        when that is not a built-in's under its own name."""
+        record = self.build().resolved_gains()
+        return record | {CLASS_KEY: self.class_path} if self.recorded_class else record
 
 
 @dataclass(frozen=True)
@@ -295,7 +323,7 @@ class Scenario:
             "timing": self.timing.resolved(),
             "forces": self.forces.resolved(),
             "criteria": self.criteria.resolved(),
-            "controllers": {c.name: c.build().resolved_gains() for c in self.controllers},
+            "controllers": {c.name: c.resolved() for c in self.controllers},
         }
         if self.robot != DEFAULT_ROBOT:
             resolved["robot"] = self.robot.resolved()
@@ -309,6 +337,13 @@ class Scenario:
         if self.sweep is not None:
             resolved["sweep"] = self.sweep.resolved()
         return resolved
+
+    def reductions(self) -> dict[str, str]:
+        """Controller -> the campaign's controller whose law it is when none of its constraints
+        is active (``Controller.reduces_to``), for the pairs the campaign runs both of."""
+        names = {c.name for c in self.controllers}
+        pairs = {c.name: c.controller_class().reduces_to for c in self.controllers}
+        return {name: ref for name, ref in pairs.items() if ref is not None and ref in names}
 
     def digest(self) -> str:
         """SHA-256 of the resolved scenario: two campaigns with the same digest are the same."""
@@ -466,8 +501,8 @@ class _Parser:
 
             sweep = parse_sweep(data["sweep"], plant_table, arm.nv, robot.name, self.error)
         controllers = self.controllers(data, robot.name, arm.nv, arm.joint_limits(), timing.dt)
-        if trajectory is not None and any(not CONTROLLERS[c.name].tracks for c in controllers):
-            fixed = next(c.name for c in controllers if not CONTROLLERS[c.name].tracks)
+        if trajectory is not None and any(not c.controller_class().tracks for c in controllers):
+            fixed = next(c.name for c in controllers if not c.controller_class().tracks)
             raise self.error("trajectory", f"{fixed} holds its configuration and cannot track a move")
         return Scenario(
             name=name,
@@ -699,35 +734,76 @@ class _Parser:
         if not isinstance(tables, dict) or not tables:
             raise self.error(
                 "controllers",
-                f"needs at least one [controllers.<name>] table; available: {', '.join(CONTROLLERS)}",
+                "needs at least one [controllers.<name>] table; available: "
+                f'{", ".join(registered())}, or any name with class = "package.module:Class"',
             )
         specs = []
         for name, table in tables.items():
             full = f"controllers.{name}"
-            if name not in CONTROLLERS:
-                raise self.error(full, f"unknown controller; available: {', '.join(CONTROLLERS)}")
             if not isinstance(table, dict):
                 raise self.error(full, "must be a table of gains")
-            kinds = CONTROLLERS[name].gains
-            self.only(table, full, tuple(kinds))
-            if "kp" not in table:
-                raise self.error(f"{full}.kp", "is required")
-            gains = tuple(
-                (
-                    key,
-                    self.gain(
-                        table[key],
-                        f"{full}.{key}",
-                        gain_length(kinds[key], n_joints),
-                        notes[kinds[key]],
-                        key in CONTROLLERS[name].positive_gains,
-                    ),
-                )
-                for key in kinds
-                if key in table
+            if not _CONTROLLER_NAME.match(name):
+                raise self.error(full, "a controller's name has letters, digits, '_', '.', '-' (and ':')")
+            path, cls, recorded = self.controller_class(name, table, full)
+            allowed = (CLASS_KEY, *(g.name for g in cls.gains), *(f.name for f in cls.flags))
+            self.only(table, full, allowed)
+            for gain in cls.gains:
+                if gain.required and gain.name not in table:
+                    raise self.error(f"{full}.{gain.name}", "is required")
+            values: list[tuple[str, tuple[float, ...] | bool]] = []
+            for gain in cls.gains:
+                if gain.name in table:
+                    note = notes[gain.kind]
+                    length = gain.length(n_joints)
+                    parsed = self.gain(table[gain.name], f"{full}.{gain.name}", length, note, gain.positive)
+                    values.append((gain.name, parsed))
+            for flag in cls.flags:
+                if flag.name in table:
+                    if not isinstance(table[flag.name], bool):
+                        raise self.error(
+                            f"{full}.{flag.name}", f"must be true or false, got {table[flag.name]!r}"
+                        )
+                    values.append((flag.name, table[flag.name]))
+            spec = ControllerSpec(
+                name=name,
+                gains=tuple(values),
+                n_joints=n_joints,
+                limits=limits,
+                dt=dt,
+                class_path=path,
+                recorded_class=recorded,
             )
-            specs.append(ControllerSpec(name=name, gains=gains, n_joints=n_joints, limits=limits, dt=dt))
+            try:
+                spec.build()
+            except Exception as exc:  # a default that does not fit this robot, a plugin's bug
+                problem = " ".join(str(exc).split())
+                raise self.error(
+                    full, f"{cls.__name__} cannot be built: {type(exc).__name__}: {problem}"
+                ) from None
+            specs.append(spec)
         return tuple(specs)
+
+    def controller_class(
+        self, name: str, table: dict[str, Any], full: str
+    ) -> tuple[str, type[Controller], bool]:
+        """The import path and class of the controller of table ``[controllers.<name>]``: its
+        ``class`` key (an import path or a registered name), else its name; and whether the
+        resolved scenario records the path (all but a built-in under its own name)."""
+        given = table.get(CLASS_KEY)
+        if given is not None and (not isinstance(given, str) or not given):
+            raise self.error(f"{full}.{CLASS_KEY}", f"must be a string 'package.module:Class', got {given!r}")
+        try:
+            path, cls = resolve(name if given is None else given)
+        except ControllerClassError as exc:
+            if given is None and ":" not in name:
+                raise self.error(
+                    full,
+                    f"unknown controller; available: {', '.join(registered())}, or give "
+                    f'{CLASS_KEY} = "package.module:Class"',
+                ) from None
+            raise self.error(full if given is None else f"{full}.{CLASS_KEY}", str(exc)) from None
+        builtin = name in builtin_names() and registered()[name] == path
+        return path, cls, not builtin
 
     def gain(self, value: Any, full: str, length: int, note: str, positive: bool) -> tuple[float, ...]:
         values = value if isinstance(value, list) else [value]

@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from controllers import CONTROLLERS, CartesianComputedTorque
-from controllers.base import TASK, gain_length
+from controllers.base import TASK
+from controllers.registry import builtin_names
 from harness.campaign import store
 from harness.campaign.scenario import _NAME, TWO_ARMS, Criteria, Timing, _Parser
 from harness.errors import RobotModelError, ScenarioError
@@ -460,27 +461,29 @@ class _TwoArmParser(_Parser):
         self, table: dict[str, Any], nv: int
     ) -> tuple[str, tuple[tuple[str, tuple[float, ...]], ...]]:
         name = table.get("name", CartesianComputedTorque.name)
-        if name not in CONTROLLERS:
+        # The built-ins only, whose kp is one number per arm and whose 6-D compliance is a
+        # formula (issue 19 brings the two-arm pipeline onto the single-arm one's controllers).
+        if name not in builtin_names():
             raise self.error(
-                "controller.name", f"unknown controller {name!r}; available: {', '.join(CONTROLLERS)}"
+                "controller.name", f"unknown controller {name!r}; available: {', '.join(builtin_names())}"
             )
-        kinds = CONTROLLERS[name].gains
-        allowed = tuple(k for k in kinds if k != "kp")
+        declared = [g for g in CONTROLLERS[name].gains if g.name != "kp"]
+        allowed = tuple(g.name for g in declared)
         self.only({k: v for k, v in table.items() if k != "name"}, "controller", ("name", *allowed))
         notes = {TASK: "x, y, z, then rotation"}
         gains = tuple(
             (
-                key,
+                g.name,
                 self.gain(
-                    table[key],
-                    f"controller.{key}",
-                    gain_length(kinds[key], nv),
-                    notes.get(kinds[key], f"one per joint: {nv}"),
-                    key in CONTROLLERS[name].positive_gains,
+                    table[g.name],
+                    f"controller.{g.name}",
+                    g.length(nv),
+                    notes.get(g.kind, f"one per joint: {nv}"),
+                    g.positive,
                 ),
             )
-            for key in allowed
-            if key in table
+            for g in declared
+            if g.name in table
         )
         if "kd" in dict(gains):
             raise self.error("controller.kd", "is critical damping for each gain pair: leave it out")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio
 
+from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import Robot
 
 
@@ -21,12 +22,22 @@ class PinocchioDynamics:
 
     def __init__(self, robot: Robot, armature: np.ndarray | None = None) -> None:
         self.robot = robot
+        self.armature = armature
         self._model = robot.pin_model
         if armature is not None and np.any(armature):
             self._model = robot.pin_model.copy()
             self._model.armature[:] = armature
         self._data = robot.pin_model.createData()
         self._frame = robot.tcp_frame_id
+        self._kinematics: PinocchioKinematics | None = None
+
+    @property
+    def kinematics(self) -> PinocchioKinematics:
+        """The controllers' kinematics on the same model (for a compliance computed from a
+        control law, :mod:`harness.prediction.compliance`)."""
+        if self._kinematics is None:
+            self._kinematics = PinocchioKinematics(self.robot, self.armature)
+        return self._kinematics
 
     def mass_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """M [kg·m²], (k, nv, nv), and J_world_tcp, linear rows first, (k, 6, nv), at q (k, nv)."""

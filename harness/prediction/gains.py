@@ -1,5 +1,5 @@
-"""Gains for a deviation tolerance: the smallest diagonal stiffness gains whose whole deviation
-polytope (eq. 19) stays inside a tolerance box, at one configuration.
+"""Gains for a deviation tolerance: the smallest stiffness gains whose whole deviation polytope
+(eq. 19) stays inside a tolerance box, at one configuration.
 
 The paper asks "can we adapt the control gains to compensate for this deviation?"; for a
 linear prediction ε̂ = H f and a box of loads this has an exact answer. The polytope is inside
@@ -7,46 +7,64 @@ the tolerance box ``[ε_lo, ε_hi]`` if and only if the images of the load box's
 (a polytope is the hull of its vertices, the tolerance box is convex), that is, for every
 load vertex v and axis i, ``ε_lo,i ≤ (H v)_i ≤ ε_hi,i``.
 
-- ``cartesian_ct`` (eq. 13) and ``jacobian_transpose`` (eq. 18): row i of H is a row A_i
-  that does not depend on the gains, divided by the translational gain k_i
-  (A = J_p M⁻¹ Jᵀ, resp. [I 0]). So each axis has its own closed form:
-  ``k_i = max(max_v A_i v / ε_hi,i, min_v A_i v / ε_lo,i)``, the support values of A_i over the
-  load box; the rotational gains keep their values.
-- ``joint_ct`` (eq. 8): H = Σ_j x_j G_j with x_j = 1/k_j and G_j = J_p,:j (M⁻¹ Jᵀ)_j,: (rank
-  one), so the constraints are linear in x, and minimising Σ_j k_j = Σ_j 1/x_j is a smooth
-  convex problem over the joints' gains (SLSQP, then scaled onto the constraints so that
-  the polytope is inside to round-off). A joint that cannot move the tool point (its
-  position-Jacobian column is zero, as the Panda's joint 7, which turns about the tool axis)
-  is not constrained by a position tolerance at all: it keeps the gain it had.
+The gains tuned are those a controller declares as stiffnesses (:attr:`controllers.Gain.stiffness`),
+all their values together, k; the others keep theirs. How H depends on k decides the method:
 
-These gains are the exact minimum for the linear polytope at that configuration: the robot
-deviates by the change of H over the deviation on top. ``margin`` asks for the polytope
-scaled by (1 + margin) to fit instead, i.e. the tolerance divided by (1 + margin); the
-campaign's ``summary.json`` records the scale that its simulated deviations needed
+- H = Σ_j G_j / k_j with each part in one row of its own (``cartesian_ct``, eq. 13, and
+  ``jacobian_transpose``, eq. 18: row i of H is a row A_i that does not depend on the gains,
+  divided by the translational gain k_i; their ``stiffness_parts``): each axis has its own
+  closed form, ``k_i = max(max_v A_i v / ε_hi,i, min_v A_i v / ε_lo,i)``, the support values of
+  A_i over the load box; the rotational gains, which move no tool point, keep their values.
+- H = Σ_j G_j / k_j otherwise (``joint_ct``, eq. 8: G_j = J_p,:j (M⁻¹ Jᵀ)_j,:, of rank one):
+  the constraints are linear in x = 1/k, and minimising Σ_j k_j = Σ_j 1/x_j is a smooth convex
+  problem (SLSQP, then scaled onto the constraints so that the polytope is inside to
+  round-off).
+- Any other controller (no ``stiffness_parts``: a plugin, whose H may come from its control law,
+  :mod:`harness.prediction.compliance`): min Σ_j k_j over log k by SLSQP, the vertex images and
+  their derivatives evaluated on the controller's own compliance, then the gains scaled by a
+  common factor until the polytope touches the tolerance from inside.
+
+A gain that cannot move the tool point (a zero part; or, numerically, a polytope that does not
+change with it, as the Panda's joint 7 that turns about the tool axis) is not constrained by a
+position tolerance at all: it keeps the value it had.
+
+These gains are the minimum for the linear polytope at that configuration: the robot deviates
+by the change of H over the deviation on top. ``margin`` asks for the polytope scaled by
+(1 + margin) to fit instead, i.e. the tolerance divided by (1 + margin); the campaign's
+``summary.json`` records the scale that its simulated deviations needed
 (``margin_apriori_scale``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from controllers import CONTROLLERS, CartesianComputedTorque, JacobianTranspose, JointComputedTorque
-from controllers.base import TASK_DIM, gain_length, gain_vector
+from controllers import Controller
+from controllers.base import TASK_DIM
 from harness.errors import HarnessError
+from harness.prediction.compliance import FORCE, WRENCH, compliance
+from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Box, Zonotopes, zonotopes
 
 # A joint whose position-Jacobian column is this small relative to the largest cannot move
 # the tool point.
 NO_INFLUENCE_RTOL = 1e-9
+# Numerically: a gain whose 0.1 % change moves the vertex images by less than this fraction of
+# what the most influential gain's moves them has no influence (a compliance computed from the
+# law is exact to ~1e-9 relative, so noise stays far below).
+NO_INFLUENCE_NUMERICAL = 1e-6
+LOG_STEP = 1e-6  # forward-difference step of the vertex images in log k
+SEARCH_ITER = 300  # SLSQP iterations at most
+SCALE_ITER = 60  # common-factor rescalings at most, onto the tolerance
 
 
 class GainsError(HarnessError):
     """No gains meet the request: a tolerance that does not hold zero deviation strictly inside,
-    a controller without a solver, or a solver that failed (the message says which)."""
+    a controller without stiffness gains, or a solver that failed (the message says which)."""
 
 
 @dataclass(frozen=True)
@@ -54,16 +72,16 @@ class ToleranceGains:
     """The smallest gains for a tolerance, and what they give.
 
     Attributes:
-        controller: the controller's name.
-        kp: the stiffness gains a scenario takes for it (n for ``joint_ct``, 6 for the
-            others: x, y, z, then rotation) [1/s² or N/m, N·m/rad].
-        gains: every gain the controller is built with, ``kp`` replaced by these.
-        held: joints or task axes whose gain was kept, unconstrained by the tolerance.
+        names: the stiffness gains tuned, in declaration order (``kp`` for the built-ins).
+        kp: their values, one after the other, as a scenario takes them (n for ``joint_ct``, 6
+            for the Cartesian laws: x, y, z, then rotation) [their units].
+        gains: every gain the controller is built with, the stiffness gains replaced by these.
+        held: indices into ``kp`` of the values kept, unconstrained by the tolerance.
         polytope: the deviation polytope with these gains (a batch of one) [m].
         tolerance: the tolerance box the polytope was fitted to, margin included [m].
     """
 
-    controller: str
+    names: tuple[str, ...]
     kp: np.ndarray
     gains: dict[str, Any]
     held: tuple[int, ...]
@@ -166,25 +184,130 @@ def joint_gains(
     return k, ~free
 
 
-def joint_ct_parts(M: np.ndarray, J_world_tcp: np.ndarray, wrench: bool) -> np.ndarray:
-    """G_j = J_p,:j (M⁻¹ Jᵀ)_j,:, (nv, 3, m): the joint_ct compliance is Σ_j G_j / k_j.
+def separable_rows(G: np.ndarray) -> np.ndarray | None:
+    """For parts G (n, 3, m) each confined to one row of its own: that row of each part, −1 for
+    a zero part, (n,); None when some part spans several rows or two share one."""
+    support = np.abs(G).sum(axis=2) > 0  # (n, 3)
+    if (support.sum(axis=1) > 1).any() or (support.sum(axis=0) > 1).any():
+        return None
+    return np.where(support.any(axis=1), support.argmax(axis=1), -1)
+
+
+def _images_ratio(H: np.ndarray, vertices: np.ndarray, tolerance: Box) -> np.ndarray:
+    """(H v)_i / ε_hi,i where positive, (H v)_i / ε_lo,i where negative, per vertex and axis:
+    the polytope is inside the tolerance when every ratio is at most 1."""
+    images = vertices @ H.T  # (V, 3)
+    return np.where(images > 0, images / tolerance.hi, images / tolerance.lo)
+
+
+def search_gains(
+    H_of: Callable[[np.ndarray], np.ndarray],
+    k0: np.ndarray,
+    load_box: Box,
+    tolerance: Box,
+    *,
+    min_gain: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest Σ k with the polytope of H(k) in the tolerance, by a generic optimisation.
 
     Args:
-        M: joint-space inertia [kg·m²], (nv, nv).
-        J_world_tcp: world-aligned tool Jacobian, (6, nv).
-        wrench: m = 6 (force and torque) instead of 3 (force).
+        H_of: the compliance (3, m) for stiffness values k (n,).
+        k0: the values to start from (the controller's own), > 0, (n,).
+        load_box: the loads' box.
+        tolerance: the deviation box [m], holding zero strictly inside.
+        min_gain: a floor on every gain (0: none).
+
+    Returns:
+        (k (n,), the mask of the values held at ``k0``: those that do not move the polytope).
+
+    Raises:
+        GainsError: no gain moves the polytope, or the search failed.
     """
-    J_load = J_world_tcp if wrench else J_world_tcp[:3]
-    MinvJt = np.linalg.solve(M, J_load.T)  # (nv, m)
-    return np.einsum("ij,jm->jim", J_world_tcp[:3], MinvJt)
+    from scipy.optimize import minimize
+
+    _check_tolerance(tolerance)
+    vertices = load_box.vertices()
+    n = len(k0)
+
+    def ratio(k: np.ndarray) -> np.ndarray:
+        return _images_ratio(H_of(k), vertices, tolerance).reshape(-1)
+
+    base = ratio(k0)
+    influence = np.zeros(n)
+    for j in range(n):
+        bumped = k0.copy()
+        bumped[j] *= 1.001
+        influence[j] = np.abs(ratio(bumped) - base).max()
+    if not (influence > 0).any():
+        raise GainsError("no stiffness gain moves the deviation polytope here")
+    free = influence > NO_INFLUENCE_NUMERICAL * influence.max()
+    k = k0.astype(float).copy()
+
+    def with_free(y: np.ndarray) -> np.ndarray:
+        out = k.copy()
+        out[free] = np.exp(y)
+        return out
+
+    k = _scale_onto(ratio, k, free, min_gain)
+    y0 = np.log(k[free])
+    cache: dict[bytes, np.ndarray] = {}
+
+    def constraints(y: np.ndarray) -> np.ndarray:
+        key = y.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = 1.0 - ratio(with_free(y))
+        return cache[key]
+
+    def constraints_jac(y: np.ndarray) -> np.ndarray:
+        c = constraints(y)
+        columns = []
+        for j in range(len(y)):
+            bumped = y.copy()
+            bumped[j] += LOG_STEP
+            columns.append((1.0 - ratio(with_free(bumped)) - c) / LOG_STEP)
+        return np.stack(columns, axis=1)
+
+    scale = float(np.exp(y0).sum())
+    lower = None if min_gain <= 0 else float(np.log(min_gain))
+    result = minimize(
+        lambda y: float(np.exp(y).sum() / scale),
+        y0,
+        jac=lambda y: np.exp(y) / scale,
+        method="SLSQP",
+        bounds=[(lower, None)] * len(y0),
+        constraints=[{"type": "ineq", "fun": constraints, "jac": constraints_jac}],
+        options={"ftol": 1e-12, "maxiter": SEARCH_ITER},
+    )
+    if not np.isfinite(result.x).all():
+        raise GainsError(f"the gain search failed: {result.message}")
+    return _scale_onto(ratio, with_free(np.asarray(result.x, dtype=float)), free, min_gain), ~free
+
+
+def _scale_onto(
+    ratio: Callable[[np.ndarray], np.ndarray], k: np.ndarray, free: np.ndarray, min_gain: float
+) -> np.ndarray:
+    """The free values of k times a common factor, so that the largest vertex ratio is 1 from
+    below (the polytope inside the tolerance, touching it); a compliance exactly inverse in the
+    gains needs one step, one with a gain-independent part (gravity) a few."""
+    k = k.copy()
+    for _ in range(SCALE_ITER):
+        worst = float(ratio(k).max())
+        if 1.0 - 1e-12 <= worst <= 1.0:
+            break
+        factor = worst * (1.0 + 1e-13) if worst > 1.0 else worst
+        k[free] = np.maximum(k[free] * factor, min_gain)
+    else:
+        if float(ratio(k).max()) > 1.0:
+            raise GainsError("the gains could not be scaled onto the tolerance")
+    return k
 
 
 def gains_for_tolerance(
-    name: str,
-    n_joints: int,
+    make: Callable[[Mapping[str, Any]], Controller],
     gains: Mapping[str, Any],
-    M: np.ndarray,
-    J_world_tcp: np.ndarray,
+    dynamics: PinocchioDynamics,
+    q: np.ndarray,
     load_box: Box,
     tolerance: Box,
     *,
@@ -195,54 +318,69 @@ def gains_for_tolerance(
     ``tolerance`` at one configuration.
 
     Args:
-        name: the controller (``joint_ct``, ``cartesian_ct`` or ``jacobian_transpose``).
-        n_joints: the robot's joints.
-        gains: the controller's gains as a scenario sets them (``kp`` required; the others,
-            rotation and posture, and the damping rule, are kept); the held gains come from
-            its ``kp``.
-        M: joint-space inertia at the configuration [kg·m²], (nv, nv).
-        J_world_tcp: world-aligned tool Jacobian there, linear rows first, (6, nv).
+        make: the controller with given gains (a scenario's table, as :meth:`ControllerSpec.build`
+            takes them: values as tuples).
+        gains: the controller's gains as the scenario sets them (the others, and the damping
+            rule, are kept); the held values come from the controller these give.
+        dynamics: Pinocchio's model of the robot.
+        q: the configuration [rad], (nv,).
         load_box: the loads' box: forces [N] (m = 3) or forces then torques [N; N·m] (m = 6).
         tolerance: the deviation box [m], holding zero strictly inside.
         margin: fit the polytope scaled by (1 + margin) (≥ 0) [dimensionless].
         min_gain: a floor on the computed gains (0: none) [the gain's unit].
 
     Raises:
-        GainsError: a tolerance without zero strictly inside, a negative margin, or a
-            controller without a solver.
+        GainsError: a tolerance without zero strictly inside, a negative margin, a controller
+            without stiffness gains, or a search that failed.
     """
     if margin < 0:
         raise GainsError(f"the margin must be >= 0, got {margin}")
     _check_tolerance(tolerance)
     if load_box.dim not in (3, TASK_DIM):
         raise GainsError(f"the load box has 3 (force) or 6 (wrench) axes, got {load_box.dim}")
-    if name not in CONTROLLERS:
-        raise GainsError(f"unknown controller {name!r}; available: {', '.join(CONTROLLERS)}")
     wrench = load_box.dim == TASK_DIM
+    load = WRENCH if wrench else FORCE
     fitted = Box(tolerance.lo / (1.0 + margin), tolerance.hi / (1.0 + margin))
-    given = CONTROLLERS[name](n_joints, **gains)
-    kp = gain_vector(gains["kp"], gain_length(type(given).gains["kp"], n_joints), "kp")
-    if isinstance(given, JointComputedTorque):
-        G = joint_ct_parts(M, J_world_tcp, wrench)
-        k, held = joint_gains(G, load_box, fitted, min_gain=min_gain)
-    elif isinstance(given, CartesianComputedTorque | JacobianTranspose):
-        unit = type(given)(n_joints, kp=[1.0] * TASK_DIM)
-        compliance = unit.wrench_compliance if wrench else unit.compliance
-        A = compliance(M[None], J_world_tcp[None])[0]
-        k3 = row_scaled_gains(A, load_box, fitted)
+    given = make(gains)
+    stiffness = type(given).stiffness_gains()
+    if not stiffness:
+        raise GainsError(f"{type(given).__name__} declares no stiffness gain to tune")
+    sizes = [np.size(getattr(given, g.name)) for g in stiffness]
+    kp = np.concatenate([np.ravel(getattr(given, g.name)).astype(float) for g in stiffness])
+    q = np.asarray(q, dtype=float)
+
+    def gains_with(k: np.ndarray) -> dict[str, Any]:
+        values = np.split(k, np.cumsum(sizes)[:-1])
+        return {
+            **gains,
+            **{g.name: tuple(float(v) for v in part) for g, part in zip(stiffness, values, strict=True)},
+        }
+
+    M, J = dynamics.mass_and_jacobian(q[None])
+    parts = given.stiffness_parts(M[0], J[0], wrench)
+    rows = None if parts is None else separable_rows(parts)
+    if parts is not None and rows is not None:
+        A = np.zeros((3, parts.shape[2]))
+        used = rows >= 0
+        A[rows[used]] = parts[used, rows[used]]
+        per_row = row_scaled_gains(A, load_box, fitted)
         if min_gain > 0:
-            k3 = np.maximum(k3, min_gain)
-        k = np.concatenate([k3, np.full(TASK_DIM - 3, np.nan)])
+            per_row = np.maximum(per_row, min_gain)
+        k = np.where(used, per_row[np.maximum(rows, 0)], np.nan)
         held = np.isnan(k)
+    elif parts is not None:
+        k, held = joint_gains(parts, load_box, fitted, min_gain=min_gain)
     else:
-        raise GainsError(f"no gains-for-tolerance solver for controller {name!r}")
+
+        def H_of(values: np.ndarray) -> np.ndarray:
+            return compliance(make(gains_with(values)), dynamics, q[None], load)[0]
+
+        k, held = search_gains(H_of, kp, load_box, fitted, min_gain=min_gain)
     kp = np.where(held, kp, k)
-    tuned_gains = {**gains, "kp": tuple(float(v) for v in kp)}
-    tuned = CONTROLLERS[name](n_joints, **tuned_gains)
-    compliance = tuned.wrench_compliance if wrench else tuned.compliance
-    H = compliance(M[None], J_world_tcp[None])
+    tuned_gains = gains_with(kp)
+    H = compliance(make(tuned_gains), dynamics, q[None], load)
     return ToleranceGains(
-        controller=name,
+        names=tuple(g.name for g in stiffness),
         kp=kp,
         gains=tuned_gains,
         held=tuple(int(i) for i in np.flatnonzero(held)),

@@ -1,7 +1,8 @@
 """The paper's static-deviation predictions, ε̂ = H(q) f, with Pinocchio's model of the arm.
 
 Nothing here reads the simulator: the mass matrix and the tool Jacobian come from Pinocchio's
-model of the same URDF, and each controller's ``compliance`` turns them into H.
+model of the same URDF, and each controller's ``compliance`` turns them into H, or, for a
+controller without a formula, its control law gives H (:mod:`harness.prediction.compliance`).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers import Controller
+from harness.prediction.compliance import compliance
 from harness.prediction.dynamics import PinocchioDynamics
 
 
@@ -28,6 +30,6 @@ def predict_deviation(
     rows = np.flatnonzero(np.isfinite(q).all(axis=1))
     for start in range(0, len(rows), chunk):
         part = rows[start : start + chunk]
-        H = controller.compliance(*dynamics.mass_and_jacobian(q[part]))
+        H = compliance(controller, dynamics, q[part])
         prediction[part] = np.matmul(H, force_world[part][:, :, None])[:, :, 0]
     return prediction

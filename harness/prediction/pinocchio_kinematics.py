@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio
 
-from harness.robot.kinematics import BatchKinematics
+from harness.robot.kinematics import BIAS, GRAVITY, MASS_MATRIX, NEEDS, BatchKinematics
 from harness.robot.model import Robot
 
 
@@ -55,28 +55,39 @@ class PinocchioKinematics:
         self.update(kin, q, np.arange(len(q)))
         return kin
 
-    def update(self, kin: BatchKinematics, q: np.ndarray, rows: np.ndarray) -> None:
+    def update(
+        self, kin: BatchKinematics, q: np.ndarray, rows: np.ndarray, needs: frozenset[str] = NEEDS
+    ) -> None:
         """Refresh rows ``rows`` of ``kin`` at rest at configurations q [rad] (len(rows), nv).
 
         The other rows keep what they held. Configurations that are not finite leave their
-        rows as they were.
+        rows as they were. ``needs`` (:data:`harness.robot.kinematics.NEEDS`) may leave the mass
+        matrix out (NaN then), and gravity and bias when it has neither, as the simulation's
+        reader leaves out what a controller does not read.
         """
         model, data, frame = self._model, self._data, self._frame
         world_aligned = pinocchio.ReferenceFrame.LOCAL_WORLD_ALIGNED
         finite = np.isfinite(q).all(axis=1)
         rows, q = rows[finite], q[finite]
+        mass, gravity = MASS_MATRIX in needs, bool({GRAVITY, BIAS} & needs)
         for row, qi in zip(rows, self.robot.pin_configuration(q), strict=True):
             pinocchio.computeJointJacobians(model, data, qi)
             placement = pinocchio.updateFramePlacement(model, data, frame)
             kin.p_world_tcp[row] = placement.translation
             kin.R_world_tcp[row] = placement.rotation
             kin.J_world_tcp[row] = pinocchio.getFrameJacobian(model, data, frame, world_aligned)
-            kin.M[row] = pinocchio.crba(model, data, qi)
-            kin.gravity[row] = pinocchio.computeGeneralizedGravity(model, data, qi)
-        # crba fills the upper triangle only.
-        M = kin.M[rows]
-        M[:, self._lower[0], self._lower[1]] = M[:, self._lower[1], self._lower[0]]
-        kin.M[rows] = M
+            if mass:
+                kin.M[row] = pinocchio.crba(model, data, qi)
+            if gravity:
+                kin.gravity[row] = pinocchio.computeGeneralizedGravity(model, data, qi)
+        if mass:  # crba fills the upper triangle only.
+            M = kin.M[rows]
+            M[:, self._lower[0], self._lower[1]] = M[:, self._lower[1], self._lower[0]]
+            kin.M[rows] = M
+        else:
+            kin.M[rows] = np.nan
+        if not gravity:
+            kin.gravity[rows] = np.nan
         kin.bias[rows] = kin.gravity[rows]
         kin.twist[rows] = 0.0
         kin.Jdot_qdot[rows] = 0.0
