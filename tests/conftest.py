@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 import textwrap
 from pathlib import Path
 
@@ -13,6 +15,15 @@ import pytest
 from harness.campaign import store
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.robot.model import Robot, load_robot
+
+ROOT = Path(__file__).resolve().parent.parent
+# The example plugin (examples/joint_impedance/): registered through its entry point when it is
+# installed (pip install -e examples/joint_impedance); otherwise its folder goes on the path, so
+# that the tests still run it by its import path (spawned workers inherit the path).
+EXAMPLE_DIR = ROOT / "examples" / "joint_impedance"
+EXAMPLE_CLASS = "joint_impedance:JointImpedance"
+if importlib.util.find_spec("joint_impedance") is None:
+    sys.path.insert(0, str(EXAMPLE_DIR))
 
 SMALL_SCENARIO = """
 name = "tiny"
