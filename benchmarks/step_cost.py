@@ -10,7 +10,12 @@ Prints one JSON object on stdout:
 - ``naive_us_per_env_step``: the usual single-``MjData`` Python loop with the same Cartesian
   controller computed from ``mj_fullM`` / ``mj_jacSite`` per step;
 - ``ratio_controlled_over_bare`` per controller, ``ratio_naive_over_controlled`` for
-  ``cartesian_ct``; ``nsim``, ``nthread``, ``mujoco_version``, ``repeats``.
+  ``cartesian_ct`` (null when it is not timed); ``nsim``, ``nthread``, ``mujoco_version``,
+  ``repeats``.
+
+The controllers are the scenario's, or those of ``--controller`` (repeatable): a name of the
+scenario's ``[controllers.<name>]`` tables, a registered name, or an import path
+``package.module:Class`` (a plugin, with its declared default gains).
 
 Every time is the median of ``--repeat`` runs measured in this one process, on the same
 model, batch size and thread count. Every ratio is the median over the repetitions of the
@@ -18,6 +23,7 @@ ratio of two measurements made back to back (bare then controlled; controlled th
 ``cartesian_ct``), since this shared machine's speed drifts.
 
     python3 benchmarks/step_cost.py [--nsim 768] [--nthread 1] [--steps 600] [--repeat 7]
+                                    [--controller package.module:Class]
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ import mujoco.batch
 import numpy as np
 
 from controllers import CartesianComputedTorque
-from harness.campaign.scenario import load_scenario
+from controllers.registry import resolve
+from harness.campaign.scenario import ControllerSpec, Scenario, load_scenario
 from harness.robot.kinematics import pose_error
 from harness.robot.model import TCP_SITE, load_robot
 from harness.simulation.episodes import Timeline, simulate_episodes
@@ -126,6 +133,24 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
     return (time.perf_counter() - start) / (len(q_star) * steps)
 
 
+def timed_controllers(scenario: Scenario, names: list[str] | None) -> list[ControllerSpec]:
+    """The scenario's controllers, or those named: a scenario table's, or a registered name or
+    an import path with the class's default gains."""
+    if not names:
+        return list(scenario.controllers)
+    specs = {spec.name: spec for spec in scenario.controllers}
+    robot = load_robot(scenario.robot)
+    out = []
+    for name in names:
+        if name not in specs:
+            path, _ = resolve(name)
+            specs[name] = ControllerSpec(
+                name, (), robot.nv, robot.joint_limits(), scenario.timing.dt, class_path=path
+            )
+        out.append(specs[name])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="scenarios/paper-random.toml", help="gains from this scenario")
@@ -134,6 +159,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=600, help="steps per episode")
     parser.add_argument("--repeat", type=int, default=7, help="repetitions; the median is kept")
     parser.add_argument("--naive-episodes", type=int, default=4, help="episodes of the naive loop")
+    parser.add_argument(
+        "--controller",
+        action="append",
+        help="time this controller instead of the scenario's (repeatable): a scenario table's name, "
+        "a registered name, or package.module:Class with its default gains",
+    )
     args = parser.parse_args(argv)
 
     scenario = load_scenario(args.scenario)
@@ -141,13 +172,14 @@ def main(argv: list[str] | None = None) -> int:
     q = _configurations(model, args.nsim)
     cartesian = next(c for c in scenario.controllers if c.name == "cartesian_ct").build()
     assert isinstance(cartesian, CartesianComputedTorque)
-    controllers = [c.name for c in scenario.controllers]
+    timed = timed_controllers(scenario, args.controller)
+    controllers = [c.name for c in timed]
     times: dict[str, list[float]] = {name: [] for name in ["bare", "naive", *controllers]}
     ratios: dict[str, list[float]] = {name: [] for name in ["naive", *controllers]}
     # This machine's speed drifts by tens of percent over minutes: each ratio is taken between
     # two measurements made back to back, and its median over the repetitions is reported.
     for _ in range(args.repeat):
-        for spec in scenario.controllers:
+        for spec in timed:
             bare_s = bare(model, q, args.steps, args.nthread)
             controlled_s = controlled(model, spec.build(), q, args.steps, args.nthread, scenario)
             times["bare"].append(bare_s)
@@ -163,14 +195,14 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 times["naive"].append(naive_s)
                 ratios["naive"].append(naive_s / controlled_s)
-    us = {name: statistics.median(values) * 1e6 for name, values in times.items()}
-    ratio = {name: statistics.median(values) for name, values in ratios.items()}
+    us = {name: statistics.median(values) * 1e6 for name, values in times.items() if values}
+    ratio = {name: statistics.median(values) for name, values in ratios.items() if values}
     result = {
         "bare_us_per_env_step": us["bare"],
         "controlled_us_per_env_step": {name: us[name] for name in controllers},
-        "naive_us_per_env_step": us["naive"],
+        "naive_us_per_env_step": us.get("naive"),
         "ratio_controlled_over_bare": {name: ratio[name] for name in controllers},
-        "ratio_naive_over_controlled": ratio["naive"],
+        "ratio_naive_over_controlled": ratio.get("naive"),
         "nsim": args.nsim,
         "nthread": args.nthread,
         "steps": args.steps,

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import subprocess
+import sys
 import textwrap
 from typing import Any
 
@@ -28,7 +31,7 @@ from harness.prediction.compliance import numerical_compliance
 from harness.prediction.exact import predict_exact
 from harness.prediction.gains import gains_for_tolerance, joint_gains
 from harness.prediction.polytopes import Box
-from tests.conftest import EXAMPLE_CLASS, EXAMPLE_DIR, assert_same_dataset, random_configurations
+from tests.conftest import EXAMPLE_CLASS, EXAMPLE_DIR, ROOT, assert_same_dataset, random_configurations
 
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 SCENARIO = f"""
@@ -276,8 +279,9 @@ def test_bad_plugin_gains_name_the_key(tmp_path, extra, key, message):
 
 
 def test_one_class_twice_under_two_names(reference, tmp_path):
-    """One class under two names with different gains: two controllers, each recorded with its
-    class and gains, so the digest tells them apart."""
+    """One class under two names with different gains, and a third time named by its import
+    path: three controllers, each recorded with its class and gains, so the digest tells them
+    apart."""
     path, _ = reference
     text = path.read_text() + textwrap.dedent(
         f"""
@@ -287,12 +291,31 @@ def test_one_class_twice_under_two_names(reference, tmp_path):
         gravity_at_target = true
         """
     )
+    text += f'[controllers."{EXAMPLE_CLASS}"]\ndamping = 20.0\n'
     other = tmp_path / "twice.toml"
     other.write_text(text)
     scenario = load_scenario(other)
-    soft, stiff = (dataclasses.asdict(c) for c in scenario.controllers)
-    assert soft["class_path"] == stiff["class_path"] == EXAMPLE_CLASS
+    soft, stiff, by_path = (dataclasses.asdict(c) for c in scenario.controllers)
+    assert soft["class_path"] == stiff["class_path"] == by_path["class_path"] == EXAMPLE_CLASS
+    assert by_path["name"] == EXAMPLE_CLASS
     record = scenario.resolved()["controllers"]
     assert record["stiff"]["stiffness"] == [2000.0] * 7 and record["stiff"]["gravity_at_target"] is True
     assert record["plugin"]["stiffness"] == list(FRANKA_STIFFNESS)
     assert scenario.digest() != load_scenario(path).digest()
+
+
+def test_step_cost_times_a_plugin_by_its_import_path():
+    """``benchmarks/step_cost.py --controller package.module:Class`` times the plugin (with its
+    default gains) against the bare step."""
+    command = [
+        sys.executable, "benchmarks/step_cost.py", "--nsim", "4", "--steps", "30", "--repeat", "1",
+        "--naive-episodes", "1", "--controller", EXAMPLE_CLASS,
+    ]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(EXAMPLE_DIR)}  # importable whether installed or not
+    result = subprocess.run(
+        command, cwd=ROOT, capture_output=True, text=True, check=True, timeout=120, env=env
+    )
+    figures = json.loads(result.stdout)
+    assert set(figures["controlled_us_per_env_step"]) == {EXAMPLE_CLASS}
+    assert figures["ratio_controlled_over_bare"][EXAMPLE_CLASS] > 0
+    assert figures["ratio_naive_over_controlled"] is None
