@@ -1,7 +1,9 @@
 """``deviation-polytope``: how far a bounded push can move the tool, and which gains keep it in.
 
-For one controller (or ``all``) at one configuration q, with the controller's gains (``--kp``,
-a scenario's, or the default scenario's), it prints:
+For one controller of a scenario (or ``all``) at one configuration q, with the controller's
+gains (``--kp``, a scenario's, or the default scenario's), it prints (a controller without a
+compliance formula, a plugin, gets the one computed from its law,
+:mod:`harness.prediction.compliance`):
 
 - the deviation polytope of eq. 19 for a box of forces (``--force-box``, and ``--torque-box``
   for a wrench box, the compliance then 3 × 6): its vertices, volume, the largest deviation
@@ -9,9 +11,9 @@ a scenario's, or the default scenario's), it prints:
 - with ``--max-deviation``, the admissible force polytope of eq. 20 (the forces whose static
   deviation stays in that box, whatever the torque in ``--torque-box``): its vertices and the
   largest admissible force along x, y and z;
-- with ``--tolerance``, the smallest diagonal gains that keep the whole deviation polytope in
-  the tolerance box (:mod:`harness.prediction.gains`), and the polytope they give, which the
-  rest of the output then describes;
+- with ``--tolerance``, the smallest stiffness gains (those the controller declares as such)
+  that keep the whole deviation polytope in the tolerance box (:mod:`harness.prediction.gains`),
+  and the polytope they give, which the rest of the output then describes;
 - with ``--exact``, the exact deviations at the box's vertices: the controlled robot's static
   equilibrium under each vertex load (:mod:`harness.prediction.exact`);
 - with ``--simulate``, the settled deviations that MuJoCo simulates for the box's vertex

@@ -15,6 +15,7 @@ import textwrap
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pinocchio
 import pytest
 from joint_impedance import FRANKA_DAMPING, FRANKA_STIFFNESS, JointImpedance
@@ -166,7 +167,8 @@ def test_deviation_polytope_tunes_the_plugin_by_the_generic_search(reference, ca
     farthest vertex on the tolerance (1e-9), joint 7 (it turns about the tool axis) keeps its
     stiffness, the exact vertex deviations stay within the tolerance but for second order,
     and the numerical search finds the minimum of the problem's convex form H = Σ J_j J_jᵀ / k_j
-    (solved there as joint_ct's is) to 1e-5."""
+    (solved there as joint_ct's is) to 1e-5. With a torque box, the polytope is that of the
+    computed 3 × 6 compliance J_p K⁻¹ Jᵀ, and eq. 20's admissible forces exist."""
     path, _ = reference
     q = ",".join(str(v) for v in READY)
     argv = ["--scenario", str(path), "--controller", "plugin", "--q", q, "--force-box", "20,20,20"]
@@ -188,6 +190,17 @@ def test_deviation_polytope_tunes_the_plugin_by_the_generic_search(reference, ca
     box, tolerance = Box.symmetric([20.0] * 3), Box.symmetric([0.005] * 3)
     k, _ = joint_gains(G, box, tolerance)
     np.testing.assert_allclose(doc["gains"][:6], k[:6], rtol=1e-5)
+    # A wrench box and eq. 20 on the computed 3 × 6 compliance: J_p K⁻¹ Jᵀ.
+    status = polytope_main([*argv, "--torque-box", "1,1,1", "--max-deviation", "0.01,0.01,0.01", "--json"])
+    out, err = capsys.readouterr()
+    assert status == 0, err
+    wrench = json.loads(out)
+    J6 = dynamics.mass_and_jacobian(np.array([READY]))[1][0]
+    H6 = J @ np.linalg.solve(np.diag(FRANKA_STIFFNESS), J6.T)
+    vertices = Box.symmetric([20.0, 20.0, 20.0, 1.0, 1.0, 1.0]).vertices()
+    reach = np.abs(vertices @ H6.T).max(axis=0)
+    np.testing.assert_allclose(np.abs(wrench["vertices"]).max(axis=0), reach, rtol=1e-8)
+    assert len(wrench["admissible_force_vertices"]) >= 8 and min(wrench["max_admissible_force"]) > 0
 
 
 def test_generic_search_reproduces_the_closed_forms(pin_dynamics):
@@ -319,3 +332,41 @@ def test_step_cost_times_a_plugin_by_its_import_path():
     assert set(figures["controlled_us_per_env_step"]) == {EXAMPLE_CLASS}
     assert figures["ratio_controlled_over_bare"][EXAMPLE_CLASS] > 0
     assert figures["ratio_naive_over_controlled"] is None
+
+
+def test_limits_polytopes_and_report_work_for_the_plugin(tmp_path):
+    """A plugin campaign with joint stops and a force box: a 40 N push along −x bends the elbow,
+    15 mrad below its upper limit, onto its stop; the limit-aware predictions (the plugin's own
+    law with the elbow locked) lock that joint and find the simulated deviation to 0.1 µm;
+    ``polytopes.parquet`` holds the plugin's polytopes from its computed compliance (the
+    simulated vertex deviations within 15 % of the polytope's size of its vertices, online and a
+    priori: second order in the deviation, the elbow's stop included), and the report renders
+    its limits section."""
+    from harness.analysis.report import load_campaign, render_report
+
+    text = textwrap.dedent(SCENARIO).replace(
+        "configurations = [", "configurations = [[0.3, -0.4, 0.2, -0.085, 0.1, 1.6, 0.8], "
+    )
+    text = text.replace(
+        'magnitudes_n = [20.0]\naxes = ["y"]',
+        'magnitudes_n = [-40.0]\naxes = ["x"]\nbox_n = [20.0, 20.0, 20.0]',
+    )
+    text += '[plant]\njoint_limits = "stop"\n'
+    path = tmp_path / "limits.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    summary = run_campaign(load_scenario(path), out, workers=1)
+    episodes = store.read_episodes(out)
+    down = episodes[(episodes["axis"] == "x") & (episodes["config_id"] == 0)].iloc[0]
+    assert down["status"] == "ok"
+    np.testing.assert_array_equal(down["limit_active"], [False, False, False, True, False, False, False])
+    np.testing.assert_array_equal(down["pred_limit_active"], down["limit_active"])
+    assert abs(down["err_limits"]) < 1e-7 and abs(down["err_limits_online"]) < 1e-7
+    polytopes = summary["polytopes"]["controllers"]["plugin"]
+    assert polytopes["kept_configs"] == 3 and polytopes["deviations"] == 3 * 8
+    table = pd.read_parquet(out / store.POLYTOPES)
+    assert (table["controller"] == "plugin").all() and (table["volume_apriori"] > 0).all()
+    for column in ("max_vertex_error_apriori", "max_vertex_error_online"):
+        assert (table[column] < 0.15 * table["max_dev_apriori"]).all(), column
+    index = render_report(load_campaign(out), tmp_path / "report").read_text()
+    assert 'id="limits"' in index and "computed from its control law" in index

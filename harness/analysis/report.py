@@ -775,8 +775,8 @@ def _limits_section(campaign: Campaign) -> str:
         f"<code>{_e(pair['reference'])}</code> keep with no joint at a limit, their a-priori errors "
         f"differ by {figures.si_length(pair['median_abs'])} in the median and "
         f"{figures.si_length(pair['p99_abs'])} at the 99th percentile: without an active constraint "
-        f"<code>{_e(name)}</code> is <code>{_e(pair['reference'])}</code>'s law (the QP but for its "
-        f"regularisation's bias). In {pair['other_rest']} of them the two came to rest "
+        f"<code>{_e(name)}</code>'s law is <code>{_e(pair['reference'])}</code>'s, but for what its "
+        f"solver adds (a QP's regularisation bias). In {pair['other_rest']} of them the two came to rest "
         f"more than {statistics.OTHER_REST_RAD * 1e3:g} mrad apart, at different equilibria (largest "
         f"difference {figures.si_length(pair['max_abs'])}).</p>"
         for name, pair in campaign.summary.get("reductions", {}).items()
