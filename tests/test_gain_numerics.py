@@ -334,7 +334,9 @@ def test_compliances_stay_finite_and_symmetric_near_a_singularity(seed, sigma_mi
     }
     # Measured over 600 cases: asymmetry at most 4.7e-16 of ‖H‖, distance to the formula 8.4e-16.
     for controller, H_expected in expected.items():
-        H = controller.compliance(M, J)[0]
+        H_batch = controller.compliance(M, J)
+        assert H_batch is not None
+        H = H_batch[0]
         assert np.isfinite(H).all()
         np.testing.assert_allclose(H, H.T, rtol=0, atol=5e-15 * np.abs(H).max())
         assert np.linalg.eigvalsh(0.5 * (H + H.T)).min() >= -1e-14 * np.abs(H).max()
