@@ -236,6 +236,12 @@ def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     parser.add_argument("--plot", type=Path, help="write a 3-D picture of the polytope(s) to this PNG")
+    parser.add_argument(
+        "--render",
+        type=Path,
+        help="write a rendered picture of the arm at q with each polytope at its tool point to this PNG "
+        "(the admissible forces beside it with --max-deviation)",
+    )
     args = parser.parse_args(argv)
 
     if args.controller != "all" and args.controller not in CONTROLLERS:
@@ -614,6 +620,11 @@ def main(argv: list[str] | None = None) -> int:
                 _plot(request, analyses, args.plot)
             except OSError as exc:
                 raise PolytopeInputError(f"--plot: cannot write {args.plot}: {exc.strerror or exc}") from None
+        if args.render is not None:
+            from harness.render.polytope import render_polytopes
+
+            panels = [(a.name, a.polytope, a.admissible) for a in analyses]
+            render_polytopes(request.scenario.robot, request.q, panels, args.render)
     except HarnessError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
@@ -623,6 +634,8 @@ def main(argv: list[str] | None = None) -> int:
         print(to_text(request, analyses))
         if args.plot is not None:
             print(f"\npicture: {args.plot}")
+        if args.render is not None:
+            print(f"rendered: {args.render}")
     return 0
 
 

@@ -38,6 +38,7 @@ import pyarrow as pa
 
 from harness.analysis import figures, statistics
 from harness.analysis.report_polytopes import polytope_section
+from harness.analysis.report_robots import robots_section
 from harness.analysis.report_sweep import is_sweep, render_sweep_report
 from harness.analysis.report_table1 import table1_section
 from harness.campaign import store
@@ -871,8 +872,11 @@ def _any_entry(campaign: Campaign) -> dict[str, Any]:
     return next(iter(campaign.summary["controllers"].values()), {})
 
 
-def render_report(campaign: Campaign, report_dir: Path) -> Path:
-    """Write the page and its figures into ``report_dir``.
+def render_report(
+    campaign: Campaign, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
+) -> Path:
+    """Write the page and its figures into ``report_dir``; ``videos`` adds the videos of the
+    robots' episodes, ``scenario_path`` the scenario file they are replayed from.
 
     Returns:
         The path of ``index.html``.
@@ -889,6 +893,9 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
         _scenario_section(campaign),
         _configurations_section(campaign),
         _exclusion_section(campaign, report_dir),
+        robots_section(
+            campaign.out_dir, campaign.controllers, report_dir, videos=videos, scenario_path=scenario_path
+        ),
         _profile_section(campaign, report_dir),
         _static_section(campaign),
         _distribution_section(campaign, report_dir),
@@ -907,6 +914,7 @@ def render_report(campaign: Campaign, report_dir: Path) -> Path:
             ("scenario", "Scenario"),
             ("configurations", "Configurations"),
             ("exclusions", "Where they fail"),
+            ("robots", "Robots"),
             ("profile", "Error profile"),
             ("static", "Static statistics"),
             ("distribution", "Distribution"),
@@ -969,6 +977,13 @@ def main(argv: list[str] | None = None) -> int:
         "static statistics beside the paper's and the static error distributions.",
     )
     parser.add_argument("dir", type=Path, help="a campaign's output directory (run-campaign --out)")
+    parser.add_argument("--videos", action="store_true", help="also a video of each robot picture's episode")
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        help="the scenario file the campaign ran, to replay its robots' episodes "
+        "(default: the shipped one with the manifest's digest)",
+    )
     args = parser.parse_args(argv)
     try:
         if is_two_arm_campaign(args.dir):
@@ -981,7 +996,9 @@ def main(argv: list[str] | None = None) -> int:
             print(render_sweep_report(args.dir))
             return 0
         campaign = load_campaign(args.dir)
-        index = render_report(campaign, args.dir / REPORT_DIR)
+        index = render_report(
+            campaign, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
+        )
     except HarnessError as exc:
         print(f"campaign-report: error: {exc}", file=sys.stderr)
         return 2

@@ -191,6 +191,16 @@ class TwoArmScene:
         return self._models[key]
 
     def _build(self, dt: float, contacts: bool) -> mujoco.MjModel:
+        model = self.mujoco_spec(dt, contacts=contacts).compile()
+        expected = [f"{p}{name}" for p in PREFIXES for name in self.arms[0].joint_names]
+        names = [model.joint(i).name for i in range(model.njnt - 1)]
+        if names != expected or model.nv != 2 * self.nv_arm + 6:
+            raise RuntimeError(f"the two-arm model's joints {names} are not the arms' {expected}")
+        return model
+
+    def mujoco_spec(self, dt: float, *, contacts: bool = False) -> mujoco.MjSpec:
+        """A fresh, uncompiled ``MjSpec`` of the scene, as :meth:`mujoco_model` compiles it
+        (a picture adds its floor and lights to it, :mod:`harness.render.scene_model`)."""
         spec = mujoco.MjSpec()
         # What each arm's URDF spec sets for its own compiler and options (the attach keeps
         # the parent's).
@@ -239,12 +249,7 @@ class TwoArmScene:
                 solref=list(weld.solref),
                 solimp=list(weld.solimp),
             )
-        model = spec.compile()
-        expected = [f"{p}{name}" for p in PREFIXES for name in self.arms[0].joint_names]
-        names = [model.joint(i).name for i in range(model.njnt - 1)]
-        if names != expected or model.nv != 2 * self.nv_arm + 6:
-            raise RuntimeError(f"the two-arm model's joints {names} are not the arms' {expected}")
-        return model
+        return spec
 
     def tool_targets(self, T_world_I: pinocchio.SE3) -> tuple[pinocchio.SE3, pinocchio.SE3]:
         """Each arm's tool pose in the world when the interface is at ``T_world_I``."""
