@@ -1,7 +1,7 @@
 """The report's robots: per controller, a strip of pictures of the episodes behind its
 statistics, each replayed from the campaign (:mod:`harness.render`).
 
-The strip shows, in order, the kept episode whose static error is the median of the
+The strip shows, in order, the kept episode whose static error is the (lower) median of the
 controller's kept episodes, the kept episode of the largest absolute error, and one episode of
 each exclusion reason (the first of that status, by episode id), each at its static state (a
 failed episode at its last recorded state, a self-colliding one at q*). Each picture is
@@ -62,7 +62,8 @@ def choose_episodes(episodes: pd.DataFrame, controller: str, error: str) -> list
     picks = []
     if len(ranked):
         values = ranked[error].to_numpy()
-        median = ranked.iloc[int(np.argmin(np.abs(values - np.median(values))))]
+        # The lower median: an episode of the sample, whatever its size's parity.
+        median = ranked.iloc[int(np.argsort(values, kind="stable")[(len(values) - 1) // 2])]
         worst = ranked.iloc[int(np.argmax(np.abs(values)))]
         picks.append(Pick("median error", int(median["episode_id"])))
         if int(worst["episode_id"]) != picks[0].episode_id:

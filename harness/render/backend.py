@@ -67,10 +67,11 @@ def open_context(width: int, height: int) -> Any:
         RendererUnavailableError: the backend is switched off, unknown, or cannot start.
     """
     name = backend()
-    cls = _context_class(name)
     try:
-        context = cls(width, height)
+        context = _context_class(name)(width, height)
         context.make_current()
+    except RendererUnavailableError:
+        raise
     # Each backend fails its own way (ImportError, OSError, RuntimeError, PyOpenGL's and
     # glfw's errors, mujoco.FatalError): all of them mean "no renderer in this process".
     except Exception as exc:

@@ -83,6 +83,7 @@ class View:
         camera: ``auto``, a named view of :data:`harness.render.camera.VIEWS`, or the model's
             camera name.
         decorations: draw the arrow, the poses and the path.
+        force_arrow: draw the force arrow (with ``decorations``).
         text: write the time, the phase, the magnification and the episode on the picture.
         magnify: the magnification, or None for :func:`magnification`'s.
     """
@@ -91,6 +92,7 @@ class View:
     height: int = 480
     camera: str = "auto"
     decorations: bool = True
+    force_arrow: bool = True
     text: bool = True
     magnify: float | None = None
 
@@ -239,7 +241,7 @@ class EpisodeFilm:
             decor.add_path(
                 scene, self.shown_point(slice(r.onset, min(i, r.last) + 1)), max(0.003, 1.0 * px), PATH_RGBA
             )
-        if r.simulated and self.arrow_scale > 0:
+        if r.simulated and self.arrow_scale > 0 and self.view.force_arrow:
             tool = self.data.site(r.point_site).xpos.copy()
             decor.add_arrow(
                 scene, tool, r.force * self.arrow_scale, max(0.007, 1.8 * px), PHASE_RGBA[self.phase(i)]
