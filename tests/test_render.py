@@ -173,7 +173,9 @@ def test_the_force_arrow_starts_at_the_tool_and_points_along_the_force(renderer_
         without = bare.frame(renderer, r.static).astype(int)
         film.draw(renderer, r.static)
         tool = film.data.site(r.point_site).xpos.copy()
-        uv = camera.project(renderer.scene, np.stack([tool, tool + r.force * film.arrow_scale]), width, height)
+        uv = camera.project(
+            renderer.scene, np.stack([tool, tool + r.force * film.arrow_scale]), width, height
+        )
         hold = film.frame(renderer, r.onset - 1).astype(int)
     red = (image[..., 0] > 120) & (image[..., 0] > image[..., 1] + 70) & (image[..., 0] > image[..., 2] + 70)
     arrow = red & (np.abs(image - without).max(axis=2) > 30)
@@ -251,13 +253,24 @@ def test_deviation_polytope_render_draws_the_polytope_at_the_tool(renderer_ok, t
 
     path = tmp_path / "polytope.png"
     q = "1.91,1.08,-0.13,-1.18,0.03,2.19,1.87"
-    argv = ["--controller", "all", "--q", q, "--force-box", "20,20,20", "--max-deviation", "0.002,0.002,0.002"]
+    argv = [
+        "--controller",
+        "all",
+        "--q",
+        q,
+        "--force-box",
+        "20,20,20",
+        "--max-deviation",
+        "0.002,0.002,0.002",
+    ]
     assert polytope_main([*argv, "--render", str(path)]) == 0
     with Image.open(path) as picture:
         image = np.asarray(picture.convert("RGB")).astype(int)
     assert image.shape[1] == 4 * 480
     panel = image[:360, :480]
-    orange = (panel[..., 0] > 130) & (panel[..., 1] > panel[..., 2] + 20) & (panel[..., 0] > panel[..., 2] + 60)
+    orange = (
+        (panel[..., 0] > 130) & (panel[..., 1] > panel[..., 2] + 20) & (panel[..., 0] > panel[..., 2] + 60)
+    )
     assert orange.sum() > 200
 
 
@@ -334,12 +347,21 @@ def test_without_a_renderer_commands_say_so_in_one_line(arm_campaign, tmp_path):
         ({"MUJOCO_GL": "off"}, "rendering is switched off"),
         ({"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "egl"}, "no OpenGL renderer (MUJOCO_GL=osmesa)"),
     ):
-        done = _run([RENDER, str(out), episode, "--scenario", str(scenario), "--out", str(tmp_path / "e.mp4")], env)
+        done = _run(
+            [RENDER, str(out), episode, "--scenario", str(scenario), "--out", str(tmp_path / "e.mp4")], env
+        )
         assert done.returncode == 2, done.stderr
         assert done.stderr.count("\n") == 1 and words in done.stderr and "Traceback" not in done.stderr
         assert not (tmp_path / "e.mp4").exists()
     polytope = "import sys; from harness.polytope_cli import main; sys.exit(main(sys.argv[1:]))"
-    argv = ["--controller", "cartesian_ct", "--q", "1.91,1.08,-0.13,-1.18,0.03,2.19,1.87", "--force-box", "20,20,20"]
+    argv = [
+        "--controller",
+        "cartesian_ct",
+        "--q",
+        "1.91,1.08,-0.13,-1.18,0.03,2.19,1.87",
+        "--force-box",
+        "20,20,20",
+    ]
     done = _run([polytope, *argv, "--render", str(tmp_path / "p.png")], {"MUJOCO_GL": "off"})
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "switched off" in done.stderr
     page = "import sys; from harness.analysis.report import main; sys.exit(main(sys.argv[1:]))"
@@ -353,10 +375,11 @@ def test_a_campaign_never_touches_opengl(tmp_path):
     """``run-campaign`` imports neither the render package nor OpenGL (``MUJOCO_GL`` unset: set
     to ``egl``, importing mujoco loads its EGL module itself)."""
     scenario = write_scenario(tmp_path)
+    argv = [str(scenario), "--out", str(tmp_path / "out"), "--workers", "1"]
     code = f"""
         import sys
         from harness.cli import run_campaign_main
-        assert run_campaign_main([{str(scenario)!r}, "--out", {str(tmp_path / "out")!r}, "--workers", "1"]) == 0
+        assert run_campaign_main({argv!r}) == 0
         loaded = [m for m in sys.modules if m.startswith(("OpenGL", "harness.render", "mujoco.egl"))]
         assert not loaded, loaded
     """

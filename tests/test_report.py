@@ -23,6 +23,7 @@ SECTIONS = (
     "scenario",
     "configurations",
     "exclusions",
+    "robots",
     "profile",
     "static",
     "distribution",

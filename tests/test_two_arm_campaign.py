@@ -209,7 +209,7 @@ def test_campaign_report_recognises_a_two_arm_campaign(campaign, capsys):
     page = Page()
     text = index.read_text()
     page.feed(text)
-    assert page.sections == ["scenario", "errors", "fig5", "compensation", "shares", "welds"]
+    assert page.sections == ["scenario", "errors", "fig5", "compensation", "shares", "welds", "robots"]
     assert all((out / "report" / image).stat().st_size > 10_000 for image in page.images)
     assert "120 µm ± 220 µm" in text and "340 µm ± 30 µm" in text
 

@@ -989,7 +989,9 @@ def main(argv: list[str] | None = None) -> int:
         if is_two_arm_campaign(args.dir):
             from harness.analysis.report_two_arms import render_two_arm_report
 
-            index = render_two_arm_report(args.dir, args.dir / REPORT_DIR)
+            index = render_two_arm_report(
+                args.dir, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
+            )
             print(index)
             return 0
         if is_sweep(args.dir):

@@ -31,6 +31,7 @@ import pyarrow as pa
 from harness.analysis import two_arm_figures
 from harness.analysis.figures import si_length
 from harness.analysis.report import PAGE_CSS
+from harness.analysis.report_robots import robots_section
 from harness.analysis.two_arm_statistics import PAPER_COMPENSATION, PAPER_EQ22_ERROR
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
@@ -146,8 +147,11 @@ def _norm(frame: pd.DataFrame, column: str) -> np.ndarray:
     return np.linalg.norm(store.column_matrix(frame, column), axis=1) if len(frame) else np.zeros(0)
 
 
-def render_two_arm_report(out_dir: Path, report_dir: Path) -> Path:
-    """Write the two-arm report into ``report_dir``; the path of its ``index.html``.
+def render_two_arm_report(
+    out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
+) -> Path:
+    """Write the two-arm report into ``report_dir``; the path of its ``index.html``
+    (``videos``, ``scenario_path``: as :func:`harness.analysis.report.render_report`'s).
 
     Raises:
         TwoArmReportError: a file of the campaign is missing or unreadable.
@@ -167,6 +171,14 @@ def render_two_arm_report(out_dir: Path, report_dir: Path) -> Path:
         _compensation_section(episodes, summary),
         _share_section(episodes),
         _weld_section(episodes, summary),
+        robots_section(
+            out_dir,
+            [str(scenario["controller"]["name"])],
+            report_dir,
+            videos=videos,
+            scenario_path=scenario_path,
+            error="err_6d",
+        ),
     ]
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
@@ -181,7 +193,8 @@ after Fortineau, Padois and Daney (hal-04410256), sections III-B/C and VI-B. Dat
 <code>{_e(out_dir.resolve())}</code>; report written {_e(time.strftime("%Y-%m-%d %H:%M"))}. Errors are
 ‖ε̂‖ − ‖ε_s‖, predicted minus simulated norm.</p>
 <nav><a href="#scenario">Scenario</a> <a href="#errors">Errors</a> <a href="#fig5">Fig. 5</a>
-<a href="#compensation">Compensation</a> <a href="#shares">Load split</a> <a href="#welds">Welds</a></nav>
+<a href="#compensation">Compensation</a> <a href="#shares">Load split</a> <a href="#welds">Welds</a>
+<a href="#robots">Robots</a></nav>
 {"".join(sections)}
 </body></html>
 """

@@ -189,8 +189,10 @@ class EpisodeFilm:
         ]
         if self._renderer is None:
             return candidates[0]
-        scores = [self._tool_visibility(c) for c in candidates]
-        return candidates[int(np.argmax(scores))]
+        first = self._tool_visibility(candidates[0])
+        if first >= 0.9:
+            return candidates[0]
+        return candidates[1] if self._tool_visibility(candidates[1]) > first else candidates[0]
 
     def _tool_visibility(self, camera: mujoco.MjvCamera) -> float:
         """The share of the pixels around the drawn tool point (5 × 5) that show the tool's own

@@ -31,7 +31,7 @@ import pandas as pd
 import pyarrow.dataset as ds
 
 from harness.campaign import store
-from harness.campaign.scenario import Scenario, load_campaign_scenario
+from harness.campaign.scenario import Scenario, load_campaign_scenario, read_toml
 from harness.campaign.shard import timeline_of
 from harness.errors import HarnessError
 from harness.simulation.episodes import Timeline
@@ -175,9 +175,14 @@ def _scenario_candidates(name: str) -> list[Path]:
     return ([first] if first.exists() else []) + others
 
 
-def _matching(path: Path, digest: str) -> Any | None:
-    """The scenario of ``path`` (or one of its sweep's points) whose digest is ``digest``."""
+def _matching(path: Path, name: str, digest: str) -> Any | None:
+    """The scenario of ``path`` (or one of its sweep's points) whose digest is ``digest``; a
+    file of another name and without a sweep is not even parsed (a two-arm one solves its
+    configurations when read)."""
     try:
+        document = read_toml(path)
+        if document.get("name") != name and "sweep" not in document:
+            return None
         scenario = load_campaign_scenario(path)
     except HarnessError:
         return None
@@ -218,9 +223,9 @@ def open_campaign(out_dir: Path, scenario_path: Path | None = None) -> CampaignS
             )
         return CampaignSource(out_dir, manifest, scenario, scenario_path)
     for path in _scenario_candidates(name):
-        scenario = _matching(path, digest)
-        if scenario is not None:
-            return CampaignSource(out_dir, manifest, scenario, path)
+        found = _matching(path, name, digest)
+        if found is not None:
+            return CampaignSource(out_dir, manifest, found, path)
     raise RenderInputError(
         f"no scenario file found for {out_dir} ('{name}', digest {digest[:12]}): the manifest records "
         "the resolved settings, not the file; pass --scenario FILE, the scenario it ran"
