@@ -1,9 +1,10 @@
 """Cameras that frame what matters, and the projection of world points to pixels.
 
-The automatic camera (``auto``) looks across the deviation: its view direction is horizontal-ish
-(20° down) and perpendicular to the deviation's horizontal part, on the side of the tool, so
-that the tool's motion lies in the picture's plane; a vertical deviation is seen from a
-three-quarter view of the arm (for two arms, from the side of the line joining their bases).
+The automatic camera (``auto``) looks across the deviation and the force: its view direction is
+horizontal-ish (20° down) and as perpendicular to both as can be, on the side of the tool, so
+that the tool's motion and the force lie in the picture's plane; when both are vertical it looks
+from a three-quarter view of the arm (for two arms, from the side of the line joining their
+bases).
 Its distance and aim are then fitted so that every point given (the geoms' bounding-box corners
 over the shown frames, the drawn arrows and markers) lies inside the picture. Named views
 (``front``, ``side``, ``back``, ``top``) are fitted the same way from a fixed direction; a name
@@ -40,37 +41,48 @@ def forward(azimuth: float, elevation: float) -> np.ndarray:
 
 
 def auto_direction(
-    base: np.ndarray, tool: np.ndarray, deviation: np.ndarray, across: np.ndarray | None = None
+    base: np.ndarray,
+    tool: np.ndarray,
+    deviation: np.ndarray,
+    force: np.ndarray | None = None,
+    across: np.ndarray | None = None,
 ) -> float:
-    """The automatic camera's azimuth [deg]: across the deviation's horizontal part, from the
-    tool's side of the base; for a vertical deviation, across ``across`` when given (the line
-    between two arms' bases), else a three-quarter view of the arm.
+    """The automatic camera's azimuth [deg]: the horizontal view direction that sees the
+    deviation and the force least foreshortened, from the tool's side of the base; when both
+    are vertical, across ``across`` when given (the line between two arms' bases), else a
+    three-quarter view of the arm.
+
+    The view direction v minimises Σ (u·v)² over the unit deviation and force u (their
+    horizontal parts weighed by how horizontal they are): the eigenvector of the smallest
+    eigenvalue of Σ u_h u_hᵀ.
 
     Args:
         base: where the arm stands (or the midpoint of two arms' bases) [m], (3,).
         tool: the tool point [m], (3,).
         deviation: the deviation to see (any scale), (3,).
+        force: the force to see, or None.
         across: a horizontal direction to see side-on, or None.
     """
     outward = (tool - base)[:2]
     if np.linalg.norm(outward) < 1e-6:
         outward = np.array([1.0, 0.0])
     outward /= np.linalg.norm(outward)
-    horizontal = deviation[:2]
-    vertical = (
-        np.linalg.norm(horizontal) < 0.3 * np.linalg.norm(deviation) or not np.isfinite(horizontal).all()
-    )
-    if vertical and across is not None:
-        horizontal = np.asarray(across, dtype=float)[:2]
-        vertical = False
-    if vertical:
+    scatter = np.zeros((2, 2))
+    for u in (deviation, force):
+        if u is not None and np.isfinite(u).all() and np.linalg.norm(u) > 0:
+            h = np.asarray(u, dtype=float)[:2] / np.linalg.norm(u)
+            scatter += np.outer(h, h)
+    if np.trace(scatter) < 0.1 and across is not None:
+        h = np.asarray(across, dtype=float)[:2]
+        scatter = np.outer(h, h) / max(h @ h, 1e-12)
+    if np.trace(scatter) < 0.1:
         # Mostly vertical: from 40° beside the outward direction, looking back at the arm.
         angle = math.atan2(outward[1], outward[0]) + math.radians(40.0)
         view = -np.array([math.cos(angle), math.sin(angle)])
     else:
-        normal = np.array([-horizontal[1], horizontal[0]]) / np.linalg.norm(horizontal)
-        # Of the two directions across the deviation, the one that looks at the tool from outside.
-        view = normal if normal @ outward < 0 else -normal
+        view = np.linalg.eigh(scatter)[1][:, 0]
+        # Of the two directions, the one that looks at the tool from outside.
+        view = view if view @ outward < 0 else -view
     return math.degrees(math.atan2(view[1], view[0]))
 
 

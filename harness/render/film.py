@@ -181,7 +181,7 @@ class EpisodeFilm:
         seen = self.k * (r.point[min(r.static, r.last)] - self._ref_point) if r.simulated else r.force
         if not np.isfinite(seen).all() or np.linalg.norm(seen) == 0:
             seen = r.force
-        azimuth = cameras.auto_direction(r.base, self._ref_point, seen, r.across)
+        azimuth = cameras.auto_direction(r.base, self._ref_point, seen, r.force, r.across)
         # The same line of sight from the other side, for when the arm hides the tool.
         candidates = [
             cameras.fit_camera(points, a, cameras.ELEVATION, self._fovy, aspect)

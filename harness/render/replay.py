@@ -74,7 +74,7 @@ class Replay:
         dev_stored: the campaign's static deviation [m], (3,); ``dev_replayed``: the replay's.
         dev_pred: the prediction drawn [m], (3,), named by ``pred_label``.
         errors: the episode's errors to caption [m], by name.
-        peak: the sample of the largest deviation during the force (:func:`peak_sample`), or
+        peak: the peak of the transient (:func:`peak_sample`), or
             None.
         base: where the arm(s) stand [m], (3,).
         highlight: geoms of ``model`` to show in red (the links of a self-collision).
@@ -252,16 +252,28 @@ def read_episodes(out_dir: Path, episode_ids: list[int]) -> pd.DataFrame:
     return rows.loc[list(episode_ids)].reset_index(drop=True)
 
 
+OVERSHOOT = 0.01  # an overshoot by more than this share of the static deviation is the peak
+
+
 def peak_sample(point: np.ndarray, onset: int, static: int) -> int | None:
-    """The sample of the largest deviation while the shortest force phase lasts (an
-    overshoot's peak; the static state itself for a response that never overshoots), or None
-    when nothing was recorded then.
+    """The peak of the transient while the shortest force phase lasts: the sample of the
+    largest deviation when it overshoots the static one by more than :data:`OVERSHOOT`, else
+    the sample where the point moves fastest (the middle of a response that never
+    overshoots); None when nothing was recorded then.
 
     Args:
         point: the watched point at each sample [m], (n_samples, 3).
         onset, static: the samples of the force onset and of the static state.
     """
-    deviation = np.linalg.norm(point[onset : static + 1] - point[onset], axis=1)
+    during = point[onset : static + 1]
+    deviation = np.linalg.norm(during - point[onset], axis=1)
     if not np.isfinite(deviation).any():
         return None
-    return onset + int(np.nanargmax(deviation))
+    largest = int(np.nanargmax(deviation))
+    end = deviation[np.flatnonzero(np.isfinite(deviation))[-1]]
+    if deviation[largest] > (1 + OVERSHOOT) * end or len(during) < 3:
+        return onset + largest
+    speed = np.linalg.norm(np.diff(during, axis=0), axis=1)
+    if not np.isfinite(speed).any():
+        return onset + largest
+    return onset + int(np.nanargmax(speed)) + 1
