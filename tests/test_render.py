@@ -353,6 +353,13 @@ def test_without_a_renderer_commands_say_so_in_one_line(arm_campaign, tmp_path):
         assert done.returncode == 2, done.stderr
         assert done.stderr.count("\n") == 1 and words in done.stderr and "Traceback" not in done.stderr
         assert not (tmp_path / "e.mp4").exists()
+    # Plain OSMesa fails where its library is missing (here): one line then too.
+    path = tmp_path / "o.mp4"
+    done = _run(
+        [RENDER, str(out), episode, "--scenario", str(scenario), "--out", str(path)], {"MUJOCO_GL": "osmesa"}
+    )
+    assert (done.returncode, done.stderr.count("\n")) == (2, 1) or (done.returncode == 0 and path.exists())
+    assert "Traceback" not in done.stderr
     polytope = "import sys; from harness.polytope_cli import main; sys.exit(main(sys.argv[1:]))"
     argv = [
         "--controller",

@@ -13,7 +13,9 @@ and the reason.
 from __future__ import annotations
 
 import functools
+import gc
 import os
+import sys
 from typing import Any
 
 from harness.errors import HarnessError
@@ -44,20 +46,27 @@ def backend() -> str:
 def _context_class(name: str) -> Any:
     if name in DISABLED:
         raise RendererUnavailableError(f"rendering is switched off (MUJOCO_GL={name})")
-    if name == "egl":
-        from mujoco.egl import GLContext
-    elif name == "osmesa":
-        from mujoco.osmesa import GLContext  # type: ignore[no-redef]
-    elif name in ("glfw", "", "on", "true", "1", "enable", "enabled"):
-        from mujoco.glfw import GLContext  # type: ignore[no-redef]
-    else:
-        raise RendererUnavailableError(f"MUJOCO_GL={name!r} is not a backend here; use egl, osmesa or glfw")
+    try:
+        if name == "egl":
+            from mujoco.egl import GLContext
+        elif name == "osmesa":
+            from mujoco.osmesa import GLContext  # type: ignore[no-redef]
+        elif name in ("glfw", "", "on", "true", "1", "enable", "enabled"):
+            from mujoco.glfw import GLContext  # type: ignore[no-redef]
+        else:
+            raise RendererUnavailableError(
+                f"MUJOCO_GL={name!r} is not a backend here; use egl, osmesa or glfw"
+            )
+    except ImportError as exc:
+        raise RendererUnavailableError(
+            f"no OpenGL renderer (MUJOCO_GL={name}): {_one_line(exc)}; {_HINTS.get(name, '')}".rstrip("; ")
+        ) from None
     return GLContext
 
 
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(":. ")
 
 
 def open_context(width: int, height: int) -> Any:
@@ -67,17 +76,26 @@ def open_context(width: int, height: int) -> Any:
         RendererUnavailableError: the backend is switched off, unknown, or cannot start.
     """
     name = backend()
+    cls = _context_class(name)
+    problem = None
+    # A context whose constructor failed complains again when it is collected (its __del__
+    # frees what was never made): that second message is the same failure, not shown.
+    hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None
     try:
-        context = _context_class(name)(width, height)
+        context = cls(width, height)
         context.make_current()
-    except RendererUnavailableError:
-        raise
     # Each backend fails its own way (ImportError, OSError, RuntimeError, PyOpenGL's and
     # glfw's errors, mujoco.FatalError): all of them mean "no renderer in this process".
     except Exception as exc:
+        problem = _one_line(exc)
+    finally:
+        if problem is not None:
+            gc.collect()
+        sys.unraisablehook = hook
+    if problem is not None:
         raise RendererUnavailableError(
-            f"no OpenGL renderer (MUJOCO_GL={name}): {_one_line(exc)}; {_HINTS.get(name, '')}".rstrip("; ")
-        ) from None
+            f"no OpenGL renderer (MUJOCO_GL={name}): {problem}; {_HINTS.get(name, '')}".rstrip("; ")
+        )
     return context
 
 

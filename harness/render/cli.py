@@ -8,7 +8,10 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from harness.errors import HarnessError
+from harness.render.replay import Replay
 
 PROG = "render-episode"
 DEFAULT_FPS = 25.0
@@ -139,18 +142,16 @@ def render_episode(args: argparse.Namespace) -> str:
     return "\n".join([str(out), describe(replay, film.k) + f"; {written}"])
 
 
-def describe(replay, k: float) -> str:
+def describe(replay: Replay, k: float) -> str:
     """One line: what was replayed, whether it matches the campaign, the magnification."""
-    from harness.analysis.figures import si_length
-
     agree = replay.status == replay.replayed_status
     status = f"status {replay.replayed_status}" + ("" if agree else f" (the campaign's: {replay.status})")
     text = f"episode {replay.episode_id} ({replay.title}, configuration {replay.config_id}): {status}"
     if replay.simulated:
-        norm = float((replay.dev_replayed**2).sum() ** 0.5)
-        if norm == norm:
+        norm = float(np.linalg.norm(replay.dev_replayed))
+        if np.isfinite(norm):
             text += (
-                f"; static deviation {si_length(norm)}, replayed − stored {replay.replay_mismatch_m:.3g} m"
+                f"; static deviation {norm * 1e3:.3g} mm, replayed − stored {replay.replay_mismatch_m:.3g} m"
             )
         if replay.settling_cut_s > 0:
             text += f"; {replay.settling_cut_s:.2f} s of settling beyond timing.force not shown"
