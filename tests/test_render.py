@@ -22,7 +22,6 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from harness.analysis import report
 from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
@@ -275,18 +274,23 @@ def test_deviation_polytope_render_draws_the_polytope_at_the_tool(renderer_ok, t
 
 
 def test_report_strips_link_their_videos(renderer_ok, arm_campaign, tmp_path):
-    """With the scenario at hand, the report's robots section has a strip per controller and,
-    with videos, a link per episode to a video that exists next to the page."""
+    """With the scenario at hand, the report's robots section has a controller's strip (a
+    picture per chosen episode, legible) and, with videos, a link per episode to a video that
+    exists next to the page and holds a frame per 1/25 s of the timeline."""
+    from harness.analysis.report_robots import PANEL, robots_section
+
     out, scenario = arm_campaign
-    index = report.render_report(report.load_campaign(out), tmp_path, videos=True, scenario_path=scenario)
-    text = index.read_text()
-    for controller in ("cartesian_ct", "jacobian_transpose"):
-        assert f'src="robots-{controller}.png"' in text
-        with Image.open(tmp_path / f"robots-{controller}.png") as image:
-            assert image.width >= 600 and image.height >= 300
+    text = robots_section(out, ["cartesian_ct"], tmp_path, videos=True, scenario_path=scenario)
+    assert 'src="robots-cartesian_ct.png"' in text and "median error" in text
     links = [part.split('"')[0] for part in text.split('<a href="')[1:] if part.startswith("videos/")]
-    assert links and all((tmp_path / link).stat().st_size > 0 for link in links)
-    assert "median error" in text and "worst kept" in text
+    with Image.open(tmp_path / "robots-cartesian_ct.png") as image:
+        assert image.width == len(links) * PANEL[0] >= 600 and image.height >= 300
+    timing = load_scenario(scenario).timing
+    for link in links:
+        assert (
+            video.count_frames(tmp_path / link)
+            == math.floor((timing.hold + timing.force + timing.release) * 25) + 1
+        )
 
 
 def test_choose_episodes_median_worst_and_one_per_exclusion():

@@ -40,6 +40,7 @@ PHASE_RGBA = {
     "hold": (0.5, 0.5, 0.5, 0.45),
     "force": (0.85, 0.08, 0.08, 1.0),
     "static": (0.85, 0.08, 0.08, 1.0),
+    "end of force": (0.85, 0.08, 0.08, 1.0),  # a not_settled episode's release, still moving
     "release": (0.62, 0.62, 0.62, 0.45),
 }
 PATH_RGBA = (0.1, 0.42, 0.92, 1.0)
@@ -138,7 +139,8 @@ class EpisodeFilm:
         return self._ref_point + self.k * (self.replay.point[i] - self._ref_point)
 
     def phase(self, i: int) -> str:
-        """``hold``, ``force``, ``static`` (the released state) or ``release`` at sample ``i``."""
+        """``hold``, ``force``, ``static`` (the released state; ``end of force`` for an episode
+        still moving then, ``not_settled``) or ``release`` at sample ``i``."""
         r = self.replay
         if not r.simulated:
             return "commanded"
@@ -146,7 +148,9 @@ class EpisodeFilm:
             return "hold"
         if i < r.static:
             return "force"
-        return "static" if i == r.static else "release"
+        if i > r.static:
+            return "release"
+        return "end of force" if r.replayed_status == "not_settled" else "static"
 
     def predicted_point(self) -> np.ndarray:
         """The predicted static point, drawn [m]."""
