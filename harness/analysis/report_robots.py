@@ -26,7 +26,7 @@ from harness.analysis import statistics
 from harness.analysis.figures import si_length
 from harness.campaign import store
 
-PANEL = (320, 240)  # [px] each picture of a strip
+PANEL = (352, 264)  # [px] each picture of a strip
 VIDEO_FPS = 25.0
 VIDEOS = "videos"
 _ERROR_NAMES = {

@@ -273,7 +273,7 @@ class EpisodeFilm:
         return {
             "top left": top,
             "top right": f"deviation ×{_format_factor(self.k)}" if self.k != 1 else "",
-            "bottom left": f"{r.title} · episode {r.episode_id} · {r.status}",
+            "bottom left": f"{r.title} · ep. {r.episode_id} · {r.status}",
         }
 
     def frame_samples(self, fps: float) -> np.ndarray:

@@ -24,7 +24,7 @@ def font(size: int) -> ImageFont.FreeTypeFont:
 
 def text_size(height: int) -> int:
     """The font size [px] of a picture ``height`` pixels high: legible at 120, not huge at 1080."""
-    return max(8, min(22, round(height / 15)))
+    return max(8, min(20, round(height / 18)))
 
 
 def annotate(image: np.ndarray, corners: dict[str, str]) -> np.ndarray:
