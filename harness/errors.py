@@ -53,3 +53,10 @@ class CampaignInterruptedError(HarnessError):
         )
         self.done = done
         self.total = total
+
+
+class RecordingError(HarnessError):
+    """A robot recording that cannot be used: a missing topic or column, unsorted or duplicated
+    timestamps, NaN samples, joint names that are not the robot's, a wrench in an unknown frame,
+    no force step, a gap longer than the plateau. The message names the file and the topic or
+    column; the recording itself is never modified."""

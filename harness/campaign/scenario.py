@@ -741,3 +741,38 @@ class _Parser:
             if v < 0 or (v == 0 and positive):
                 raise self.error(full, f"must be {'> 0' if positive else '>= 0'}, got {v!r}")
         return tuple(float(v) for v in values) * (length if len(values) == 1 else 1)
+
+
+@dataclass(frozen=True)
+class RobotSections:
+    """The ``[robot]``, ``[controllers.<name>]`` and ``[plant]`` sections of a file of another
+    kind than a scenario (a recording, :mod:`harness.recording.config`), read with a scenario's
+    keys, checks and messages.
+
+    Attributes:
+        robot: the arm's description.
+        controllers: the controllers, with their gains, in the file's order.
+        plant: the ``[plant]`` section (the ideal plant without one).
+    """
+
+    robot: RobotDescription
+    controllers: tuple[ControllerSpec, ...]
+    plant: Plant
+
+
+def parse_robot_sections(path: Path, data: dict[str, Any], dt: float) -> RobotSections:
+    """Read ``[robot]``, ``[controllers.<name>]`` and ``[plant]`` of the TOML document ``data``
+    of ``path`` as a scenario's (the control period ``dt`` [s] for the controllers that take it).
+
+    Raises:
+        ScenarioError: a key is unknown, mistyped or out of range, naming the file and the key.
+    """
+    parser = _Parser(path)
+    robot = parser.robot(parser.table(data, "robot", _ROBOT_KEYS))
+    try:
+        arm = load_robot(robot)
+    except RobotModelError as exc:
+        raise parser.error(f"robot.{exc.key}" if exc.key else "robot", str(exc)) from None
+    plant = parse_plant(parser.table(data, "plant", tuple(PLANT_KEYS)), arm.nv, robot.name, parser.error)
+    controllers = parser.controllers(data, robot.name, arm.nv, arm.joint_limits(), dt)
+    return RobotSections(robot=robot, controllers=controllers, plant=plant)

@@ -252,7 +252,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
     limits_start = time.perf_counter()
-    limit_columns = _limit_columns(
+    limit_columns = episode_limit_columns(
         scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
     )
     predict_limits_s = time.perf_counter() - limits_start
@@ -281,7 +281,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
             "settle_drift": pa.array(np.where(collision_free, results.settle_drift, np.nan), pa.float64()),
             "dev_fixed": store.vectors(dev_fixed),
             "dev_pred_fixed": store.vectors(pred_fixed),
-            **_exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
+            **exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
             **limit_columns,
         }
     )
@@ -313,7 +313,7 @@ PREDICT_OK = "ok"
 PREDICT_FAILED = "predict_failed"
 
 
-def _exact_columns(exact: ExactPrediction, dev_sim: np.ndarray, rot_sim: np.ndarray) -> dict[str, pa.Array]:
+def exact_columns(exact: ExactPrediction, dev_sim: np.ndarray, rot_sim: np.ndarray) -> dict[str, pa.Array]:
     """The episodes table's columns of the exact prediction, and the simulated rotation.
 
     ``pred_status`` is null for the episodes not predicted (self-colliding), ``ok`` or
@@ -338,7 +338,7 @@ def _exact_columns(exact: ExactPrediction, dev_sim: np.ndarray, rot_sim: np.ndar
     }
 
 
-def _limit_columns(
+def episode_limit_columns(
     scenario: Scenario,
     controller: Controller,
     q_star: np.ndarray,

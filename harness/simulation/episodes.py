@@ -244,6 +244,7 @@ def simulate_episodes(
     plant: Plant | None = None,
     noise_seeds: Sequence[np.random.SeedSequence] | None = None,
     start: np.ndarray | None = None,
+    force_profile: np.ndarray | None = None,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
 
@@ -265,14 +266,19 @@ def simulate_episodes(
         plant: how the simulated robot differs from ``model`` (the controller's); None or an
             ideal plant: not at all.
         noise_seeds: one seed sequence per episode, for a noisy plant.
-        start: configurations the episodes start from [rad], (n, nv), moving to ``q_star``
-            over ``timeline.move_steps``; None: they start at ``q_star``.
+        start: configurations the episodes start from at rest [rad], (n, nv), moving to
+            ``q_star`` over ``timeline.move_steps``, or, without a move, with the controller
+            targeting ``q_star`` from the first step (a recorded rest replayed); None: they
+            start at ``q_star``.
+        force_profile: the force of each episode at each step of its force phase, world
+            frame [N], (n, k, 3), the last one held beyond k steps (a recorded step replayed,
+            :mod:`harness.recording.twin`); None: ``force_world`` throughout.
     """
     n, nv = q_star.shape
     if plant is not None and plant.is_ideal(nv):
         plant = None
-    if (start is None) != (timeline.move_steps == 0):
-        raise ValueError("a start configuration goes with a move of the timeline, and back")
+    if start is None and timeline.move_steps > 0:
+        raise ValueError("a move of the timeline needs a start configuration")
     sim_model = model if plant is None else plant_model(model, plant)
     batch = _batch(sim_model, n, nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
@@ -288,6 +294,7 @@ def simulate_episodes(
         settle_tol_rad=settle_tol_rad,
         stops=stops,
         noisy=plant is not None and plant.noisy,
+        force_profile=force_profile,
     )
     rot_sim = rotation_log(np.matmul(driver.R_final, driver.R_before.transpose(0, 2, 1)))
     rot_sim[np.isnan(results.q_final).any(axis=1)] = np.nan
@@ -393,7 +400,7 @@ class ToolForceDriver:
             at_target = type(self._kin).zeros(n, nv)
             own_model.evaluate(q_star, np.zeros_like(q_star), at_target, np.arange(n))
             controller.reset(q_star, at_target)
-            if start is not None:
+            if start is not None and timeline.move_steps > 0:
                 self._move = JointMove.between(start, q_star, timeline.move_steps * timeline.dt, own_model)
                 controller.track(self._move.reference)
         self._step = 0
@@ -488,6 +495,7 @@ def run_lockstep(
     settle_tol_rad: float | None = None,
     stops: bool = False,
     noisy: bool = False,
+    force_profile: np.ndarray | None = None,
 ) -> EpisodeResults:
     """The lockstep loop of force-step episodes (see the module's docstring), for any scene.
 
@@ -506,6 +514,8 @@ def run_lockstep(
         stops: joint stops hold the joints: leaving the range is not a failure.
         noisy: the measurements are noisy: settling is judged on the drift, and the static
             states are the settle window's means.
+        force_profile: the external force of each episode at each step of its force phase,
+            (n, k, d), the last one held beyond k steps; None: ``force_world`` throughout.
     """
     tl = timeline
     point, q_record = driver.point, driver.q_record
@@ -602,6 +612,9 @@ def run_lockstep(
                     driver.on_static(going)
         # This step's force acts on the episodes in their force phase, the last step of it
         # included for those released now.
+        if force_profile is not None and step >= tl.force_on:
+            acting = np.flatnonzero(phase == _FORCE)
+            force_active[acting] = force_profile[acting, min(step - tl.force_on, force_profile.shape[1] - 1)]
         force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
         finished = (phase == _RELEASE) & (step - released >= tl.release_steps)
         phase[finished] = _DONE
