@@ -155,6 +155,10 @@ def read_campaign(out_dir: Path) -> Campaign:
             f"{manifest_path}: a two-arm campaign; the regression gate covers single-arm campaigns only"
         )
     summary = _read_json(summary_path, "the campaign's summary")
+    if manifest.get("kind") == "recording":  # validate-recording's output: the kind's figures
+        from harness.recording.kind import regression_figures
+
+        return Campaign(out_dir, manifest, regression_figures(summary, summary_path))
     return Campaign(out_dir, manifest, summary_figures(summary, summary_path))
 
 

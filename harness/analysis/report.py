@@ -957,6 +957,15 @@ def is_two_arm_campaign(out_dir: Path) -> bool:
     return isinstance(scenario, dict) and scenario.get("kind") == store.TWO_ARM_KIND
 
 
+def is_recording_output(out_dir: Path) -> bool:
+    """Whether ``out_dir`` holds ``validate-recording``'s output (its manifest's ``kind``)."""
+    try:
+        manifest = store.read_json(out_dir / store.MANIFEST)
+    except (OSError, ValueError):
+        return False
+    return isinstance(manifest, dict) and manifest.get("kind") == "recording"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``campaign-report DIR``: write ``DIR/report/index.html`` and print its path.
 
@@ -971,6 +980,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dir", type=Path, help="a campaign's output directory (run-campaign --out)")
     args = parser.parse_args(argv)
     try:
+        if is_recording_output(args.dir):
+            from harness.recording import kind
+
+            print(kind.render_report(args.dir, args.dir / REPORT_DIR))
+            return 0
         if is_two_arm_campaign(args.dir):
             from harness.analysis.report_two_arms import render_two_arm_report
 

@@ -45,7 +45,7 @@ from harness.recording.alignment import AlignedRecording, align, read_streams
 from harness.recording.config import RecordingSpec
 from harness.recording.measurement import OK, STATUSES, Measurements, measure_steps
 from harness.recording.schema import WRENCH
-from harness.recording.segmentation import Step, find_steps
+from harness.recording.segmentation import Step, departure, find_steps
 from harness.recording.twin import TwinResults, TwinSteps, simulate_twin
 from harness.robot.model import Robot, load_robot
 from harness.simulation.plant import Plant
@@ -341,7 +341,27 @@ def finalize(recording: RecordingPlan, out_dir: Path) -> dict[str, Any]:
         store.write_parquet(pa.Table.from_pandas(cells, preserve_index=False), out_dir / store.TABLE1)
         summary["table1"] = table1.overall(cells, episodes)
     store.write_json(summary, out_dir / store.SUMMARY)
+    write_segmentation(recording, out_dir)
     return summary
+
+
+SEGMENTATION = "segmentation.parquet"
+_PLOT_POINTS = 20_000
+
+
+def write_segmentation(recording: RecordingPlan, out_dir: Path) -> None:
+    """``segmentation.parquet``: the force's departure from its resting level over time [N],
+    the largest of each of at most 20 000 bins (so no step is lost), for the report."""
+    t = recording.aligned.t
+    r = departure(recording.aligned.wrench[:, :3])
+    bins = max(1, len(t) // _PLOT_POINTS)
+    k = len(t) // bins * bins
+    peak = r[:k].reshape(-1, bins).max(axis=1)
+    times = t[:k].reshape(-1, bins)[:, 0]
+    store.write_parquet(
+        pa.table({"t": pa.array(times, pa.float64()), "departure_n": pa.array(peak, pa.float64())}),
+        out_dir / SEGMENTATION,
+    )
 
 
 def _manifest(recording: RecordingPlan, replay_plant: Plant | None) -> dict[str, Any]:
@@ -452,6 +472,13 @@ def report_sections(out_dir: Path, report_dir: Path) -> list[str]:
     from harness.recording.report import sections
 
     return sections(out_dir, report_dir)
+
+
+def render_report(out_dir: Path, report_dir: Path) -> Path:
+    """``campaign-report`` on a recording: the page of :mod:`harness.recording.report`."""
+    from harness.recording.report import render_recording_report
+
+    return render_recording_report(out_dir, report_dir)
 
 
 def regression_figures(summary: dict[str, Any], path: Path) -> dict[str, float | None]:
