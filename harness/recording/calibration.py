@@ -6,8 +6,8 @@ the twin's and the measured deviations, Σ_k ‖ε_twin,k(s) − ε_k‖². Dry 
 is the imperfection that biases the static deviation below the prediction (the README's
 plant section): the twin explains with it what the ideal model overestimates.
 
-- **The scale**, a 1-D search: a coarse grid over [0, ``max_scale``] brackets the minimum,
-  then a bounded Brent search refines it. Every evaluation is one lockstep batch of all steps.
+- **The scale**, a 1-D search: a coarse grid over [0, ``max_scale``] (0, 1/8, 1/4, 1/2, 1 of
+  it) brackets the minimum, then a bounded Brent search refines it to 0.2 % of ``max_scale``. Every evaluation is one lockstep batch of all steps.
 - **Its confidence interval** (95 %): the twin linearised at ŝ (the deviations' derivative in
   s by a central difference, two more evaluations), and the fit bootstrapped over the steps
   (a step's three components resampled together), percentiles 2.5 and 97.5, clipped at 0.
@@ -40,7 +40,7 @@ from harness.recording.measurement import OK
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.plant import Plant
 
-GRID = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0)  # fractions of max_scale / 4: the coarse bracket
+GRID = (0.0, 0.125, 0.25, 0.5, 1.0)  # fractions of max_scale: the coarse bracket
 BOOTSTRAP = 2000
 IDENTIFIABLE_SE = 0.25  # a per-joint torque is told when its standard error is within this of it
 GAUSS_NEWTON_STEPS = 2
@@ -153,11 +153,11 @@ def calibrate(
     def cost(s: float) -> float:
         return float(((at_scale(s) - measured) ** 2).sum())
 
-    grid = [g * max_scale / 4.0 for g in GRID]
+    grid = [g * max_scale for g in GRID]
     costs = [cost(s) for s in grid]
     best = int(np.argmin(costs))
     lo, hi = grid[max(0, best - 1)], grid[min(len(grid) - 1, best + 1)]
-    found = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-3 * max_scale / 4})
+    found = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 2e-3 * max_scale})
     scale = float(found.x) if found.fun <= costs[best] else grid[best]
     residual = at_scale(scale) - measured
     ci = _bootstrap_ci(scale, residual, _slope(at_scale, scale, max_scale), seed)

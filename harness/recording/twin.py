@@ -25,7 +25,7 @@ from harness.simulation.episodes import Status, Timeline, simulate_episodes
 from harness.simulation.plant import PLANT_NOISE_STREAM, Plant
 from harness.robot.model import Robot
 
-HOLD_S = 0.3  # [s] at rest before the force
+HOLD_S = 0.1  # [s] at rest before the force
 SETTLE_WINDOW_S = 0.1  # [s] the window over which the twin's tool must be still
 MAX_FORCE_S = 10.0  # [s] the twin's force phase at most
 

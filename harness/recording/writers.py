@@ -102,7 +102,7 @@ class RecordingWriter:
                 msg = types[MSG_TYPES[JOINTS]](
                     header=header,
                     name=list(self.joints),
-                    position=np.asarray(row, dtype=np.float64),
+                    position=np.ascontiguousarray(row, dtype=np.float64),
                     velocity=np.zeros(0),
                     effort=np.zeros(0),
                 )
