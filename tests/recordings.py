@@ -79,7 +79,10 @@ def rewrite(
     toml = (source / RECORDING_TOML).read_text()
     if fmt != "parquet":
         bag = writer.bag_path.name
-        toml = toml.replace('[joints]\nfile = "joints.parquet"', f'[recording]\nbag = "{bag}"\n\n[joints]\ntopic = "/joint_states"')
+        toml = toml.replace(
+            '[joints]\nfile = "joints.parquet"',
+            f'[recording]\nbag = "{bag}"\n\n[joints]\ntopic = "/joint_states"',
+        )
         toml = toml.replace('[wrench]\nfile = "wrench.parquet"', '[wrench]\ntopic = "/ft_sensor/wrench"')
     (out / RECORDING_TOML).write_text(toml)
     shutil.copy(source / TRUTH, out / TRUTH)
@@ -88,7 +91,9 @@ def rewrite(
 
 def digests(folder: Path) -> dict[str, str]:
     """SHA-256 of every file under ``folder``: a recording must not change."""
-    return {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
 
 
 def truth(recording: Path) -> pd.DataFrame:

@@ -62,7 +62,11 @@ def test_every_format_gives_the_same_episodes(generated: dict[str, Path], tmp_pa
     joints, wrench = recordings.tables(source)
     end = 6.0  # [s]: the first two steps
     cropped = recordings.rewrite(
-        source, tmp_path / "cropped", "parquet", joints=joints[joints["t"] < end], wrench=wrench[wrench["t"] < end]
+        source,
+        tmp_path / "cropped",
+        "parquet",
+        joints=joints[joints["t"] < end],
+        wrench=wrench[wrench["t"] < end],
     )
     reference = kind.plan(load_recording_spec(cropped / RECORDING_TOML)).measured
     assert len(reference) == 2
@@ -97,7 +101,8 @@ def test_ideal_recording_is_predicted_as_a_campaign(generated: dict[str, Path], 
     assert np.abs(ideal["err_exact"]).max() < 1e-4
     assert (ideal["pred_status"] == "ok").all()
     plant = tmp_path / "plant.toml"
-    plant.write_text('[plant]\nfriction = "coulomb"\ncoulomb_nm = [0.2450, 0.1523, 0.1827, 0.3591, 0.2669, 0.1658, 0.2109]\n')
+    torques = "[0.2450, 0.1523, 0.1827, 0.3591, 0.2669, 0.1658, 0.2109]"
+    plant.write_text(f'[plant]\nfriction = "coulomb"\ncoulomb_nm = {torques}\n')
     rubbed = tmp_path / "friction"
     args = [str(generated["friction"] / RECORDING_TOML), "--out", str(rubbed), "--replay", str(plant)]
     assert validate_main(args) == 0
@@ -107,9 +112,28 @@ def test_ideal_recording_is_predicted_as_a_campaign(generated: dict[str, Path], 
     # The output is a campaign's: the episodes schema, Table I, the report, the regression gate.
     manifest = json.loads((rubbed / store.MANIFEST).read_text())
     assert manifest["kind"] == "recording" and manifest["complete"]
-    campaign_columns = {"episode_id", "config_id", "controller", "axis", "force_n", "force", "status", "q_star",
-                        "q_final", "dev_sim", "dev_pred_online", "dev_pred_apriori", "err_online", "err_apriori",
-                        "settle_spread", "q_pred", "dev_pred_exact", "err_exact", "dev_pred_limits", "limit_active"}
+    campaign_columns = {
+        "episode_id",
+        "config_id",
+        "controller",
+        "axis",
+        "force_n",
+        "force",
+        "status",
+        "q_star",
+        "q_final",
+        "dev_sim",
+        "dev_pred_online",
+        "dev_pred_apriori",
+        "err_online",
+        "err_apriori",
+        "settle_spread",
+        "q_pred",
+        "dev_pred_exact",
+        "err_exact",
+        "dev_pred_limits",
+        "limit_active",
+    }
     assert campaign_columns <= set(friction.columns)
     cells = pd.read_parquet(rubbed / store.TABLE1)
     assert len(cells) == 4 and (cells["n"] == 1).all()
@@ -129,7 +153,14 @@ def test_calibration_recovers_the_hidden_friction(
     code = calibrate_main([str(generated["friction"] / RECORDING_TOML), "--json", "--no-per-joint"])
     result = json.loads(capsys.readouterr().out)
     assert code == 0
-    assert {"friction_scale", "friction_scale_ci", "coulomb_nm", "residual_m", "overestimation_explained", "plant"} <= set(result)
+    assert {
+        "friction_scale",
+        "friction_scale_ci",
+        "coulomb_nm",
+        "residual_m",
+        "overestimation_explained",
+        "plant",
+    } <= set(result)
     assert abs(result["friction_scale"] - 1.0) < 0.1
     lo, hi = result["friction_scale_ci"]
     assert lo <= 1.0 <= hi

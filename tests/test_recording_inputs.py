@@ -11,13 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from harness.recording import kind
 from harness.recording.cli import validate_main
-from harness.recording.config import Segmentation
+from harness.recording.config import Segmentation, load_recording_spec
+from harness.recording.schema import JOINTS, WRENCH
 from harness.recording.segmentation import find_steps
 from harness.recording.writers import RecordingWriter
-from harness.recording.schema import JOINTS, WRENCH
-from harness.recording import kind
-from harness.recording.config import load_recording_spec
 from tests.recordings import JOINT_NAMES, digests
 
 Q_REST = np.array([0.255442, 0.217475, 0.0, -1.575907, 0.0, 1.793382, 0.785398])
@@ -51,13 +50,24 @@ def synthetic(seconds: float = 6.0) -> tuple[pd.DataFrame, pd.DataFrame]:
     on = ((tw >= 1.5) & (tw < 2.7)) | ((tw >= 4.0) & (tw < 5.2))
     w = rng.normal(0.0, 0.1, (len(tw), 6)) + np.array([1.0, -0.5, 2.0, 0.01, 0.02, -0.03])
     w[on, 0] += 20.0
-    wrench = pd.DataFrame({"t": tw, **{c: w[:, i] for i, c in enumerate(("fx", "fy", "fz", "tx", "ty", "tz"))}})
+    wrench = pd.DataFrame(
+        {"t": tw, **{c: w[:, i] for i, c in enumerate(("fx", "fy", "fz", "tx", "ty", "tz"))}}
+    )
     return joints, wrench
 
 
-def write(folder: Path, joints: pd.DataFrame, wrench: pd.DataFrame, fmt: str = "parquet", *,
-          names: tuple[str, ...] = JOINT_NAMES, bag_frame: str = "ft", frame: str = "ft",
-          topic: str = "/ft_sensor/wrench", extra: str = "") -> Path:
+def write(
+    folder: Path,
+    joints: pd.DataFrame,
+    wrench: pd.DataFrame,
+    fmt: str = "parquet",
+    *,
+    names: tuple[str, ...] = JOINT_NAMES,
+    bag_frame: str = "ft",
+    frame: str = "ft",
+    topic: str = "/ft_sensor/wrench",
+    extra: str = "",
+) -> Path:
     """A recording of these tables in ``fmt``; its TOML."""
     folder.mkdir(parents=True)
     if fmt == "parquet":
@@ -166,7 +176,7 @@ def test_a_good_synthetic_recording_is_left_unchanged(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("extra", "spoil_joints", "expected"),
     [
-        ('range = [15.0, 100.0, 100.0, 10.0, 10.0, 10.0]', False, ["saturated", "saturated"]),
+        ("range = [15.0, 100.0, 100.0, 10.0, 10.0, 10.0]", False, ["saturated", "saturated"]),
         ("", True, ["not_settled", "ok"]),
         ("[segmentation]\nrest_s = 1.5", False, ["too_short", "too_short"]),
     ],

@@ -8,6 +8,7 @@ the span all streams cover. A wrench in another frame than the sensor's is refus
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -58,7 +59,7 @@ def read_streams(spec: RecordingSpec) -> dict[str, Stream]:
         else:
             streams[name] = read_table_stream(name, source.path, joints)
     for path, topics in bag_topics.items():
-        streams.update(read_bag_streams(spec.streams[next(iter(topics))].path, topics, joints))
+        streams.update(read_bag_streams(Path(path), topics, joints))
     wrench = streams[WRENCH]
     if wrench.frames is not None:
         wrong = [i for i, f in enumerate(wrench.frames) if f != spec.wrench_frame.name]

@@ -9,12 +9,14 @@ device that measured it, given in seconds from the bag's start time.
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
 
 from harness.errors import RecordingError
 from harness.recording.schema import JOINTS, MSG_TYPES, POSE, WRENCH, Stream
+from harness.recording.wire import Decoded, Decoder, decode
 
 
 def _typestore():
@@ -36,7 +38,9 @@ def read_bag_streams(path: Path, topics: dict[str, str], joints: tuple[str, ...]
         reader = AnyReader([path], default_typestore=_typestore())
         reader.open()
     except Exception as exc:  # rosbags raises its own errors, of several classes
-        raise RecordingError(f"{path}: cannot be read as a ROS bag ({exc.__class__.__name__}: {exc})") from None
+        raise RecordingError(
+            f"{path}: cannot be read as a ROS bag ({exc.__class__.__name__}: {exc})"
+        ) from None
     try:
         start = reader.start_time
         found = {c.topic: c for c in reader.connections}
@@ -56,46 +60,91 @@ def read_bag_streams(path: Path, topics: dict[str, str], joints: tuple[str, ...]
         reader.close()
 
 
+def _decoded(reader, connection, raw, stream: str) -> Decoded:
+    """A message's fields through ``rosbags``' own deserialisation (the reference)."""
+    msg = reader.deserialize(raw, connection.msgtype)
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    empty = np.zeros(0)
+    if stream == JOINTS:
+        return Decoded(
+            stamp,
+            msg.header.frame_id,
+            tuple(msg.name),
+            np.asarray(msg.position, dtype=float),
+            np.asarray(msg.velocity, dtype=float),
+            np.asarray(msg.effort, dtype=float),
+        )
+    if stream == WRENCH:
+        f, m = msg.wrench.force, msg.wrench.torque
+        return Decoded(stamp, msg.header.frame_id, (), np.array([f.x, f.y, f.z, m.x, m.y, m.z]), empty, empty)
+    p, o = msg.pose.position, msg.pose.orientation
+    return Decoded(
+        stamp, msg.header.frame_id, (), np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w]), empty, empty
+    )
+
+
+def _same(a: Decoded, b: Decoded) -> bool:
+    return (
+        a.stamp_ns == b.stamp_ns
+        and a.frame_id == b.frame_id
+        and a.names == b.names
+        and all(
+            np.array_equal(x, y)
+            for x, y in ((a.values, b.values), (a.velocity, b.velocity), (a.effort, b.effort))
+        )
+    )
+
+
 def _read_topic(reader, connection, stream: str, label: str, start: int, joints: tuple[str, ...]) -> Stream:
     stamps: list[int] = []
-    values: list[list[float]] = []
-    velocity: list[list[float]] = []
-    effort: list[list[float]] = []
+    values: list[np.ndarray] = []
+    velocity: list[np.ndarray] = []
+    effort: list[np.ndarray] = []
     frames: list[str] = []
     order: np.ndarray | None = None
     last_names: tuple[str, ...] | None = None
+    ros1 = type(connection.ext).__name__ == "ConnectionExtRosbag1"
+    fast: bool | None = None  # decided on the first message
+    decoder = Decoder(stream, ros1)
     for _, _, raw in reader.messages(connections=[connection]):
-        msg = reader.deserialize(raw, connection.msgtype)
-        stamps.append(int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
-        frames.append(msg.header.frame_id)
+        if fast is None:
+            reference = _decoded(reader, connection, raw, stream)
+            try:
+                fast = _same(decode(raw, stream, ros1), reference)
+            except (ValueError, struct.error, UnicodeDecodeError):
+                fast = False
+        if fast:
+            try:
+                msg = decoder(raw)
+            except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                raise RecordingError(f"{label}: message {len(stamps)} cannot be read ({exc})") from None
+        else:
+            msg = _decoded(reader, connection, raw, stream)
+        stamps.append(msg.stamp_ns)
+        frames.append(msg.frame_id)
         if stream == JOINTS:
-            names = tuple(msg.name)
-            if names != last_names:
-                missing = [j for j in joints if j not in names]
+            if msg.names != last_names:
+                missing = [j for j in joints if j not in msg.names]
                 if missing:
                     raise RecordingError(
-                        f"{label}: joint names {', '.join(names) or '(none)'} do not match the robot: "
+                        f"{label}: joint names {', '.join(msg.names) or '(none)'} do not match the robot: "
                         f"missing {', '.join(missing)} (the robot's joints: {', '.join(joints)})"
                     )
-                order = np.array([names.index(j) for j in joints])
-                last_names = names
+                order = np.array([msg.names.index(j) for j in joints])
+                last_names = msg.names
             assert order is not None
-            position = np.asarray(msg.position, dtype=float)
-            if len(position) != len(names):
+            if len(msg.values) != len(msg.names):
                 raise RecordingError(
-                    f"{label}: message {len(stamps) - 1} has {len(position)} positions for {len(names)} names"
+                    f"{label}: message {len(stamps) - 1} has {len(msg.values)} positions for "
+                    f"{len(msg.names)} names"
                 )
-            values.append(position[order].tolist())
-            if len(msg.velocity) == len(names):
-                velocity.append(np.asarray(msg.velocity, dtype=float)[order].tolist())
-            if len(msg.effort) == len(names):
-                effort.append(np.asarray(msg.effort, dtype=float)[order].tolist())
-        elif stream == WRENCH:
-            f, m = msg.wrench.force, msg.wrench.torque
-            values.append([f.x, f.y, f.z, m.x, m.y, m.z])
+            values.append(msg.values[order])
+            if len(msg.velocity) == len(msg.names):
+                velocity.append(msg.velocity[order])
+            if len(msg.effort) == len(msg.names):
+                effort.append(msg.effort[order])
         else:
-            p, o = msg.pose.position, msg.pose.orientation
-            values.append([p.x, p.y, p.z, o.x, o.y, o.z, o.w])
+            values.append(msg.values)
     n = len(stamps)
     t = (np.asarray(stamps, dtype=np.int64) - start) * 1e-9 if n else np.zeros(0)
     width = {JOINTS: len(joints), WRENCH: 6, POSE: 7}[stream]

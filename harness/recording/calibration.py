@@ -7,7 +7,8 @@ is the imperfection that biases the static deviation below the prediction (the R
 plant section): the twin explains with it what the ideal model overestimates.
 
 - **The scale**, a 1-D search: a coarse grid over [0, ``max_scale``] (0, 1/8, 1/4, 1/2, 1 of
-  it) brackets the minimum, then a bounded Brent search refines it to 0.2 % of ``max_scale``. Every evaluation is one lockstep batch of all steps.
+  it) brackets the minimum, then a bounded Brent search refines it to 0.2 % of ``max_scale``.
+  Every evaluation is one lockstep batch of all steps.
 - **Its confidence interval** (95 %): the twin linearised at ŝ (the deviations' derivative in
   s by a central difference, two more evaluations), and the fit bootstrapped over the steps
   (a step's three components resampled together), percentiles 2.5 and 97.5, clipped at 0.
@@ -109,7 +110,7 @@ def base_plant(plant: Plant, robot_name: str, nv: int, where: str) -> Plant:
         return plant
     if robot_name != "panda":
         raise RecordingError(
-            f"{where}: the calibration scales a [plant] with friction = \"coulomb\" and coulomb_nm; "
+            f'{where}: the calibration scales a [plant] with friction = "coulomb" and coulomb_nm; '
             f"give one (--plant) for the {robot_name}"
         )
     return dataclasses.replace(plant, friction="coulomb", coulomb_nm=GAZ2019_COULOMB_NM, friction_scale=1.0)

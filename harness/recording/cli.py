@@ -86,7 +86,8 @@ def calibrate_main(argv: list[str] | None = None) -> int:
     """``calibrate-plant RECORDING.toml [--json] [--plant PLANT.toml] [--write FILE]``."""
     parser = argparse.ArgumentParser(
         prog="calibrate-plant",
-        description="Fit the plant's dry friction to a recording's measured deviations through its simulation "
+        description="Fit the plant's dry friction to a recording's measured deviations through its "
+        "simulation "
         "twin: friction_scale with a 95 %% confidence interval, per-joint Coulomb torques when identifiable, "
         "the residual, the fraction of the prediction's overestimation explained, the fitted [plant].",
     )
@@ -101,7 +102,9 @@ def calibrate_main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--max-scale", type=float, default=4.0, help="largest scale searched (default: 4)")
     parser.add_argument("--no-per-joint", action="store_true", help="fit the scale only")
-    parser.add_argument("--write", type=Path, default=None, help="write the fitted [plant] section to this file")
+    parser.add_argument(
+        "--write", type=Path, default=None, help="write the fitted [plant] section to this file"
+    )
     args = parser.parse_args(argv)
     if not (math.isfinite(args.max_scale) and args.max_scale > 0):
         parser.error("--max-scale must be a number > 0")
@@ -135,16 +138,20 @@ def calibrate_main(argv: list[str] | None = None) -> int:
     print(f"{result.steps} ok steps, {result.evaluations} twin batches, {time.perf_counter() - start:.1f} s")
     print(f"friction_scale {result.friction_scale:.4f} (95 % interval {lo:.4f} - {hi:.4f})")
     if result.coulomb_nm is not None and result.coulomb_nm_se is not None:
-        pairs = ", ".join(f"{c:.4f} ± {s:.4f}" for c, s in zip(result.coulomb_nm, result.coulomb_nm_se, strict=True))
+        pairs = ", ".join(
+            f"{c:.4f} ± {s:.4f}" for c, s in zip(result.coulomb_nm, result.coulomb_nm_se, strict=True)
+        )
         print(f"per-joint Coulomb torques [N·m]: {pairs}")
     else:
         print("per-joint Coulomb torques: not identifiable from these steps")
     print(
-        f"residual rms ‖ε_twin − ε‖ {result.residual_m * 1e6:.2f} µm (ideal plant: {result.residual_ideal_m * 1e6:.2f} µm)"
+        f"residual rms ‖ε_twin − ε‖ {result.residual_m * 1e6:.2f} µm "
+        f"(ideal plant: {result.residual_ideal_m * 1e6:.2f} µm)"
     )
     explained = result.overestimation_explained
     print(
-        f"overestimation ‖ε̂‖ − ‖ε‖ {result.overestimation_m * 1e3:.3f} mm on average; explained by the fitted "
+        f"overestimation ‖ε̂‖ − ‖ε‖ {result.overestimation_m * 1e3:.3f} mm on average; "
+        "explained by the fitted "
         f"friction: {'—' if explained is None else f'{100 * explained:.1f} %'}"
     )
     print(_toml_plant(result.plant), end="")
@@ -157,7 +164,8 @@ def make_main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(
         prog="make-recording",
-        description="Simulate a scenario's protocol (explicit configurations) under Coulomb friction at a scale "
+        description="Simulate a scenario's protocol (explicit configurations) under Coulomb friction at a "
+        "scale "
         "the recording does not tell, and write it as a robot would record it, with its RECORDING.toml.",
     )
     parser.add_argument("scenario", type=Path, help="a scenario with explicit configurations")
@@ -188,7 +196,9 @@ def make_main(argv: list[str] | None = None) -> int:
         print(f"make-recording: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"make-recording: error: {args.out}: cannot be written ({exc.strerror or exc})", file=sys.stderr)
+        print(
+            f"make-recording: error: {args.out}: cannot be written ({exc.strerror or exc})", file=sys.stderr
+        )
         return 2
     print(f"{toml} ({time.perf_counter() - start:.1f} s)")
     return 0

@@ -23,9 +23,9 @@ import numpy as np
 
 from harness.campaign.scenario import ControllerSpec, parse_robot_sections, read_toml
 from harness.errors import RobotModelError, ScenarioError
+from harness.recording.schema import JOINTS, POSE, WRENCH
 from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.plant import IDEAL_PLANT, Plant
-from harness.recording.schema import JOINTS, POSE, WRENCH
 
 _TOP = (
     "name",
@@ -231,7 +231,9 @@ class _Reader:
                 raise self.error(f"{key}.{k}", f"unknown key; allowed here: {', '.join(allowed)}")
         return value
 
-    def number(self, table: dict[str, Any], key: str, full: str, default: float, minimum: float = 0.0) -> float:
+    def number(
+        self, table: dict[str, Any], key: str, full: str, default: float, minimum: float = 0.0
+    ) -> float:
         value = table.get(key, default)
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise self.error(full, f"must be a number, got {value!r}")
@@ -243,7 +245,9 @@ class _Reader:
         if (
             not isinstance(value, list)
             or len(value) != length
-            or any(isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value)
+            or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
+            )
         ):
             raise self.error(full, f"must be {length} numbers ({what}), got {value!r}")
         return tuple(float(v) for v in value)
@@ -328,7 +332,9 @@ class _Reader:
     def wrench_frame(self, table: dict[str, Any], frames: set[str]) -> WrenchFrame:
         name = table.get("frame")
         if not isinstance(name, str) or not name:
-            raise self.error("wrench.frame", f"is required: the frame the wrench is measured in, got {name!r}")
+            raise self.error(
+                "wrench.frame", f"is required: the frame the wrench is measured in, got {name!r}"
+            )
         parent = table.get("parent")
         if parent is None:
             if name not in frames:
@@ -339,11 +345,17 @@ class _Reader:
                 )
             parent = name
         elif not isinstance(parent, str) or parent not in frames:
-            raise self.error("wrench.parent", f"unknown frame {parent!r}; frames: {', '.join(sorted(frames))}")
-        pose = self.numbers(table.get("pose", [0.0] * 6), "wrench.pose", 6, "x, y, z [m], roll, pitch, yaw [rad]")
+            raise self.error(
+                "wrench.parent", f"unknown frame {parent!r}; frames: {', '.join(sorted(frames))}"
+            )
+        pose = self.numbers(
+            table.get("pose", [0.0] * 6), "wrench.pose", 6, "x, y, z [m], roll, pitch, yaw [rad]"
+        )
         sign = table.get("sign", 1)
         if sign not in (1, -1) or isinstance(sign, bool):
-            raise self.error("wrench.sign", f"must be 1 (applied to the robot) or -1 (the reaction), got {sign!r}")
+            raise self.error(
+                "wrench.sign", f"must be 1 (applied to the robot) or -1 (the reaction), got {sign!r}"
+            )
         limits = None
         if "range" in table:
             limits = self.numbers(table["range"], "wrench.range", 6, "N ×3 then N·m ×3, each > 0")
@@ -366,7 +378,9 @@ class _Reader:
             return None
         value = steps["configurations"]
         if not isinstance(value, list) or not value:
-            raise self.error("steps.configurations", f"must be a non-empty list of configurations of {nv} joints")
+            raise self.error(
+                "steps.configurations", f"must be a non-empty list of configurations of {nv} joints"
+            )
         out = []
         for i, q in enumerate(value):
             full = f"steps.configurations[{i}]"

@@ -130,7 +130,9 @@ def generate_recording(
     spec = scenario.controllers[0]
     tl = scenario.timing
     move = 0.0 if scenario.trajectory is None else scenario.trajectory.duration
-    timeline = Timeline.from_seconds(tl.dt, tl.hold, tl.force, tl.release, 1.0 / tl.dt, scenario.criteria.settle_window, None, move)
+    timeline = Timeline.from_seconds(
+        tl.dt, tl.hold, tl.force, tl.release, 1.0 / tl.dt, scenario.criteria.settle_window, None, move
+    )
     explicit = scenario.explicit_configurations()
     assert explicit is not None
     steps = scenario.forces.steps()
@@ -139,13 +141,28 @@ def generate_recording(
     config_of = np.repeat(np.arange(len(explicit)), len(steps))
     force_of = np.tile(np.arange(len(steps)), len(explicit))
     rng = np.random.default_rng(seed)
-    bias = np.concatenate([rng.uniform(-devices.bias_n, devices.bias_n, 3), rng.uniform(-devices.bias_nm, devices.bias_nm, 3)])
+    bias = np.concatenate(
+        [rng.uniform(-devices.bias_n, devices.bias_n, 3), rng.uniform(-devices.bias_nm, devices.bias_nm, 3)]
+    )
     parent, pose = sensor_mount(robot.name, scenario.robot.tcp_frame)
     kin = ToolKinematics(robot, parent, pose)
     episode_steps = timeline.end  # samples 0 .. end - 1 of each episode
     period = episode_steps * tl.dt
     writer = RecordingWriter(out_dir, fmt, robot.joint_names, SENSOR_FRAME, storage)
-    truth: dict[str, list] = {k: [] for k in ("episode", "config_id", "axis", "force_n", "force", "status", "dev_sim", "q_final", "t_onset")}
+    truth: dict[str, list] = {
+        k: []
+        for k in (
+            "episode",
+            "config_id",
+            "axis",
+            "force_n",
+            "force",
+            "status",
+            "dev_sim",
+            "q_final",
+            "t_onset",
+        )
+    }
     model = robot.mujoco_model(tl.dt, stops=scenario.plant.stops)
     wrench_period = 1.0 / devices.wrench_rate_hz
     try:
@@ -170,7 +187,9 @@ def generate_recording(
                 q_true = results.trace_q[k, :episode_steps]
                 q_true = np.where(np.isfinite(q_true), q_true, q_true[np.isfinite(q_true).all(axis=1)][-1])
                 t_joint = t0 + np.arange(episode_steps) * tl.dt
-                writer.write(JOINTS, t_joint, q_true + rng.normal(0.0, devices.encoder_noise_rad, q_true.shape))
+                writer.write(
+                    JOINTS, t_joint, q_true + rng.normal(0.0, devices.encoder_noise_rad, q_true.shape)
+                )
                 # The sensor's samples over this episode, on the true clock, then stamped late.
                 first_m = math.ceil(t0 / wrench_period - 1e-9)
                 last_m = math.ceil((t0 + period) / wrench_period - 1e-9)
@@ -186,7 +205,10 @@ def generate_recording(
                     moment = np.cross(p_tcp - p_sensor, f)
                     wrench[acting, 3:] = np.einsum("kji,kj->ki", R_sensor, moment)
                 noise = np.concatenate(
-                    [rng.normal(0.0, devices.force_noise_n, (len(tau), 3)), rng.normal(0.0, devices.torque_noise_nm, (len(tau), 3))],
+                    [
+                        rng.normal(0.0, devices.force_noise_n, (len(tau), 3)),
+                        rng.normal(0.0, devices.torque_noise_nm, (len(tau), 3)),
+                    ],
                     axis=1,
                 )
                 writer.write(WRENCH, tau + devices.clock_offset_s, wrench + bias + noise)
@@ -265,7 +287,14 @@ def _recording_toml(
         lines.append(f'file = "{writer.table_path(WRENCH).name}"')
     else:
         lines.insert(len(lines), f'bag = "{writer.bag_path.name}"')
-        lines += ["", "[joints]", f'topic = "{TOPICS[JOINTS]}"', "", "[wrench]", f'topic = "{TOPICS[WRENCH]}"']
+        lines += [
+            "",
+            "[joints]",
+            f'topic = "{TOPICS[JOINTS]}"',
+            "",
+            "[wrench]",
+            f'topic = "{TOPICS[WRENCH]}"',
+        ]
     lines += [f'frame = "{SENSOR_FRAME}"', f'parent = "{parent}"', f"pose = {_toml_value(list(pose))}"]
     t = scenario.timing
     lines += [

@@ -37,8 +37,8 @@ from harness.campaign.shard import (
     ShardOutput,
     episode_limit_columns,
     exact_columns,
-    prediction_dynamics,
     predict_shard_exact,
+    prediction_dynamics,
 )
 from harness.prediction.linear import predict_deviation
 from harness.recording.alignment import AlignedRecording, align, read_streams
@@ -314,7 +314,9 @@ def summarize(episodes: pd.DataFrame, n_steps: int) -> dict[str, Any]:
     if len(ok):
         summary["steps"]["dev_se_median_m"] = float(np.median(ok["dev_se"]))
         summary["steps"]["dev_se_max_m"] = float(np.max(ok["dev_se"]))
-        summary["steps"]["deviation_median_m"] = float(np.median(np.linalg.norm(np.stack(ok["dev_sim"]), axis=1)))
+        summary["steps"]["deviation_median_m"] = float(
+            np.median(np.linalg.norm(np.stack(ok["dev_sim"]), axis=1))
+        )
     if "dev_twin" in episodes:
         both = ok[ok["twin_status"] == "ok"]
         gap = both["twin_gap"].to_numpy()
@@ -441,7 +443,10 @@ def console_table(summary: dict[str, Any]) -> str:
             f"measured deviations: median {steps['deviation_median_m'] * 1e3:.3f} mm; noise (standard error) "
             f"median {steps['dev_se_median_m'] * 1e6:.3f} µm, largest {steps['dev_se_max_m'] * 1e6:.3f} µm"
         )
-    header = f"{'controller':<20}{'axis':<8}{'n':>5}{'online med':>12}{'online IQR':>12}{'apriori med':>13}{'exact med':>12}{'|dev| med':>11}"
+    header = (
+        f"{'controller':<20}{'axis':<8}{'n':>5}{'online med':>12}{'online IQR':>12}{'apriori med':>13}"
+        f"{'exact med':>12}{'|dev| med':>11}"
+    )
     lines += ["error ‖ε̂‖ − ‖ε‖ over the ok steps, in mm (|dev| in mm)", header, "-" * len(header)]
     for controller, entry in summary["controllers"].items():
         for axis, stats in entry["axes"].items():
@@ -453,9 +458,11 @@ def console_table(summary: dict[str, Any]) -> str:
             )
     for controller, figures in summary.get("table1", {}).get("controllers", {}).items():
         lines.append(
-            f"Table I ({controller}, {figures['cells']} cells): norm error {figures['norm_error_mean'] * 1e3:.2f} ± "
+            f"Table I ({controller}, {figures['cells']} cells): "
+            f"norm error {figures['norm_error_mean'] * 1e3:.2f} ± "
             f"{figures['norm_error_std'] * 1e3:.2f} mm, expected {figures['expected_norm_mean'] * 1e3:.2f} ± "
-            f"{figures['expected_norm_std'] * 1e3:.2f} mm, {100 * figures['overestimated']:.0f} % of the cells "
+            f"{figures['expected_norm_std'] * 1e3:.2f} mm, "
+            f"{100 * figures['overestimated']:.0f} % of the cells "
             "overestimated (paper: 2.35 ± 1.67, 12.21 ± 6.97 mm, 95 %)"
         )
     twin = summary.get("twin")
@@ -492,4 +499,3 @@ def regression_figures(summary: dict[str, Any], path: Path) -> dict[str, float |
 def is_recording(manifest: Any) -> bool:
     """Whether a manifest is a recording's."""
     return isinstance(manifest, dict) and manifest.get("kind") == KIND
-

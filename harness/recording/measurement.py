@@ -52,7 +52,9 @@ class ToolKinematics:
         self._tcp = robot.tcp_frame_id
         self._parent = self._model.getFrameId(sensor_parent)
         x, y, z, roll, pitch, yaw = sensor_pose
-        self._sensor_in_parent = pinocchio.SE3(pinocchio.rpy.rpyToMatrix(roll, pitch, yaw), np.array([x, y, z]))
+        self._sensor_in_parent = pinocchio.SE3(
+            pinocchio.rpy.rpyToMatrix(roll, pitch, yaw), np.array([x, y, z])
+        )
 
     def sensor_positions(self, q: np.ndarray) -> np.ndarray:
         """The sensor frame's origin in the world [m], (k, 3), at configurations q [rad]."""
@@ -217,7 +219,9 @@ def measure_steps(
             saturated |= bool((np.abs(rec.effort[span]) >= SATURATION_FRACTION * effort_limit).any())
         if saturated:
             status[k] = SATURATED
-        elif status[k] == OK and (drift > tol + NOISE_SIGMAS * se or rest_drift > tol + NOISE_SIGMAS * rest_se):
+        elif status[k] == OK and (
+            drift > tol + NOISE_SIGMAS * se or rest_drift > tol + NOISE_SIGMAS * rest_se
+        ):
             status[k] = NOT_SETTLED
     return Measurements(
         t_onset=np.array([s.t_onset for s in steps]),

@@ -49,13 +49,18 @@ def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> s
         )
 
     body = "\n".join(f"<tr>{cells('td', row)}</tr>" for row in rows)
-    return f'<div class="wide"><table>\n<thead><tr>{cells("th", header)}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table></div>'
+    head = f"<thead><tr>{cells('th', header)}</tr></thead>"
+    return f'<div class="wide"><table>\n{head}\n<tbody>\n{body}\n</tbody>\n</table></div>'
 
 
 def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame]:
     try:
-        manifest = store.read_json_object(out_dir / store.MANIFEST, RecordingReportError, "a recording's manifest")
-        summary = store.read_json_object(out_dir / store.SUMMARY, RecordingReportError, "a recording's summary")
+        manifest = store.read_json_object(
+            out_dir / store.MANIFEST, RecordingReportError, "a recording's manifest"
+        )
+        summary = store.read_json_object(
+            out_dir / store.SUMMARY, RecordingReportError, "a recording's summary"
+        )
         episodes = store.read_episodes(out_dir)
     except (OSError, ValueError, KeyError) as exc:
         raise RecordingReportError(f"{out_dir}: cannot be read as a recording's output ({exc})") from None
@@ -71,13 +76,22 @@ def _recording_section(manifest: dict[str, Any], summary: dict[str, Any]) -> str
     steps = summary["steps"]
     rows = [
         ["recording", f"<code>{_e(rec.get('toml'))}</code>"],
-        ["files", "<br>".join(f"<code>{_e(f)}</code> sha256 {_e(d[:12])}…" for f, d in rec.get("files", {}).items())],
+        [
+            "files",
+            "<br>".join(
+                f"<code>{_e(f)}</code> sha256 {_e(d[:12])}…" for f, d in rec.get("files", {}).items()
+            ),
+        ],
         [
             "streams",
             ", ".join(f"{_e(k)} {v:.4g} Hz" for k, v in rec.get("rates_hz", {}).items())
             + f"; span {rec.get('span_s', [0, 0])[1] - rec.get('span_s', [0, 0])[0]:.1f} s",
         ],
-        ["robot", f"{_e(s['robot'].get('model') or s['robot'].get('urdf'))}, tool point <code>{_e(s['robot']['tcp_frame'])}</code>"],
+        [
+            "robot",
+            f"{_e(s['robot'].get('model') or s['robot'].get('urdf'))}, "
+            f"tool point <code>{_e(s['robot']['tcp_frame'])}</code>",
+        ],
         ["controller", "; ".join(f"<code>{_e(c)}</code> {_e(g)}" for c, g in s["controllers"].items())],
         ["sensor frame", _e(s["wrench_frame"])],
         ["segmentation", _e(s["segmentation"])],
@@ -91,12 +105,17 @@ def _recording_section(manifest: dict[str, Any], summary: dict[str, Any]) -> str
             [
                 "noise",
                 f"standard error of the measured deviations: median {_length(steps['dev_se_median_m'])}, "
-                f"largest {_length(steps['dev_se_max_m'])} (median deviation {_length(steps['deviation_median_m'])})",
+                f"largest {_length(steps['dev_se_max_m'])} "
+                f"(median deviation {_length(steps['deviation_median_m'])})",
             ]
         )
     if "replay_plant" in s:
         rows.append(["twin's plant", _e(s["replay_plant"] or "ideal")])
-    return '<section id="recording"><h2>The recording</h2>' + _table(["", ""], rows, numeric_from=9) + "</section>"
+    return (
+        '<section id="recording"><h2>The recording</h2>'
+        + _table(["", ""], rows, numeric_from=9)
+        + "</section>"
+    )
 
 
 def _segmentation_section(out_dir: Path, episodes: pd.DataFrame, report_dir: Path) -> str:
@@ -110,7 +129,13 @@ def _segmentation_section(out_dir: Path, episodes: pd.DataFrame, report_dir: Pat
         fig, ax = figures.plt.subplots(figsize=(9.0, 2.8))
         ax.plot(frame["t"], frame["departure_n"], color="0.3", linewidth=0.6)
         for row in episodes.itertuples():
-            ax.axvspan(row.t_onset, row.t_release, color=STATUS_COLORS.get(row.status, "0.5"), alpha=0.25, linewidth=0)
+            ax.axvspan(
+                row.t_onset,
+                row.t_release,
+                color=STATUS_COLORS.get(row.status, "0.5"),
+                alpha=0.25,
+                linewidth=0,
+            )
         ax.set_xlabel("time (s)")
         ax.set_ylabel("‖f − f_rest‖ (N)")
         ax.set_ylim(bottom=0.0, top=float(frame["departure_n"].max()) * 1.4)
@@ -120,18 +145,34 @@ def _segmentation_section(out_dir: Path, episodes: pd.DataFrame, report_dir: Pat
         fig.tight_layout()
         fig.savefig(report_dir / "segmentation.png", dpi=110)
         figures.plt.close(fig)
-    return '<section id="segmentation"><h2>Steps found</h2><figure><img src="segmentation.png" alt="segmentation"></figure></section>'
+    return (
+        '<section id="segmentation"><h2>Steps found</h2>'
+        '<figure><img src="segmentation.png" alt="segmentation"></figure></section>'
+    )
 
 
 def _steps_section(episodes: pd.DataFrame) -> str:
     twin = "dev_twin" in episodes
-    header = ["step", "t onset (s)", "config", "axis", "nominal (N)", "force (N)", "‖ε‖", "noise (se)",
-              "‖ε̂‖ online", "a priori", "exact", "err online", "status"]
+    header = [
+        "step",
+        "t onset (s)",
+        "config",
+        "axis",
+        "nominal (N)",
+        "force (N)",
+        "‖ε‖",
+        "noise (se)",
+        "‖ε̂‖ online",
+        "a priori",
+        "exact",
+        "err online",
+        "status",
+    ]
     if twin:
         header += ["‖ε_twin‖", "twin status"]
     rows = []
     for row in episodes.itertuples():
-        dev = np.linalg.norm(row.dev_sim)
+        dev = float(np.linalg.norm(row.dev_sim))
         cells = [
             str(row.episode_id),
             f"{row.t_onset:.2f}",
@@ -150,7 +191,14 @@ def _steps_section(episodes: pd.DataFrame) -> str:
         if twin:
             cells += [_length(float(np.linalg.norm(row.dev_twin))), _e(row.twin_status)]
         rows.append(cells)
-    return '<section id="steps"><h2>Every step</h2><p class="note">‖ε‖: the measured deviation, plateau mean minus rest mean of the tool point (forward kinematics of the measured joints, or the external pose); noise: its standard error from the windows\' samples; err = ‖ε̂‖ − ‖ε‖.</p>' + _table(header, rows) + "</section>"
+    return (
+        '<section id="steps"><h2>Every step</h2><p class="note">‖ε‖: the measured deviation, plateau mean '
+        "minus rest mean of the tool point (forward kinematics of the measured joints, or the external "
+        "pose); "
+        "noise: its standard error from the windows' samples; err = ‖ε̂‖ − ‖ε‖.</p>"
+        + _table(header, rows)
+        + "</section>"
+    )
 
 
 def _statistics_section(summary: dict[str, Any]) -> str:
@@ -165,8 +213,23 @@ def _statistics_section(summary: dict[str, Any]) -> str:
                     row += ["—", "—"]
             row.append(_length(stats["deviation_norm"]["median"]))
             rows.append(row)
-    header = ["controller", "axis", "ok steps", "online median", "IQR", "a priori median", "IQR", "exact median", "IQR", "‖ε‖ median"]
-    return '<section id="static"><h2>Static errors over the ok steps</h2>' + _table(header, rows, numeric_from=2) + "</section>"
+    header = [
+        "controller",
+        "axis",
+        "ok steps",
+        "online median",
+        "IQR",
+        "a priori median",
+        "IQR",
+        "exact median",
+        "IQR",
+        "‖ε‖ median",
+    ]
+    return (
+        '<section id="static"><h2>Static errors over the ok steps</h2>'
+        + _table(header, rows, numeric_from=2)
+        + "</section>"
+    )
 
 
 def _scatter_section(episodes: pd.DataFrame, report_dir: Path) -> str:
@@ -174,15 +237,19 @@ def _scatter_section(episodes: pd.DataFrame, report_dir: Path) -> str:
     if not len(ok):
         return ""
     measured = np.linalg.norm(np.stack(ok["dev_sim"]), axis=1) * 1e3
-    series = [("dev_pred_online", "online (H at the plateau)", figures.ONLINE_COLOR),
-              ("dev_pred_apriori", "a priori (H at q*)", figures.APRIORI_COLOR),
-              ("dev_pred_exact", "exact equilibrium", "#2e8b57")]
+    series = [
+        ("dev_pred_online", "online (H at the plateau)", figures.ONLINE_COLOR),
+        ("dev_pred_apriori", "a priori (H at q*)", figures.APRIORI_COLOR),
+        ("dev_pred_exact", "exact equilibrium", "#2e8b57"),
+    ]
     if "dev_twin" in ok:
         series.append(("dev_twin", "simulation twin", "#8e44ad"))
     with figures.plt.rc_context({"font.size": 9}):
         fig, ax = figures.plt.subplots(figsize=(5.6, 4.6))
         for column, label, color in series:
-            ax.scatter(measured, np.linalg.norm(np.stack(ok[column]), axis=1) * 1e3, s=14, color=color, label=label)
+            ax.scatter(
+                measured, np.linalg.norm(np.stack(ok[column]), axis=1) * 1e3, s=14, color=color, label=label
+            )
         top = float(np.nanmax(measured)) * 1.1
         ax.plot([0, top], [0, top], color="0.5", linewidth=0.8)
         ax.set_xlabel("measured ‖ε‖ (mm)")
@@ -191,7 +258,10 @@ def _scatter_section(episodes: pd.DataFrame, report_dir: Path) -> str:
         fig.tight_layout()
         fig.savefig(report_dir / "measured-predicted.png", dpi=110)
         figures.plt.close(fig)
-    return '<section id="scatter"><h2>Measured against predicted</h2><figure><img src="measured-predicted.png" alt="measured against predicted"></figure></section>'
+    return (
+        '<section id="scatter"><h2>Measured against predicted</h2><figure><img src="measured-predicted.png" '
+        'alt="measured against predicted"></figure></section>'
+    )
 
 
 def _twin_section(summary: dict[str, Any]) -> str:
@@ -200,9 +270,11 @@ def _twin_section(summary: dict[str, Any]) -> str:
         return ""
     gap = twin["gap"]
     return (
-        '<section id="twin"><h2>The simulation twin</h2><p>Every step simulated from its measured rest, with its '
+        '<section id="twin"><h2>The simulation twin</h2><p>Every step simulated from its measured rest, '
+        "with its "
         f"measured force, under the chosen plant: over {twin['steps']} steps ok in both, ‖ε_twin − ε‖ median "
-        f"{_length(gap['median'])}, 95 % {_length(gap['p95'])}, rms {_length(twin['rms_gap_m'])}.</p></section>"
+        f"{_length(gap['median'])}, 95 % {_length(gap['p95'])}, "
+        f"rms {_length(twin['rms_gap_m'])}.</p></section>"
     )
 
 
@@ -219,8 +291,14 @@ def sections(out_dir: Path, report_dir: Path) -> list[str]:
     ]
     if (out_dir / store.TABLE1).exists():
         cells = pd.read_parquet(out_dir / store.TABLE1)
-        view = SimpleNamespace(table1=cells, summary=summary, scenario={"sampling": {"repetitions": "the recorded"}})
-        parts.append(table1_section(view, report_dir, lambda h, r, numeric_from=1, groups=None: _table(h, r, numeric_from)))
+        view = SimpleNamespace(
+            table1=cells, summary=summary, scenario={"sampling": {"repetitions": "the recorded"}}
+        )
+        parts.append(
+            table1_section(
+                view, report_dir, lambda h, r, numeric_from=1, groups=None: _table(h, r, numeric_from)
+            )
+        )
     return [p for p in parts if p]
 
 
@@ -240,11 +318,12 @@ def render_recording_report(out_dir: Path, report_dir: Path) -> Path:
     body = "".join(report_sections(out_dir, report_dir))
     name = store.read_json(out_dir / store.MANIFEST)["scenario"]["name"]
     page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>Recording {_e(name)}</title><style>{PAGE_CSS}</style></head>
+<html lang="en"><head><meta charset="utf-8"><title>Recording {_e(name)}</title>
+<style>{PAGE_CSS}</style></head>
 <body><h1>Recording <code>{_e(name)}</code>: measured against predicted static deviations</h1>
-<p class="sub">Force steps found in a robot's recording, measured the paper's way, predicted with Pinocchio after
-Fortineau, Padois and Daney (hal-04410256). Data in <code>{_e(out_dir.resolve())}</code>; report written
-{_e(time.strftime("%Y-%m-%d %H:%M"))}.</p>
+<p class="sub">Force steps found in a robot's recording, measured the paper's way, predicted with
+Pinocchio after Fortineau, Padois and Daney (hal-04410256). Data in
+<code>{_e(out_dir.resolve())}</code>; report written {_e(time.strftime("%Y-%m-%d %H:%M"))}.</p>
 {body}
 </body></html>
 """

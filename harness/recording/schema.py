@@ -96,7 +96,9 @@ class Stream:
                 )
         if self.effort is not None and not np.isfinite(self.effort).all():
             i = int(np.flatnonzero(~np.isfinite(self.effort).all(axis=1))[0])
-            raise RecordingError(f"{self.source}: NaN or infinite torque at sample {i} (t = {self.t[i]:.6f} s)")
+            raise RecordingError(
+                f"{self.source}: NaN or infinite torque at sample {i} (t = {self.t[i]:.6f} s)"
+            )
         step = np.diff(self.t)
         if (step <= 0).any():
             i = int(np.flatnonzero(step <= 0)[0])

@@ -85,7 +85,9 @@ def find_steps(t: np.ndarray, force: np.ndarray, settings: Segmentation, source:
         if t[stop] - t[start] < settings.min_step_s:
             continue
         onset = start
-        while onset > 0 and r[onset - 1] >= off and (previous_release is None or onset - 1 >= previous_release):
+        while (
+            onset > 0 and r[onset - 1] >= off and (previous_release is None or onset - 1 >= previous_release)
+        ):
             onset -= 1
         steps.append(_windows(t, onset, stop, previous_release, settings))
         previous_release = stop

@@ -13,7 +13,6 @@ from harness.errors import RecordingError
 from harness.recording.schema import (
     EFFORT,
     JOINTS,
-    POSE,
     POSE_COLUMNS,
     POSITION,
     TIME,
@@ -23,8 +22,6 @@ from harness.recording.schema import (
     Stream,
     joint_columns,
 )
-
-
 
 
 def read_table(path: Path) -> pd.DataFrame:
@@ -83,5 +80,3 @@ def read_table_stream(stream: str, path: Path, joints: tuple[str, ...]) -> Strea
     columns = list(WRENCH_COLUMNS if stream == WRENCH else POSE_COLUMNS)
     what = "the wrench, sensor frame" if stream == WRENCH else "the tool pose"
     return Stream(stream, str(path), t, _columns(frame, path, columns, what))
-
-

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers import Controller
+from harness.robot.model import Robot
 from harness.simulation.episodes import Status, Timeline, simulate_episodes
 from harness.simulation.plant import PLANT_NOISE_STREAM, Plant
-from harness.robot.model import Robot
 
 HOLD_S = 0.1  # [s] at rest before the force
 SETTLE_WINDOW_S = 0.1  # [s] the window over which the twin's tool must be still

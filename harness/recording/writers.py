@@ -52,7 +52,7 @@ class RecordingWriter:
             self._store = get_typestore(Stores.ROS2_HUMBLE)
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
             self._bag = Writer(self.bag_path, version=8, storage_plugin=plugin)
-            self._serialize = self._store.serialize_cdr
+            self._serialize: Any = self._store.serialize_cdr
         elif fmt == "ros1":
             from rosbags.rosbag1 import Writer as Writer1
             from rosbags.typesys import Stores, get_typestore
@@ -63,7 +63,8 @@ class RecordingWriter:
         if self._bag is not None:
             self._bag.open()
             self._connections = {
-                s: self._bag.add_connection(TOPICS[s], MSG_TYPES[s], typestore=self._store) for s in (JOINTS, WRENCH)
+                s: self._bag.add_connection(TOPICS[s], MSG_TYPES[s], typestore=self._store)
+                for s in (JOINTS, WRENCH)
             }
 
     @property
@@ -78,12 +79,16 @@ class RecordingWriter:
     def write(self, stream: str, t: np.ndarray, values: np.ndarray) -> None:
         """Append samples: times [s from the recording's start] (k,) and values (k, m)."""
         if self.fmt == "parquet":
-            names = [f"{POSITION}.{j}" for j in self.joints] if stream == JOINTS else list(
-                WRENCH_COLUMNS if stream == WRENCH else POSE_COLUMNS
+            names = (
+                [f"{POSITION}.{j}" for j in self.joints]
+                if stream == JOINTS
+                else list(WRENCH_COLUMNS if stream == WRENCH else POSE_COLUMNS)
             )
             table = pa.table({TIME: t, **{name: values[:, i] for i, name in enumerate(names)}})
             if stream not in self._parquet:
-                self._parquet[stream] = pq.ParquetWriter(self.table_path(stream), table.schema, compression="zstd")
+                self._parquet[stream] = pq.ParquetWriter(
+                    self.table_path(stream), table.schema, compression="zstd"
+                )
             self._parquet[stream].write_table(table)
             return
         types = self._store.types
