@@ -1,5 +1,5 @@
 """Small generated recordings for the recording tests: one ISO-cube corner, ±25 N along x and
-z, the Table I protocol shortened (a 0.6 s move, 0.8 s hold, 1.2 s force, 0.5 s release), and
+z, the Table I protocol shortened (a 0.6 s move, 0.8 s hold, 1.2 s force, 0.4 s release), and
 the same samples rewritten in every other format, or spoiled, without simulating again."""
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ duration = 0.6
 [timing]
 hold = 0.8
 force = 1.2
-release = 0.5
+release = 0.4
 [forces]
 magnitudes_n = [25.0, -25.0]
 axes = ["x", "z"]

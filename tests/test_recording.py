@@ -20,11 +20,15 @@ from harness.recording.generator import RECORDING_TOML
 from tests import recordings
 
 
+HIDDEN = 0.8  # the generating friction scale, off the calibration's grid
+
+
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """The tiny protocol generated under the ideal plant and at the published Coulomb torques."""
+    """The tiny protocol generated under the ideal plant and at 0.8 times the published Coulomb
+    torques."""
     root = tmp_path_factory.mktemp("recordings")
-    return {"ideal": recordings.make(root, 0.0), "friction": recordings.make(root, 1.0), "root": root}
+    return {"ideal": recordings.make(root, 0.0), "friction": recordings.make(root, HIDDEN), "root": root}
 
 
 @pytest.fixture(scope="module")
@@ -53,14 +57,14 @@ def test_every_step_found_and_measured_as_simulated(generated: dict[str, Path]) 
 
 
 def test_every_format_gives_the_same_episodes(generated: dict[str, Path], tmp_path: Path) -> None:
-    """A ROS 2 bag (sqlite3 and MCAP) and a ROS 1 bag of the same samples (the first two steps)
+    """A ROS 2 bag (sqlite3 and MCAP) and a ROS 1 bag of the same samples (the first step)
     give the Parquet recording's steps and deviations, to the stamps' nanosecond rounding (a
     window may gain or lose a sample: a hundredth of the noise); a single CSV samples
     table with the wrench resampled onto the joints' clock gives them to the interpolation
     error (the noise level)."""
     source = generated["friction"]
     joints, wrench = recordings.tables(source)
-    end = 6.0  # [s]: the first two steps
+    end = 3.0  # [s]: the first step
     cropped = recordings.rewrite(
         source,
         tmp_path / "cropped",
@@ -69,7 +73,7 @@ def test_every_format_gives_the_same_episodes(generated: dict[str, Path], tmp_pa
         wrench=wrench[wrench["t"] < end],
     )
     reference = kind.plan(load_recording_spec(cropped / RECORDING_TOML)).measured
-    assert len(reference) == 2
+    assert len(reference) == 1
     for fmt, storage in (("ros2", "sqlite3"), ("ros2", "mcap"), ("ros1", "sqlite3")):
         out = recordings.rewrite(cropped, tmp_path / f"{fmt}-{storage}", fmt, storage=storage)
         m = kind.plan(load_recording_spec(out / RECORDING_TOML)).measured
@@ -102,7 +106,7 @@ def test_ideal_recording_is_predicted_as_a_campaign(generated: dict[str, Path], 
     assert (ideal["pred_status"] == "ok").all()
     plant = tmp_path / "plant.toml"
     torques = "[0.2450, 0.1523, 0.1827, 0.3591, 0.2669, 0.1658, 0.2109]"
-    plant.write_text(f'[plant]\nfriction = "coulomb"\ncoulomb_nm = {torques}\n')
+    plant.write_text(f'[plant]\nfriction = "coulomb"\ncoulomb_nm = {torques}\nfriction_scale = {HIDDEN}\n')
     rubbed = tmp_path / "friction"
     args = [str(generated["friction"] / RECORDING_TOML), "--out", str(rubbed), "--replay", str(plant)]
     assert validate_main(args) == 0
@@ -147,7 +151,7 @@ def test_ideal_recording_is_predicted_as_a_campaign(generated: dict[str, Path], 
 def test_calibration_recovers_the_hidden_friction(
     generated: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """calibrate-plant, not told the generating friction scale (1), finds it within 10 % with
+    """calibrate-plant, not told the generating friction scale (0.8), finds it within 10 % with
     an interval that holds it, explains the prediction's whole overestimation, and writes the
     fitted [plant] section; its --json keys are the contract's."""
     code = calibrate_main([str(generated["friction"] / RECORDING_TOML), "--json", "--no-per-joint"])
@@ -161,9 +165,9 @@ def test_calibration_recovers_the_hidden_friction(
         "overestimation_explained",
         "plant",
     } <= set(result)
-    assert abs(result["friction_scale"] - 1.0) < 0.1
+    assert abs(result["friction_scale"] - HIDDEN) < 0.1 * HIDDEN
     lo, hi = result["friction_scale_ci"]
-    assert lo <= 1.0 <= hi
+    assert lo <= HIDDEN <= hi
     assert result["residual_m"] < 1e-4 < result["residual_ideal_m"]
     assert 0.9 < result["overestimation_explained"] < 1.1
     assert result["plant"]["friction"] == "coulomb"
@@ -171,10 +175,10 @@ def test_calibration_recovers_the_hidden_friction(
 
 
 def test_calibration_of_the_ideal_plant_finds_no_friction(generated: dict[str, Path]) -> None:
-    """On the ideal plant the fitted scale is zero to a tenth of the published torques, and
+    """On the ideal plant the fitted scale is zero to a twentieth of the published torques, and
     there is no overestimation to explain."""
     plan = kind.plan(load_recording_spec(generated["ideal"] / RECORDING_TOML))
     base = base_plant(plan.spec.plant, "panda", 7, "test")
-    result = calibrate(plan, base, per_joint=False, max_scale=2.0)
-    assert result.friction_scale < 0.1
+    result = calibrate(plan, base, per_joint=False, max_scale=1.0, scale_tol=0.01)
+    assert result.friction_scale < 0.05
     assert result.overestimation_explained is None

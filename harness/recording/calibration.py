@@ -7,7 +7,8 @@ is the imperfection that biases the static deviation below the prediction (the R
 plant section): the twin explains with it what the ideal model overestimates.
 
 - **The scale**, a 1-D search: a coarse grid over [0, ``max_scale``] (0, 1/8, 1/4, 1/2, 1 of
-  it) brackets the minimum, then a bounded Brent search refines it to 0.2 % of ``max_scale``.
+  it) brackets the minimum, then a bounded Brent search refines it (to 0.2 % of ``max_scale``
+  by default).
   Every evaluation is one lockstep batch of all steps.
 - **Its confidence interval** (95 %): the twin linearised at ŝ (the deviations' derivative in
   s by a central difference, two more evaluations), and the fit bootstrapped over the steps
@@ -19,8 +20,8 @@ plant section): the twin explains with it what the ideal model overestimates.
 - **The residual**: the root mean square over the steps of ‖ε_twin(ŝ) − ε‖ [m].
 - **The overestimation explained**: of the paper's prediction's overestimation over the steps,
   Σ (‖ε̂‖ − ‖ε‖) (ε̂ online: H at the plateau's configuration), the part the fitted twin
-  accounts for, Σ (‖ε̂‖ − ‖ε_twin(ŝ)‖), as a fraction; null when the overestimation is within
-  three standard errors of the measurement noise (nothing to explain).
+  accounts for, Σ (‖ε̂‖ − ‖ε_twin(ŝ)‖), as a fraction; null when the mean overestimation is
+  within two standard errors of zero (nothing but noise to explain).
 """
 
 from __future__ import annotations
@@ -122,10 +123,20 @@ def calibrate(
     *,
     max_scale: float = 4.0,
     per_joint: bool = True,
+    scale_tol: float = 2e-3,
     seed: int = 0,
     log: Callable[[str], None] = lambda message: None,
 ) -> Calibration:
     """Fit the friction of ``base`` to the recording's ``ok`` steps (see the module's docstring).
+
+    Args:
+        recording: the recording, its steps measured.
+        base: the plant whose Coulomb torques are scaled.
+        max_scale: the largest scale searched.
+        per_joint: also fit per-joint Coulomb torques.
+        scale_tol: the search's resolution, a fraction of ``max_scale``.
+        seed: the bootstrap's.
+        log: called with a line per twin batch.
 
     Raises:
         RecordingError: the recording has no ``ok`` step.
@@ -158,7 +169,7 @@ def calibrate(
     costs = [cost(s) for s in grid]
     best = int(np.argmin(costs))
     lo, hi = grid[max(0, best - 1)], grid[min(len(grid) - 1, best + 1)]
-    found = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 2e-3 * max_scale})
+    found = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": scale_tol * max_scale})
     scale = float(found.x) if found.fun <= costs[best] else grid[best]
     residual = at_scale(scale) - measured
     ci = _bootstrap_ci(scale, residual, _slope(at_scale, scale, max_scale), seed)
@@ -173,8 +184,10 @@ def calibrate(
     norm_pred = np.linalg.norm(predicted, axis=1)
     over = norm_pred - np.linalg.norm(measured, axis=1)
     explained_part = norm_pred - np.linalg.norm(at_scale(scale), axis=1)
-    noise = float(np.sqrt(np.sum(m.dev_se[rows] ** 2)))
-    explained = float(explained_part.sum() / over.sum()) if abs(over.sum()) > 3.0 * noise else None
+    # Nothing to explain when the mean overestimation is within two standard errors of zero
+    # (the measurement's noise, the force sensor's included, is then all there is).
+    spread = float(over.std(ddof=1) / np.sqrt(len(over))) if len(over) > 1 else float("inf")
+    explained = float(explained_part.sum() / over.sum()) if abs(over.mean()) > 2.0 * spread else None
     plant = dataclasses.replace(base, friction_scale=scale)
     return Calibration(
         friction_scale=scale,

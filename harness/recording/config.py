@@ -182,9 +182,11 @@ class RecordingSpec:
             out["magnitudes_n"] = list(self.magnitudes_n)
         return out
 
-    def digest(self) -> str:
-        """SHA-256 of the resolved settings and of the recording's files' contents."""
-        text = json.dumps({"settings": self.resolved(), "files": self.file_digests()}, sort_keys=True)
+    def digest(self, files: dict[str, str] | None = None) -> str:
+        """SHA-256 of the resolved settings and of the recording's files' contents (``files``,
+        from :meth:`file_digests`, when already computed)."""
+        files = self.file_digests() if files is None else files
+        text = json.dumps({"settings": self.resolved(), "files": files}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def file_digests(self) -> dict[str, str]:

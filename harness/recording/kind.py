@@ -43,6 +43,7 @@ from harness.campaign.shard import (
 from harness.prediction.linear import predict_deviation
 from harness.recording.alignment import AlignedRecording, align, read_streams
 from harness.recording.config import RecordingSpec
+from harness.recording.grouping import configurations, nominal_forces, world_axes
 from harness.recording.measurement import OK, STATUSES, Measurements, measure_steps
 from harness.recording.schema import WRENCH
 from harness.recording.segmentation import Step, departure, find_steps
@@ -52,8 +53,6 @@ from harness.simulation.plant import Plant
 
 KIND = "recording"
 SHARD = "recording"
-AXIS_COS = float(np.cos(np.radians(10.0)))  # a force within 10° of a world axis is along it
-VECTOR = "vector"  # the axis of a step whose force is along no world axis
 
 
 @dataclass(frozen=True)
@@ -96,64 +95,11 @@ def plan(spec: RecordingSpec) -> RecordingPlan:
     aligned = align(spec, read_streams(spec))
     steps = find_steps(aligned.t, aligned.wrench[:, :3], spec.segmentation, spec.streams[WRENCH].label())
     measured = measure_steps(spec, robot, aligned, steps)
-    config_id, q_star = _configurations(spec, measured.q_rest)
-    axis, force_n = _axes(measured.force)
+    config_id, q_star = configurations(spec, measured.q_rest)
+    axis, force_n = world_axes(measured.force)
     return RecordingPlan(
-        spec, robot, aligned, steps, measured, config_id, q_star, axis, force_n, _nominal(spec, force_n)
+        spec, robot, aligned, steps, measured, config_id, q_star, axis, force_n, nominal_forces(spec, force_n)
     )
-
-
-def _configurations(spec: RecordingSpec, q_rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each step's configuration id and commanded configuration: the nearest commanded one
-    within ``config_tol_rad`` of its rest, else a group of rests within it of each other."""
-    tol = spec.segmentation.config_tol_rad
-    centres = [np.asarray(q) for q in spec.configurations or ()]
-    commanded = len(centres)
-    ids = np.zeros(len(q_rest), dtype=np.int64)
-    q_star = q_rest.copy()
-    for k, q in enumerate(q_rest):
-        if not np.isfinite(q).all():
-            ids[k] = -1
-            continue
-        gaps = [float(np.abs(q - c).max()) for c in centres]
-        best = int(np.argmin(gaps)) if gaps else -1
-        if best >= 0 and gaps[best] <= tol:
-            ids[k] = best
-            if best < commanded:
-                q_star[k] = centres[best]
-        else:
-            ids[k] = len(centres)
-            centres.append(q)
-    return ids, q_star
-
-
-def _axes(force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    norm = np.linalg.norm(force, axis=1)
-    axis = np.full(len(force), VECTOR, dtype=object)
-    force_n = norm.copy()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        along = np.abs(force) / norm[:, None]
-    for k in range(len(force)):
-        if np.isfinite(along[k]).all() and along[k].max() >= AXIS_COS:
-            i = int(np.argmax(along[k]))
-            axis[k], force_n[k] = AXES[i], force[k, i]
-    return axis, force_n
-
-
-def _nominal(spec: RecordingSpec, force_n: np.ndarray) -> np.ndarray:
-    """Each step's nominal magnitude: the nearest of ``steps.magnitudes_n`` within 20 % of it,
-    else the measured one rounded to 1 N."""
-    out = np.round(force_n)
-    if spec.magnitudes_n is None:
-        return out
-    nominal = np.asarray(spec.magnitudes_n)
-    for k, f in enumerate(force_n):
-        if not np.isfinite(f):
-            continue
-        best = nominal[np.argmin(np.abs(nominal - f))]
-        if abs(best - f) <= 0.2 * abs(best):
-            out[k] = best
-    return out
 
 
 @dataclass(frozen=True)
@@ -371,14 +317,15 @@ def _manifest(recording: RecordingPlan, replay_plant: Plant | None) -> dict[str,
     resolved = spec.resolved()
     if replay_plant is not None:
         resolved["replay_plant"] = replay_plant.resolved()
-    digest = spec.digest()
+    files = spec.file_digests()
+    digest = spec.digest(files)
     return {
         "kind": KIND,
         "scenario": resolved,
         "scenario_digest": digest,
         "recording": {
             "toml": str(spec.path),
-            "files": spec.file_digests(),
+            "files": files,
             "rates_hz": recording.aligned.rates_hz,
             "span_s": [float(recording.aligned.t[0]), float(recording.aligned.t[-1])],
         },

@@ -169,7 +169,6 @@ def measure_steps(
     }
     status = np.full(n, OK, dtype=object)
     profiles = []
-    raw = rec.wrench * spec.wrench_frame.sign  # as the sensor reported it, for its range
     for k, step in enumerate(steps):
         rest, plateau = slice(*step.rest), slice(*step.plateau)
         if step.too_short:
@@ -212,8 +211,9 @@ def measure_steps(
         reached = np.flatnonzero(along >= level - NOISE_SIGMAS * out["force_std"][k])
         profiles.append(rising[: reached[0] if len(reached) else len(rising)])
         span = slice(step.rest[0], step.plateau[1])
+        # |w| as the sensor reported it (the sign only flips it), against its range.
         saturated = spec.wrench_frame.range is not None and bool(
-            (np.abs(raw[span]) >= SATURATION_FRACTION * np.asarray(spec.wrench_frame.range)).any()
+            (np.abs(rec.wrench[span]) >= SATURATION_FRACTION * np.asarray(spec.wrench_frame.range)).any()
         )
         if rec.effort is not None:
             saturated |= bool((np.abs(rec.effort[span]) >= SATURATION_FRACTION * effort_limit).any())
