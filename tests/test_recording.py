@@ -19,7 +19,6 @@ from harness.recording.config import load_recording_spec
 from harness.recording.generator import RECORDING_TOML
 from tests import recordings
 
-
 HIDDEN = 0.8  # the generating friction scale, off the calibration's grid
 
 
