@@ -207,3 +207,46 @@ def test_segmentation_hysteresis_and_minimum_duration() -> None:
     assert len(steps) == 1
     assert abs(steps[0].t_onset - 2.0) < 0.002 and abs(steps[0].t_release - 4.0) < 0.002
     assert not steps[0].too_short
+
+
+def test_external_pose_gives_the_forward_kinematics_deviation(tmp_path: Path) -> None:
+    """With an external tool pose that is the forward kinematics of the recorded joints (at the
+    same times), the deviation is measured from the pose and equals the joints' one."""
+    from harness.recording.measurement import ToolKinematics
+    from harness.robot.model import load_robot
+
+    joints, wrench = synthetic()
+    q = joints[[f"q.{n}" for n in JOINT_NAMES]].to_numpy()
+    p, R, _ = ToolKinematics(load_robot(), "panda_link8", (0.0,) * 6).poses(q)
+    quat = np.array([pinocchio_quaternion(r) for r in R])
+    pose = pd.DataFrame({"t": joints["t"], "x": p[:, 0], "y": p[:, 1], "z": p[:, 2]})
+    for i, c in enumerate(("qx", "qy", "qz", "qw")):
+        pose[c] = quat[:, i]
+    toml = write(tmp_path / "rec", joints, wrench)
+    pose.to_parquet(tmp_path / "rec" / "pose.parquet")
+    from_joints = kind.plan(load_recording_spec(toml)).measured
+    toml.write_text(toml.read_text() + '\n[pose]\nfile = "pose.parquet"\n')
+    from_pose = kind.plan(load_recording_spec(toml)).measured
+    assert np.abs(from_pose.dev - from_joints.dev).max() < 1e-12
+    assert np.abs(from_pose.rot - from_joints.rot).max() < 1e-9
+
+
+def pinocchio_quaternion(R: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a rotation matrix."""
+    import pinocchio
+
+    return pinocchio.Quaternion(R).coeffs()
+
+
+def test_another_campaign_is_not_overwritten(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """validate-recording refuses an output directory that holds a campaign (its episodes
+    would be lost), naming it, exit status 2."""
+    joints, wrench = synthetic()
+    toml = write(tmp_path / "rec", joints, wrench)
+    out = tmp_path / "campaign"
+    (out / "episodes").mkdir(parents=True)
+    (out / "episodes" / "shard.parquet").write_bytes(b"data")
+    (out / "manifest.json").write_text('{"scenario": {"name": "smoke"}}')
+    assert validate_main([str(toml), "--out", str(out)]) == 2
+    assert "holds a campaign ('smoke')" in capsys.readouterr().err
+    assert (out / "episodes" / "shard.parquet").read_bytes() == b"data"

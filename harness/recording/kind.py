@@ -40,6 +40,7 @@ from harness.campaign.shard import (
     predict_shard_exact,
     prediction_dynamics,
 )
+from harness.errors import OutputError
 from harness.prediction.linear import predict_deviation
 from harness.recording.alignment import AlignedRecording, align, read_streams
 from harness.recording.config import RecordingSpec
@@ -359,10 +360,34 @@ def _git_commit() -> str | None:
     return done.stdout.strip() or None
 
 
+def _refuse_other_output(spec: RecordingSpec, out_dir: Path) -> None:
+    """A directory holding a campaign, or another recording's output, is not overwritten.
+
+    Raises:
+        OutputError: ``out_dir`` holds something else.
+    """
+    path = out_dir / store.MANIFEST
+    if not path.exists():
+        if any((out_dir / store.EPISODES).glob("*.parquet")):
+            raise OutputError(f"{out_dir} holds episodes but no {store.MANIFEST}: choose another --out")
+        return
+    try:
+        manifest = store.read_json(path)
+        name = manifest["scenario"]["name"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise OutputError(f"{path} is unreadable: choose another --out") from None
+    if not is_recording(manifest) or name != spec.name:
+        what = "a recording's output" if is_recording(manifest) else "a campaign"
+        raise OutputError(
+            f"{out_dir} holds {what} ('{name}'), not recording '{spec.name}': choose another --out"
+        )
+
+
 def run(spec: RecordingSpec, out_dir: Path, replay_plant: Plant | None = None) -> dict[str, Any]:
     """``validate-recording``: plan, the one shard, finalize; the manifest last, complete."""
     start = time.perf_counter()
     prepare_output(out_dir)
+    _refuse_other_output(spec, out_dir)
     recording = plan(spec)
     manifest = _manifest(recording, replay_plant)
     store.write_json(manifest, out_dir / store.MANIFEST)
