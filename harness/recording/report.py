@@ -53,6 +53,26 @@ def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> s
     return f'<div class="wide"><table>\n{head}\n<tbody>\n{body}\n</tbody>\n</table></div>'
 
 
+def _value(value: Any) -> str:
+    """A setting for the page: lists as runs of equal values (``500 ×6``), numbers with %g."""
+    if isinstance(value, list):
+        runs: list[list[Any]] = []
+        for v in value:
+            if runs and runs[-1][0] == v:
+                runs[-1][1] += 1
+            else:
+                runs.append([v, 1])
+        return ", ".join(f"{_value(v)}" + (f" ×{n}" if n > 1 else "") for v, n in runs)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return _e(value)
+
+
+def _settings(table: dict[str, Any]) -> str:
+    """``key = value; ...`` of a settings table."""
+    return "; ".join(f"{_e(k)} = {_value(v)}" for k, v in table.items() if v is not None)
+
+
 def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame]:
     try:
         manifest = store.read_json_object(
@@ -92,9 +112,12 @@ def _recording_section(manifest: dict[str, Any], summary: dict[str, Any]) -> str
             f"{_e(s['robot'].get('model') or s['robot'].get('urdf'))}, "
             f"tool point <code>{_e(s['robot']['tcp_frame'])}</code>",
         ],
-        ["controller", "; ".join(f"<code>{_e(c)}</code> {_e(g)}" for c, g in s["controllers"].items())],
-        ["sensor frame", _e(s["wrench_frame"])],
-        ["segmentation", _e(s["segmentation"])],
+        [
+            "controller",
+            "; ".join(f"<code>{_e(c)}</code>: {_settings(g)}" for c, g in s["controllers"].items()),
+        ],
+        ["sensor frame", _settings(s["wrench_frame"])],
+        ["segmentation", _settings(s["segmentation"])],
         [
             "steps found",
             f"{steps['found']}: " + ", ".join(f"{_e(k)} {v}" for k, v in steps["by_status"].items()),
@@ -110,7 +133,7 @@ def _recording_section(manifest: dict[str, Any], summary: dict[str, Any]) -> str
             ]
         )
     if "replay_plant" in s:
-        rows.append(["twin's plant", _e(s["replay_plant"] or "ideal")])
+        rows.append(["twin's plant", _settings(s["replay_plant"]) or "ideal"])
     return (
         '<section id="recording"><h2>The recording</h2>'
         + _table(["", ""], rows, numeric_from=9)
