@@ -54,7 +54,12 @@ def read_bag_streams(path: Path, topics: dict[str, str], joints: tuple[str, ...]
                 )
             if connection.msgtype != MSG_TYPES[stream]:
                 raise RecordingError(f"{label}: is {connection.msgtype}, expected {MSG_TYPES[stream]}")
-            out[stream] = _read_topic(reader, connection, stream, label, start, joints)
+            try:
+                out[stream] = _read_topic(reader, connection, stream, label, start, joints)
+            except RecordingError:
+                raise
+            except Exception as exc:  # a damaged bag: rosbags' errors are of several classes
+                raise RecordingError(f"{label}: cannot be read ({exc.__class__.__name__}: {exc})") from None
         return out
     finally:
         reader.close()
