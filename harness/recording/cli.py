@@ -142,6 +142,8 @@ def calibrate_main(argv: list[str] | None = None) -> int:
             f"{c:.4f} ± {s:.4f}" for c, s in zip(result.coulomb_nm, result.coulomb_nm_se, strict=True)
         )
         print(f"per-joint Coulomb torques [N·m]: {pairs}")
+    elif args.no_per_joint:
+        print("per-joint Coulomb torques: not fitted (--no-per-joint)")
     else:
         print("per-joint Coulomb torques: not identifiable from these steps")
     print(
