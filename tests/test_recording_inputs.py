@@ -250,3 +250,20 @@ def test_another_campaign_is_not_overwritten(tmp_path: Path, capsys: pytest.Capt
     assert validate_main([str(toml), "--out", str(out)]) == 2
     assert "holds a campaign ('smoke')" in capsys.readouterr().err
     assert (out / "episodes" / "shard.parquet").read_bytes() == b"data"
+
+
+def test_a_table_with_its_own_column_names(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A table whose columns are named otherwise is read through ``columns`` (the time, then
+    the values in the schema's order) and measures as the schema's names do; a list of the
+    wrong length is refused naming the key."""
+    joints, wrench = synthetic()
+    reference = kind.plan(load_recording_spec(write(tmp_path / "ref", joints, wrench))).measured
+    renamed = {c: c.replace("q.panda_joint", "position_") for c in joints.columns}
+    toml = write(tmp_path / "rec", joints.rename(columns=renamed | {"t": "stamp"}), wrench)
+    names = ["stamp", *(f"position_{i}" for i in range(1, 8))]
+    text = toml.read_text().replace('file = "joints.parquet"', f'file = "joints.parquet"\ncolumns = {names}')
+    toml.write_text(text.replace("'", '"'))
+    assert np.array_equal(kind.plan(load_recording_spec(toml)).measured.dev, reference.dev)
+    toml.write_text(toml.read_text().replace('"position_7"]', "]"))
+    assert validate_main([str(toml)]) == 2
+    assert "key 'joints.columns'" in capsys.readouterr().err

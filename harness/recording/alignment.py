@@ -57,7 +57,7 @@ def read_streams(spec: RecordingSpec) -> dict[str, Stream]:
             assert source.topic is not None
             bag_topics.setdefault(str(source.path), {})[name] = source.topic
         else:
-            streams[name] = read_table_stream(name, source.path, joints)
+            streams[name] = read_table_stream(name, source.path, joints, source.columns)
     for path, topics in bag_topics.items():
         streams.update(read_bag_streams(Path(path), topics, joints))
     wrench = streams[WRENCH]

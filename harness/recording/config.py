@@ -41,7 +41,7 @@ _TOP = (
     "segmentation",
     "steps",
 )
-_STREAM_KEYS = ("topic", "file", "time_offset_s")
+_STREAM_KEYS = ("topic", "file", "time_offset_s", "columns")
 _WRENCH_KEYS = (*_STREAM_KEYS, "frame", "parent", "pose", "sign", "range")
 
 
@@ -53,11 +53,14 @@ class Source:
         path: the bag (a ROS 1 ``.bag`` file or a ROS 2 bag directory) or the table file.
         topic: the topic in the bag, or None for a table.
         time_offset_s: added to the stream's timestamps [s]: a known offset of its clock.
+        columns: a table's own names for the stream's columns (the time, then the values in
+            the order of :mod:`harness.recording.schema`), or None: the schema's names.
     """
 
     path: Path
     topic: str | None = None
     time_offset_s: float = 0.0
+    columns: tuple[str, ...] | None = None
 
     @property
     def is_bag(self) -> bool:
@@ -162,7 +165,12 @@ class RecordingSpec:
             "controllers": {self.controller.name: self.controller.build().resolved_gains()},
             "timing": {"dt": self.dt},
             "streams": {
-                k: {"path": str(s.path), "topic": s.topic, "time_offset_s": s.time_offset_s}
+                k: {
+                    "path": str(s.path),
+                    "topic": s.topic,
+                    "time_offset_s": s.time_offset_s,
+                    "columns": s.columns,
+                }
                 for k, s in self.streams.items()
             },
             "wrench_frame": {
@@ -281,11 +289,12 @@ class _Reader:
         if "bag" in recording and "file" in recording:
             raise self.error("recording", "give either 'bag' or 'file' (a samples table), not both")
         streams = {}
+        widths = {JOINTS: robot.nv, WRENCH: 6, POSE: 7}
         for stream in (JOINTS, WRENCH, POSE):
             if stream == POSE and POSE not in data:
                 continue
             keys = _WRENCH_KEYS if stream == WRENCH else _STREAM_KEYS
-            streams[stream] = self.source(stream, self.table(data, stream, keys), recording)
+            streams[stream] = self.source(stream, self.table(data, stream, keys), recording, widths[stream])
         wrench = self.table(data, WRENCH, _WRENCH_KEYS)
         segmentation = self.segmentation(self.table(data, "segmentation", tuple(vars(Segmentation()))))
         steps = self.table(data, "steps", ("configurations", "magnitudes_n"))
@@ -304,10 +313,12 @@ class _Reader:
             description=description,
         )
 
-    def source(self, stream: str, table: dict[str, Any], recording: dict[str, Any]) -> Source:
+    def source(self, stream: str, table: dict[str, Any], recording: dict[str, Any], width: int) -> Source:
         offset = table.get("time_offset_s", 0.0)
         if isinstance(offset, bool) or not isinstance(offset, int | float) or not math.isfinite(offset):
             raise self.error(f"{stream}.time_offset_s", f"must be a number [s], got {offset!r}")
+        if "topic" in table and "columns" in table:
+            raise self.error(f"{stream}.columns", "goes with 'file', a samples table")
         if "topic" in table and "file" in table:
             raise self.error(stream, "give either 'topic' (in [recording] bag) or 'file', not both")
         if "topic" in table:
@@ -321,7 +332,19 @@ class _Reader:
             raise self.error(
                 f"{stream}.file", "is required: a samples table (or [recording] file), or a topic of a bag"
             )
-        return Source(self._path(f"{stream}.file", file), None, float(offset))
+        columns = None
+        if "columns" in table:
+            columns = table["columns"]
+            if (
+                not isinstance(columns, list)
+                or len(columns) != width + 1
+                or not all(isinstance(c, str) and c for c in columns)
+            ):
+                raise self.error(
+                    f"{stream}.columns", f"must be {width + 1} column names: the time, then {width} values"
+                )
+            columns = tuple(columns)
+        return Source(self._path(f"{stream}.file", file), None, float(offset), columns)
 
     def _path(self, key: str, value: Any) -> Path:
         if not isinstance(value, str) or not value:

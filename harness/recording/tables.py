@@ -13,6 +13,7 @@ from harness.errors import RecordingError
 from harness.recording.schema import (
     EFFORT,
     JOINTS,
+    POSE,
     POSE_COLUMNS,
     POSITION,
     TIME,
@@ -53,14 +54,22 @@ def _columns(frame: pd.DataFrame, path: Path, wanted: list[str], what: str) -> n
         raise RecordingError(f"{path}: columns {wanted} are not numbers ({exc})") from None
 
 
-def read_table_stream(stream: str, path: Path, joints: tuple[str, ...]) -> Stream:
-    """One stream (``joints``, ``wrench`` or ``pose``) of a samples table.
+def read_table_stream(
+    stream: str, path: Path, joints: tuple[str, ...], columns: tuple[str, ...] | None = None
+) -> Stream:
+    """One stream (``joints``, ``wrench`` or ``pose``) of a samples table, its columns named
+    as the schema says, or ``columns`` (the time, then the values in the schema's order; a
+    joints table's velocities and torques then keep the schema's names).
 
     Raises:
         RecordingError: a column is missing (named), or not numeric; joint columns that are
             not the robot's (the robot's joints are then named).
     """
     frame = read_table(path)
+    if columns is not None:
+        t = _columns(frame, path, [columns[0]], "time [s]")[:, 0]
+        what = {JOINTS: "joint positions", WRENCH: "the wrench, sensor frame", POSE: "the tool pose"}[stream]
+        return Stream(stream, str(path), t, _columns(frame, path, list(columns[1:]), what))
     t = _columns(frame, path, [TIME], "time [s]")[:, 0]
     if stream == JOINTS:
         q_columns = joint_columns(POSITION, joints)
