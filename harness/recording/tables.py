@@ -86,6 +86,6 @@ def read_table_stream(
         if any(c in frame.columns for c in joint_columns(EFFORT, joints)):
             effort = _columns(frame, path, joint_columns(EFFORT, joints), "joint torques")
         return Stream(JOINTS, str(path), t, values, velocity, effort)
-    columns = list(WRENCH_COLUMNS if stream == WRENCH else POSE_COLUMNS)
+    names = list(WRENCH_COLUMNS if stream == WRENCH else POSE_COLUMNS)
     what = "the wrench, sensor frame" if stream == WRENCH else "the tool pose"
-    return Stream(stream, str(path), t, _columns(frame, path, columns, what))
+    return Stream(stream, str(path), t, _columns(frame, path, names, what))
