@@ -6,12 +6,14 @@ the twin's and the measured deviations, Σ_k ‖ε_twin,k(s) − ε_k‖². Dry 
 is the imperfection that biases the static deviation below the prediction (the README's
 plant section): the twin explains with it what the ideal model overestimates.
 
-- **The scale**, a 1-D search: a coarse grid over [0, ``max_scale``] (0, 1/8, 1/4, 1/2, 1 of
-  it) brackets the minimum, then a bounded Brent search refines it (to 0.2 % of ``max_scale``
-  by default).
+- **The scale**, a 1-D least-squares fit: Gauss-Newton steps in s from 0 and ``max_scale``/4,
+  the twin's derivative the secant of the last two evaluations (the deviations are nearly
+  linear in the friction, so a few steps reach 0.2 % of ``max_scale``, the default
+  resolution); should they not converge, a coarse grid over [0, ``max_scale``] brackets the
+  minimum and a bounded Brent search refines it.
   Every evaluation is one lockstep batch of all steps.
 - **Its confidence interval** (95 %): the twin linearised at ŝ (the deviations' derivative in
-  s by a central difference, two more evaluations), and the fit bootstrapped over the steps
+  s, the last secant), and the fit bootstrapped over the steps
   (a step's three components resampled together), percentiles 2.5 and 97.5, clipped at 0.
 - **Per-joint Coulomb torques**, when the data can tell them apart: Gauss-Newton steps from
   ŝ times the base torques (the Jacobian by forward differences, one evaluation per joint);
@@ -42,7 +44,8 @@ from harness.recording.measurement import OK
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.plant import Plant
 
-GRID = (0.0, 0.125, 0.25, 0.5, 1.0)  # fractions of max_scale: the coarse bracket
+SECANT_STEPS = 8  # Gauss-Newton steps at most before the grid and Brent take over
+GRID = (0.0, 0.125, 0.25, 0.5, 1.0)  # fractions of max_scale: the fallback's coarse bracket
 BOOTSTRAP = 2000
 IDENTIFIABLE_SE = 0.25  # a per-joint torque is told when its standard error is within this of it
 GAUSS_NEWTON_STEPS = 2
@@ -165,14 +168,9 @@ def calibrate(
     def cost(s: float) -> float:
         return float(((at_scale(s) - measured) ** 2).sum())
 
-    grid = [g * max_scale for g in GRID]
-    costs = [cost(s) for s in grid]
-    best = int(np.argmin(costs))
-    lo, hi = grid[max(0, best - 1)], grid[min(len(grid) - 1, best + 1)]
-    found = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": scale_tol * max_scale})
-    scale = float(found.x) if found.fun <= costs[best] else grid[best]
+    scale, slope = _search(at_scale, cost, measured, max_scale, scale_tol)
     residual = at_scale(scale) - measured
-    ci = _bootstrap_ci(scale, residual, _slope(at_scale, scale, max_scale), seed)
+    ci = _bootstrap_ci(scale, residual, slope, seed)
     coulomb = coulomb_se = None
     if per_joint:
         coulomb, coulomb_se = _per_joint(base, scale, nv, twin, measured, float((residual**2).sum()))
@@ -203,6 +201,38 @@ def calibrate(
         evaluations=len(trace),
         scale_trace=sorted(trace),
     )
+
+
+def _search(
+    at_scale: Callable[[float], np.ndarray],
+    cost: Callable[[float], float],
+    measured: np.ndarray,
+    max_scale: float,
+    scale_tol: float,
+) -> tuple[float, np.ndarray]:
+    """ŝ, and d ε_twin / d s there [m] (k, 3): Gauss-Newton in s with the secant of the last
+    two evaluations as the twin's derivative, from 0 and a quarter of ``max_scale`` (the
+    deviations are nearly linear in the friction: a few steps); a grid and a bounded Brent
+    search instead when that does not converge."""
+    a, b = 0.0, 0.25 * max_scale
+    for _ in range(SECANT_STEPS):
+        slope = (at_scale(b) - at_scale(a)) / (b - a)
+        gg = float(np.sum(slope * slope))
+        if gg == 0.0:
+            break
+        step = -float(np.sum(slope * (at_scale(b) - measured))) / gg
+        new = float(np.clip(b + step, 0.0, max_scale))
+        if abs(new - b) <= scale_tol * max_scale:
+            best = min((a, b, new), key=cost) if new != b else b
+            return best, slope
+        a, b = b, new
+    grid = [g * max_scale for g in GRID]
+    costs = [cost(s) for s in grid]
+    best = int(np.argmin(costs))
+    lo, hi = grid[max(0, best - 1)], grid[min(len(grid) - 1, best + 1)]
+    found = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": scale_tol * max_scale})
+    scale = float(found.x) if found.fun <= costs[best] else grid[best]
+    return scale, _slope(at_scale, scale, max_scale)
 
 
 def _slope(at_scale: Callable[[float], np.ndarray], scale: float, max_scale: float) -> np.ndarray:
