@@ -168,7 +168,7 @@ def calibrate(
     def cost(s: float) -> float:
         return float(((at_scale(s) - measured) ** 2).sum())
 
-    scale, slope = _search(at_scale, cost, measured, max_scale, scale_tol)
+    scale, slope = _search(at_scale, cost, lambda: list(cache), measured, max_scale, scale_tol)
     residual = at_scale(scale) - measured
     ci = _bootstrap_ci(scale, residual, slope, seed)
     coulomb = coulomb_se = None
@@ -206,14 +206,15 @@ def calibrate(
 def _search(
     at_scale: Callable[[float], np.ndarray],
     cost: Callable[[float], float],
+    evaluated: Callable[[], list[float]],
     measured: np.ndarray,
     max_scale: float,
     scale_tol: float,
 ) -> tuple[float, np.ndarray]:
     """ŝ, and d ε_twin / d s there [m] (k, 3): Gauss-Newton in s with the secant of the last
     two evaluations as the twin's derivative, from 0 and a quarter of ``max_scale`` (the
-    deviations are nearly linear in the friction: a few steps); a grid and a bounded Brent
-    search instead when that does not converge."""
+    deviations are nearly linear in the friction: a few steps), ŝ the best scale evaluated;
+    a grid and a bounded Brent search instead when that does not converge."""
     a, b = 0.0, 0.25 * max_scale
     for _ in range(SECANT_STEPS):
         slope = (at_scale(b) - at_scale(a)) / (b - a)
@@ -223,8 +224,8 @@ def _search(
         step = -float(np.sum(slope * (at_scale(b) - measured))) / gg
         new = float(np.clip(b + step, 0.0, max_scale))
         if abs(new - b) <= scale_tol * max_scale:
-            best = min((a, b, new), key=cost) if new != b else b
-            return best, slope
+            cost(new)
+            return min(evaluated(), key=cost), slope
         a, b = b, new
     grid = [g * max_scale for g in GRID]
     costs = [cost(s) for s in grid]
