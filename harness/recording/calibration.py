@@ -66,7 +66,7 @@ class Calibration:
         overestimation_explained: the fraction of it the fitted twin explains, or None.
         plant: the fitted ``[plant]`` section (the base plant with friction_scale = ŝ).
         steps: the steps fitted.
-        evaluations: twin batches simulated.
+        evaluations: twin batches simulated (the per-joint fit's included).
         scale_trace: (s, sum of squares [m²]) of every evaluation.
     """
 
@@ -152,8 +152,10 @@ def calibrate(
     nv = recording.robot.nv
     trace: list[tuple[float, float]] = []
     cache: dict[float, np.ndarray] = {}
+    batches = [0]
 
     def twin(plant: Plant) -> np.ndarray:
+        batches[0] += 1
         dev = replay(recording, plant, rows).dev
         return np.where(np.isfinite(dev), dev, 0.0)
 
@@ -198,7 +200,7 @@ def calibrate(
         overestimation_explained=explained,
         plant=plant.resolved(),
         steps=len(rows),
-        evaluations=len(trace),
+        evaluations=batches[0],
         scale_trace=sorted(trace),
     )
 
