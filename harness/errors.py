@@ -62,3 +62,10 @@ class CampaignInterruptedError(HarnessError):
 class ControllerClassError(HarnessError):
     """A controller that cannot be found or used: an unknown registered name, a module that
     does not import, a missing attribute, or not a :class:`controllers.Controller` subclass."""
+
+
+class RecordingError(HarnessError):
+    """A robot recording that cannot be used: a missing topic or column, unsorted or duplicated
+    timestamps, NaN samples, joint names that are not the robot's, a wrench in an unknown frame,
+    no force step, a gap longer than the plateau. The message names the file and the topic or
+    column; the recording itself is never modified."""
