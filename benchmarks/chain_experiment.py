@@ -54,6 +54,8 @@ class Experiment:
         losing: the arm whose gain drops in the compensations.
         drop: its change [1/s²] (negative).
         compensations: (form, split, at) of each compensation variant.
+        timeline: the episodes' timeline.
+        settle_tol: the load point's largest spread over the settle window at rest [m].
     """
 
     scene: Scene
@@ -64,6 +66,8 @@ class Experiment:
     losing: int
     drop: float
     compensations: Sequence[tuple[str, str, str]]
+    timeline: Timeline = TIMELINE
+    settle_tol: float = SETTLE_TOL
 
     @property
     def labels(self) -> list[str]:
@@ -102,8 +106,8 @@ def _simulate(
         laws,
         qpos[rows],
         np.tile(experiment.load, (len(rows), 1)),
-        TIMELINE,
-        settle_tol=SETTLE_TOL,
+        experiment.timeline,
+        settle_tol=experiment.settle_tol,
         max_joint_speed=MAX_JOINT_SPEED,
         plants=plants,
     )

@@ -3,15 +3,17 @@ plant: the hook's deviation, the eq. 22 error, each arm's share of the load, the
 
 The experiment is ``scenarios/paper-two-arms.toml`` (Fig. 3's three configurations, the six gain
 pairs, arm 1 from 500 to 250 made up by arm 2 in the paper's and the adjoint form, at q* and
-where the 500/500 pair carries the load), run through the N-arm modules: once on the ideal
+where the 500/500 pair carries the load, its timing and settling), run through the N-arm
+modules: once on the ideal
 plant, once with dry friction with stiction on every joint of both arms at the Coulomb torques
 f_c of Gaz et al. 2019 (``friction = "coulomb"``, the values of ``paper-table1.toml``), no
 viscous term. The predictions know nothing of the friction. The paper measured the eq. 22 error
 on two real Pandas, 0.12 ± 0.22 mm (mean ± std over its gain pairs), and the paper's
 compensation's ‖dev‖ − ‖dev_ref‖ at 0.34 ± 0.03 mm.
 
-Prints one JSON object: each plant's :func:`chain_experiment.summary`, and per episode of the
-gain pairs the friction's change of the hook deviation and of arm 1's vertical share.
+Prints one JSON object: each plant's :func:`chain_experiment.summary`, per episode of the gain
+pairs the friction's change of the hook deviation and of arm 1's vertical share, and the exact
+closed-chain equilibrium of the reference pair against the ideal plant.
 
     python3 benchmarks/two_arm_friction.py [--scenario scenarios/paper-two-arms.toml]
 """
@@ -24,9 +26,10 @@ import sys
 import time
 
 import numpy as np
-from chain_experiment import Experiment, run, summary
+from chain_experiment import Experiment, exact_check, run, summary
 
 from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.shard import timeline_of
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.robot.chain_configurations import ChainConfiguration
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters, load_scene
@@ -62,6 +65,8 @@ def experiment_of(scenario: TwoArmScenario) -> Experiment:
         losing=0,
         drop=c.arm_1_to - c.reference[0],
         compensations=[(form, "stiffness", at) for at in c.at for form in c.variants],
+        timeline=timeline_of(scenario),
+        settle_tol=scenario.criteria.settle_tol,
     )
 
 
@@ -107,6 +112,11 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     figures["episodes"] = episodes
+    # The exact closed-chain equilibrium of the reference pair, against the ideal plant.
+    reference = np.flatnonzero(
+        (ideal.variant_of == experiment.reference) & (ideal.results.episodes.status == 0)
+    )
+    figures["exact_ideal_reference"] = exact_check(experiment, ideal, reference)
     figures["wall_s"] = time.perf_counter() - start
     json.dump(figures, sys.stdout, indent=1)
     print()

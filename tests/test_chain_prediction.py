@@ -19,7 +19,7 @@ from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction import multi_arm
 from harness.prediction.chain import ChainPredictor
-from harness.prediction.chain_episodes import compensate, predict_chain_episodes
+from harness.prediction.chain_episodes import chain_max_pole_real, compensate, predict_chain_episodes
 from harness.prediction.chain_laws import (
     closed_loop_poles,
     compensation_adjoint,
@@ -132,7 +132,7 @@ def test_a_whole_two_arm_shard_is_predicted_as_today(tmp_path):
     """A two-arm shard (one configuration; 500/500, 250/500, and arm 1's loss made up in both
     forms where the pair carries the load) simulated by the N-arm driver and predicted by the
     N-arm modules gives every prediction column of today's shard, and its compensated gains and
-    poles, to 1e-9 relative."""
+    poles, to 1e-9 relative (they are bit for bit the same today)."""
     scenario = load_campaign_scenario(write_scenario(tmp_path, TINY))
     assert isinstance(scenario, TwoArmScenario)
     table = TwoArmShardTask(scenario, 0, 1).run().episodes
@@ -201,6 +201,7 @@ def test_a_whole_two_arm_shard_is_predicted_as_today(tmp_path):
         "load_share_pred_1_apriori": p.load_share_pred_apriori[0],
         "weld_hook_shift_m": p.weld_hook_shift,
         "kp_matrix_2": K[1].reshape(n, 36),
+        "max_pole_real": chain_max_pole_real(predictor, predictor.state(q_star), K),
     }
     for name, got in pairs.items():
         want = column(name)

@@ -4,7 +4,7 @@ Each test states a property: at the symmetric configuration each arm carries a t
 load in the simulation too, and the plate goes straight down; the online 6-D prediction with
 r = 3 is exact to the welds' give; arm 1's loss made up by arms 2 and 3 in the adjoint form,
 where the arms carry the load, restores the reference deviation within 1 %, the paper's form
-does not; the benchmark script reports the issue's targets met.
+does not; the benchmark scripts report the issue's targets met and compare the plants.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from harness.robot.scene import load_scene
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.episodes import Status, Timeline
 from tests.chain_fixtures import LOAD, THREE_PANDAS, neutral
+from tests.conftest import write_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMELINE = Timeline.from_seconds(
@@ -97,3 +98,54 @@ def test_the_three_arm_benchmark_reports_the_targets_met():
     assert figures["ok"] == figures["episodes"] == 12
     assert all(figures["targets"].values()), figures["targets"]
     assert figures["exact"]["within_weld_shift"]
+
+
+FRICTION_SCENARIO = """
+name = "tiny-two-arms-friction"
+seed = 3
+
+[two_arms]
+base_pose_1 = [-0.725, 0.0, 0.0, 0.0, 0.0, 0.0]
+base_pose_2 = [0.725, 0.0, 0.0, 0.0, 0.0, 3.141592653589793]
+
+[[configurations]]
+name = "quasi-neutral"
+interface_pose = [0.0, 0.0, 0.45, 0.0, 0.0, 0.0]
+
+[load]
+mass_kg = 2.0
+
+[controller]
+name = "cartesian_ct"
+
+[gains]
+pairs = [[500, 500]]
+
+[compensation]
+reference = [500, 500]
+arm_1_to = 250
+variants = ["adjoint"]
+at = ["loaded"]
+
+[timing]
+hold = 1.0
+force = 0.5
+force_max = 3.0
+release = 0.05
+record_rate_hz = 20.0
+"""
+
+
+def test_the_two_arm_friction_benchmark_compares_the_plants(tmp_path):
+    """benchmarks/two_arm_friction.py on one configuration: both plants settle, friction
+    shortens the hook's displacement from q*, the eq. 22 error is reported for both, and the
+    exact equilibrium agrees with the ideal plant within the welds' give."""
+    path = write_scenario(tmp_path, FRICTION_SCENARIO)
+    command = [sys.executable, "benchmarks/two_arm_friction.py", "--scenario", str(path)]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True, timeout=300)
+    figures = json.loads(result.stdout)
+    assert figures["ideal"]["ok"] == figures["coulomb"]["ok"] == 2
+    (episode,) = figures["episodes"]
+    assert episode["from_q_star_mm"][1] < episode["from_q_star_mm"][0]
+    assert all(np.isfinite(episode["err_eq22_mm"]))
+    assert figures["exact_ideal_reference"]["within_weld_shift"]
