@@ -29,7 +29,8 @@ class ChainResults:
         weld_torque_before, weld_torque_final: the joint torques the weld's constraint force
             applies to each arm there (MuJoCo's ``qfrc_constraint`` of the last physics step,
             J_tcpᵀ of the wrench the object applies to the tool) [N·m], (n, nv_i) each: each
-            arm's share of the load whatever its plant's friction or torque errors.
+            arm's share of the load whatever its plant's friction or torque errors (with joint
+            stops, a stop's force where one holds a joint is in it too); NaN without an object.
         weld_before, weld_final: each weld's position residual there, the distance between the
             arm's tool point and its end of the object [m], (n, r); (n, 0) without an object.
         weld_rotation_final: each weld's rotation residual at the static state [rad], (n, r).
