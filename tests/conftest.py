@@ -25,6 +25,7 @@ n_configs = 3
 dt = 0.001
 hold = 0.05
 force = 1.0
+force_max = 1.0  # the paper's fixed step: some episodes end not_settled
 release = 0.05
 record_rate_hz = 50.0
 

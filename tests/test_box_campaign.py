@@ -29,6 +29,7 @@ n_configs = 2
 [timing]
 hold = 0.05
 force = 1.5
+force_max = 1.5
 release = 0.05
 record_rate_hz = 50.0
 

@@ -151,6 +151,7 @@ def test_simulate_reports_settled_vertex_deviations(capsys, tmp_path):
         [timing]
         hold = 0.05
         force = 1.5
+        force_max = 1.5
         release = 0.05
         [controllers.jacobian_transpose]
         kp = [4000.0, 4000.0, 4000.0, 400.0, 400.0, 400.0]

@@ -47,6 +47,12 @@ _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
+# The longest force step of a scenario that does not set ``timing.force_max`` [s]: the harness
+# measures static deviations, so by default the force acts until the tool is still (slow loops,
+# as jacobian_transpose near a singularity, need several seconds), not for a fixed time.
+FORCE_MAX_DEFAULT = 10.0
+
+
 @dataclass(frozen=True)
 class Timing:
     """Episode timeline.
@@ -54,12 +60,13 @@ class Timing:
     Attributes:
         dt: simulation and control step [s] (the paper's 1 kHz: 0.001).
         hold: time holding q* before the force step [s].
-        force: duration of the force step [s]; with ``force_max``, its shortest duration.
+        force: shortest duration of the force step [s] (the paper's fixed 2 s).
         release: time after the force is released [s].
         record_rate_hz: rate of the recorded traces [Hz].
         force_max: longest force step [s]: from ``force`` on, an episode is released as soon
             as its tool is still (see :class:`Criteria`), and at ``force_max`` at the latest.
-            None: a fixed force step of ``force``.
+            ``force_max <= force``: a fixed force step of ``force``, the paper's. A scenario
+            that does not set it gets ``max(force, FORCE_MAX_DEFAULT)``.
     """
 
     dt: float = 0.001
@@ -67,11 +74,21 @@ class Timing:
     force: float = 2.0
     release: float = 0.5
     record_rate_hz: float = 100.0
-    force_max: float | None = None
+    force_max: float = FORCE_MAX_DEFAULT
+
+    @property
+    def fixed_step(self) -> bool:
+        """Whether the force acts for exactly ``force``, still or not (the paper's step)."""
+        return self.force_max <= self.force
 
     def resolved(self) -> dict[str, Any]:
-        """The settings in force, ``force_max`` only when set (JSON-ready)."""
-        return {k: v for k, v in vars(self).items() if not (k == "force_max" and v is None)}
+        """The settings in force (JSON-ready), ``force_max`` only when the step is not fixed:
+        a fixed-step scenario resolves as it did when the fixed step was the default, so its
+        digest, campaigns and baselines stay valid."""
+        out = {k: v for k, v in vars(self).items() if k != "force_max"}
+        if not self.fixed_step:
+            out["force_max"] = self.force_max
+        return out
 
 
 @dataclass(frozen=True)
@@ -611,6 +628,8 @@ class _Parser:
             values["force_max"] = self.number(data, "force_max", "timing.force_max", 0.0)
             if values["force_max"] < values["force"]:
                 raise self.error("timing.force_max", f"must be at least timing.force = {values['force']:g} s")
+        else:
+            values["force_max"] = max(values["force"], FORCE_MAX_DEFAULT)
         timing = Timing(**values)
         if timing.dt > 0.01:
             raise self.error("timing.dt", f"must be at most 0.01 s for a stable simulation, got {timing.dt}")
