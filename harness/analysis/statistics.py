@@ -134,7 +134,8 @@ def qp_against_cartesian_ct(kept: pd.DataFrame) -> dict[str, Any]:
         value [m] (None when no episode), and ``other_rest``: the episodes where the two came
         to rest more than :data:`OTHER_REST_RAD` apart (another equilibrium, in the null space).
     """
-    free = kept[[not np.any(flags) for flags in kept["limit_active"]]]
+    # A boolean mask, not a list: an empty list would select no columns of an empty frame.
+    free = kept[np.array([not np.any(flags) for flags in kept["limit_active"]], dtype=bool)]
     key = ["config_id", "axis", "force_n"]
     pair = free[free["controller"] == "cartesian_qp"].merge(
         free[free["controller"] == "cartesian_ct"], on=key, suffixes=("_qp", "_ct")
