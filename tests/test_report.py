@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 import shutil
 from html.parser import HTMLParser
@@ -58,17 +60,20 @@ def campaign(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def page(campaign: Path) -> tuple[Path, str]:
-    """The report of the tiny campaign: the path ``main`` printed and the page's text."""
-    assert report.main([str(campaign)]) == 0
+def page(campaign: Path) -> tuple[Path, str, str]:
+    """The report of the tiny campaign, rendered once by ``main``: the page's path, its text,
+    and what ``main`` printed."""
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert report.main([str(campaign)]) == 0
     index = campaign / report.REPORT_DIR / report.INDEX
-    return index, index.read_text(encoding="utf-8")
+    return index, index.read_text(encoding="utf-8"), printed.getvalue()
 
 
 def test_page_has_every_section_and_every_figure_is_a_readable_image(page):
     """The page holds each section the issue lists, and every image it references exists next
     to it and decodes as a PNG of a legible size."""
-    index, text = page
+    index, text, _ = page
     parsed = _Page()
     parsed.feed(text)
     assert parsed.sections == list(SECTIONS)
@@ -82,16 +87,15 @@ def test_page_has_every_section_and_every_figure_is_a_readable_image(page):
             assert image.format == "PNG" and image.width >= 600 and image.height >= 300
 
 
-def test_main_prints_the_page_path(campaign, capsys):
+def test_main_prints_the_page_path(campaign, page):
     """``campaign-report DIR`` prints the path of ``DIR/report/index.html`` and nothing else."""
-    assert report.main([str(campaign)]) == 0
-    assert capsys.readouterr().out.strip() == str(campaign / "report" / "index.html")
+    assert page[2].strip() == str(campaign / "report" / "index.html")
 
 
 def test_page_shows_the_campaign_and_the_paper_figures(campaign, page):
     """The page names the scenario, its seed and digest, the kept count of each controller
     from ``configs.parquet``, the paper's 767 of 1000 and its static medians and IQRs."""
-    _, text = page
+    _, text, _ = page
     manifest = store.read_json(campaign / store.MANIFEST)
     assert "tiny" in text and str(manifest["seed"]) in text and manifest["scenario_digest"][:16] in text
     configs = pd.read_parquet(campaign / store.CONFIGS)

@@ -435,6 +435,7 @@ def exclusion_figure(configs: pd.DataFrame, controllers: list[str], path: Path) 
                     stacks,
                     bins=edges,
                     stacked=True,
+                    histtype="stepfilled",  # one patch per status, not one per bar
                     color=list(STATUS_COLORS.values()),
                     label=list(STATUS_COLORS),
                 )
