@@ -14,6 +14,7 @@ from harness.campaign import store
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.robot.model import Robot, load_robot
 
+# A fixed force step (force_max = force): some episodes end not_settled.
 SMALL_SCENARIO = """
 name = "tiny"
 seed = 7
@@ -25,7 +26,7 @@ n_configs = 3
 dt = 0.001
 hold = 0.05
 force = 1.0
-force_max = 1.0  # the paper's fixed step: some episodes end not_settled
+force_max = 1.0
 release = 0.05
 record_rate_hz = 50.0
 

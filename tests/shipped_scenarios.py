@@ -36,18 +36,22 @@ from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
-# The shrunk timeline [s]. The settle window is two settling checks (every 10 ms) long and
-# shorter than the force step, as the parser requires; a variable force step gets the time for
-# a few checks after its shortest duration. A two-arm hold keeps a tenth of a second: the
-# interface's weight settles onto the arms then, and the hook must be still before the load.
+# The shrunk timeline [s] and settling. The settle window is two settling checks (every
+# 10 ms) long; a variable force step has the time to come to rest to 10 µm (a computed-torque
+# loop at 500 1/s² does in about 0.5 s), a fixed one is long enough for it, so that the shrunk
+# runs keep episodes and exercise the statistics of kept ones. A two-arm hold keeps a few
+# tenths of a second: the interface's weight settles onto the arms, and the hook must be still
+# before the load.
 DT_MAX = 0.001
 HOLD = 0.05
 TWO_ARM_HOLD = 0.3
-FORCE = 0.1
-FORCE_MAX = 0.3
+FORCE = 0.2
+FORCE_MAX = 1.0
+FIXED_FORCE = 0.6
 RELEASE = 0.05
 MOVE = 1.0  # a minimum-jerk move over 1 s stays below a few rad/s from mid-range
 SETTLE_WINDOW = 0.02
+SETTLE_TOL = 1e-5  # [m], at least
 RECORD_RATE_HZ = 100.0
 N_CONFIGS = 2
 
@@ -117,11 +121,12 @@ def _shrink_timeline(data: dict[str, Any], two_arms: bool) -> None:
     fixed = "force_max" in timing and timing["force_max"] <= force
     timing["dt"] = min(timing.get("dt", DT_MAX), DT_MAX)
     timing["hold"] = TWO_ARM_HOLD if two_arms else HOLD
-    timing["force"] = FORCE
-    timing["force_max"] = FORCE if fixed else FORCE_MAX
+    timing["force"] = FIXED_FORCE if fixed else FORCE
+    timing["force_max"] = FIXED_FORCE if fixed else FORCE_MAX
     timing["release"] = RELEASE
     timing["record_rate_hz"] = min(timing.get("record_rate_hz", RECORD_RATE_HZ), RECORD_RATE_HZ)
     criteria["settle_window"] = SETTLE_WINDOW
+    criteria["settle_tol"] = max(criteria.get("settle_tol", 0.0), SETTLE_TOL)
 
 
 def promised_outputs(path: Path) -> list[str]:

@@ -28,8 +28,9 @@ def _run(root: Path, text: str, name: str) -> pd.DataFrame:
 def two_durations(tmp_path_factory) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The tiny scenario with a force phase of 2 s, and of 0.2 s (too short to settle)."""
     root = tmp_path_factory.mktemp("durations")
-    long = _run(root, SMALL_SCENARIO.replace("force = 1.0", "force = 2.0"), "long")
-    short = _run(root, SMALL_SCENARIO.replace("force = 1.0", "force = 0.2"), "short")
+    fixed = "force = 1.0\nforce_max = 1.0"  # the tiny scenario's fixed step
+    long = _run(root, SMALL_SCENARIO.replace(fixed, "force = 2.0\nforce_max = 2.0"), "long")
+    short = _run(root, SMALL_SCENARIO.replace(fixed, "force = 0.2\nforce_max = 0.2"), "short")
     return long, short
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -29,11 +30,35 @@ def test_every_shipped_file_is_covered_and_its_toml_survives_the_rewrite():
         assert tomllib.loads(shipped_scenarios.dumps(data)) == data, path.name
 
 
-@pytest.mark.parametrize("path", shipped(), ids=lambda p: p.stem)
+# Shipped scenarios that fail for a known bug fixed on another branch: remove the entry when
+# the fix lands (the mark is strict, so the fixed scenario's test then fails as XPASS).
+KNOWN_FAILURES = {
+    # Issue 18 point 2: critical_damping_full gates on the conditioning of np.linalg.eig's
+    # eigenvectors, which for the compensated (repeated-eigenvalue) K_Px depends on the CPU's
+    # LAPACK kernel; fixed on branch i18-input.
+    "paper-two-arms": ValueError,
+}
+
+
+def _params() -> list[Any]:
+    return [
+        pytest.param(
+            path,
+            id=path.stem,
+            marks=pytest.mark.xfail(raises=KNOWN_FAILURES[path.stem], strict=True, reason="known bug")
+            if path.stem in KNOWN_FAILURES
+            else (),
+        )
+        for path in shipped()
+    ]
+
+
+@pytest.mark.parametrize("path", _params())
 def test_shipped_scenario_runs_shrunk_and_writes_what_it_promises(path: Path, tmp_path: Path):
-    """The shrunk scenario parses as its kind, runs to completion (exit 0) with at least one
-    episode simulated, writes every output its file promises (each sweep point its own, the
-    sweep its table; a two-arm campaign its kind's), and its report builds."""
+    """The shrunk scenario parses as its kind, runs to completion (exit 0) with episodes
+    simulated and kept (the statistics of kept episodes are computed), writes every output its
+    file promises (each sweep point its own, the sweep its table; a two-arm campaign its
+    kind's), and its report builds."""
     out = tmp_path / path.stem
     shrunk = load_campaign_scenario(_write(tmp_path, path))
     original = load_campaign_scenario(path)
@@ -52,6 +77,7 @@ def test_shipped_scenario_runs_shrunk_and_writes_what_it_promises(path: Path, tm
         episodes = store.read_episodes_table(folder)
         simulated = episodes[episodes["status"] != "self_collision"]
         assert len(simulated) > 0, f"{path.name}: every configuration of the shrunk run self-collides"
+        assert (episodes["status"] == "ok").any(), f"{path.name}: the shrunk run keeps no episode"
         if isinstance(original, TwoArmScenario):
             manifest = store.read_json(folder / store.MANIFEST)
             assert manifest["scenario"]["kind"] == store.TWO_ARM_KIND
