@@ -113,7 +113,7 @@ def parse_sweep(
 
     Raises:
         Whatever ``error`` makes: not a table, an empty table or list, a key that is not a
-        plant key, a value the plant refuses (named ``sweep."<key>"[i]``), two points alike.
+            plant key, a value the plant refuses (named ``sweep."<key>"[i]``), two points alike.
     """
     if not isinstance(data, dict) or not data:
         raise error(

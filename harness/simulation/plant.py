@@ -232,7 +232,7 @@ def parse_plant(table: dict[str, Any], nv: int, robot: str, error: Callable[[str
 
     Raises:
         Whatever ``error`` makes: an unknown key, a wrong type, a value out of range (negative
-        friction or noise), an unknown friction model, a per-joint list of the wrong length.
+            friction or noise), an unknown friction model, a per-joint list of the wrong length.
     """
     unknown = [k for k in table if k not in PLANT_KEYS]
     if unknown:
