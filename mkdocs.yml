@@ -3,6 +3,10 @@ site_name: Force-deviation harness
 site_description: MuJoCo validation harness for predicted static pose deviations of torque-controlled robots under external forces
 docs_dir: docs
 site_dir: site
+exclude_docs: |
+  _hooks/
+hooks:
+  - docs/_hooks/sphinx_roles.py
 theme:
   name: readthedocs
   navigation_depth: 3
