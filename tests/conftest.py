@@ -46,6 +46,19 @@ kp = [2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0]
 """
 
 
+# Test files whose tests share nothing costly: pytest-xdist may spread them over its workers.
+_SPREAD = frozenset({"test_shipped_scenarios.py"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Each test file on one pytest-xdist worker (``--dist loadgroup``), so that its module
+    fixtures (campaigns run once, read by several tests) are built once; the independent,
+    long cases of :data:`_SPREAD` go to whichever worker is free."""
+    for item in items:
+        if item.path.name not in _SPREAD:
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+
+
 @pytest.fixture(scope="session")
 def panda() -> Robot:
     return load_robot()
