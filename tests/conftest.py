@@ -31,6 +31,7 @@ if importlib.util.find_spec("joint_impedance") is None:
 settings.register_profile("harness", derandomize=True, database=None, deadline=None, max_examples=60)
 settings.load_profile("harness")
 
+# A fixed force step (force_max = force): some episodes end not_settled.
 SMALL_SCENARIO = """
 name = "tiny"
 seed = 7
@@ -42,6 +43,7 @@ n_configs = 3
 dt = 0.001
 hold = 0.05
 force = 1.0
+force_max = 1.0
 release = 0.05
 record_rate_hz = 50.0
 
@@ -59,6 +61,19 @@ posture_kp = 100.0
 [controllers.jacobian_transpose]
 kp = [2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0]
 """
+
+
+# Test files whose tests share nothing costly: pytest-xdist may spread them over its workers.
+_SPREAD = frozenset({"test_shipped_scenarios.py"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Each test file on one pytest-xdist worker (``--dist loadgroup``), so that its module
+    fixtures (campaigns run once, read by several tests) are built once; the independent,
+    long cases of :data:`_SPREAD` go to whichever worker is free."""
+    for item in items:
+        if item.path.name not in _SPREAD:
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
 
 
 @pytest.fixture(scope="session")
