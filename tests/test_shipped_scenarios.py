@@ -31,10 +31,7 @@ def test_every_shipped_file_is_covered_and_its_toml_survives_the_rewrite():
 
 
 def _params() -> list[Any]:
-    return [
-        pytest.param(path, id=path.stem)
-        for path in shipped()
-    ]
+    return [pytest.param(path, id=path.stem) for path in shipped()]
 
 
 @pytest.mark.parametrize("path", _params())
