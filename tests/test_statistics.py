@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from harness.analysis.statistics import qp_against_cartesian_ct
+from harness.analysis.statistics import against_reduction
 
 
 def _episodes(n: int) -> pd.DataFrame:
@@ -34,13 +34,13 @@ def test_qp_comparison_of_a_campaign_that_kept_nothing_is_empty_not_a_crash():
     """With no kept episode (a campaign whose every episode was excluded) there is nothing to
     compare: zero episodes and no statistics, where an empty list used as a row mask selected
     no columns and raised a KeyError."""
-    empty = qp_against_cartesian_ct(_episodes(0))
+    empty = against_reduction(_episodes(0), "cartesian_qp", "cartesian_ct")
     assert empty == {"episodes": 0, "median_abs": None, "p99_abs": None, "max_abs": None, "other_rest": 0}
 
 
 def test_qp_comparison_pairs_the_same_configuration_and_force():
     """The QP's regularisation bias is the difference of the two a-priori errors on the same
     episode: here 2 pm on each of three pairs."""
-    stats = qp_against_cartesian_ct(_episodes(3))
+    stats = against_reduction(_episodes(3), "cartesian_qp", "cartesian_ct")
     assert stats["episodes"] == 3 and stats["other_rest"] == 0
     assert abs(stats["max_abs"] - 2e-12) < 1e-18 and abs(stats["median_abs"] - 2e-12) < 1e-18

@@ -95,7 +95,9 @@ def generating_scenario(scenario: Scenario, friction_scale: float) -> Scenario:
             raise RecordingError(f"{where}: needs [plant] coulomb_nm, the Coulomb torques to scale")
         plant = dataclasses.replace(plant, friction="coulomb", coulomb_nm=GAZ2019_COULOMB_NM)
     plant = dataclasses.replace(plant, friction_scale=float(friction_scale))
-    timing = dataclasses.replace(scenario.timing, force_max=None, record_rate_hz=1.0 / scenario.timing.dt)
+    timing = dataclasses.replace(
+        scenario.timing, force_max=scenario.timing.force, record_rate_hz=1.0 / scenario.timing.dt
+    )
     return dataclasses.replace(scenario, plant=plant, timing=timing, sweep=None)
 
 
