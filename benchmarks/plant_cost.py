@@ -26,8 +26,9 @@ import numpy as np
 
 from harness.campaign.scenario import load_scenario
 from harness.robot.model import load_robot
-from harness.simulation.episodes import Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
+from harness.simulation.lockstep import Timeline
 from harness.simulation.plant import Plant
 
 # Each effect alone, at the size of the shipped scenarios.

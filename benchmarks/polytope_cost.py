@@ -35,7 +35,8 @@ from harness.campaign.scenario import load_scenario
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Box, zonotopes
 from harness.robot.model import load_robot
-from harness.simulation.episodes import Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Timeline
 
 GAINS: dict[str, dict[str, Any]] = {
     "joint_ct": {"kp": 500.0},

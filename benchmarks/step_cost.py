@@ -36,7 +36,8 @@ from controllers import CartesianComputedTorque
 from harness.campaign.scenario import load_scenario
 from harness.robot.kinematics import pose_error
 from harness.robot.model import TCP_SITE, load_robot
-from harness.simulation.episodes import Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Timeline
 
 _READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 

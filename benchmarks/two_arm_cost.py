@@ -42,7 +42,8 @@ from harness.campaign.scenario import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.robot.model import load_robot
 from harness.robot.two_arms import load_scene
-from harness.simulation.episodes import Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Timeline
 from harness.simulation.two_arms import simulate_two_arm_episodes
 
 

@@ -404,7 +404,8 @@ def _simulate(
     robot, controller: Controller, dynamics: PinocchioDynamics, request: Request, polytope: Zonotopes
 ):
     from harness.campaign.shard import timeline_of
-    from harness.simulation.episodes import Status, simulate_episodes
+    from harness.simulation.episodes import simulate_episodes
+    from harness.simulation.lockstep import Status
 
     scenario = request.scenario
     forces = request.load_box.vertices()

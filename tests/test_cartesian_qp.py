@@ -12,7 +12,8 @@ import pytest
 from controllers import CartesianComputedTorque, CartesianQP
 from harness.robot.kinematics import KinematicsReader, kinematics_at
 from harness.robot.model import TCP_SITE, JointLimits
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.small_linalg import jit
 from harness.simulation.small_qp import QP_INFEASIBLE, QP_OPTIMAL, solve_qp
 from tests.conftest import random_configurations

@@ -12,7 +12,8 @@ import pytest
 
 from controllers import CartesianComputedTorque, JacobianTranspose, JointComputedTorque
 from harness.prediction.linear import predict_deviation
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import random_configurations
 
 # Well-conditioned configurations: the usual "ready" pose and two others inside the limits.

@@ -20,7 +20,8 @@ from harness.prediction.newton import solve_newton
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.prediction.stability import linear_stability
 from harness.robot.kinematics import kinematics_at
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import random_configurations
 
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])

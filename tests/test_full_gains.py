@@ -16,7 +16,8 @@ from controllers.base import critical_damping_full
 from harness.prediction.linear import predict_deviation
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import random_configurations
 
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])

@@ -20,7 +20,8 @@ from harness.prediction.gains import (
 )
 from harness.prediction.polytopes import Box
 from harness.robot.model import TCP_SITE
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import random_configurations
 
 FIG1_Q = np.array([1.91, 1.08, -0.13, -1.18, 0.03, 2.19, 1.87])

@@ -20,7 +20,8 @@ from harness.prediction.limits import (
 )
 from harness.prediction.newton import solve_newton
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 
 # Joint 4 (the elbow) 15 mrad below its upper limit: a downward push on the tool bends it
 # up to the stop; the other forces leave it free.

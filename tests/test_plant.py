@@ -17,8 +17,9 @@ from harness.prediction.linear import predict_deviation
 from harness.robot.kinematics import BatchKinematics, KinematicsReader
 from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
-from harness.simulation.episodes import Status, Timeline, _window_drift, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM, coulomb_kernel, gaz2019_torque
+from harness.simulation.lockstep import Status, Timeline, _window_drift
 from harness.simulation.plant import Plant, plant_model
 from harness.simulation.plant_loop import EpisodeNoise
 from tests.conftest import random_configurations

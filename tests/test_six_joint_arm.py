@@ -11,7 +11,8 @@ from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.linear import predict_deviation
 from harness.robot.kinematics import kinematics_at, pose_error
 from harness.robot.model import RobotDescription, load_robot
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 
 # Elbow bent, wrist away from its singularity (wrist 2 far from 0 and ±π).
 UR5_CONFIGS = np.array([[0.3, -1.2, 1.6, -1.9, -1.4, 0.5], [-0.6, -1.8, 1.2, -0.9, 1.3, -0.4]])

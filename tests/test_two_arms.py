@@ -29,7 +29,7 @@ from harness.prediction.multi_arm import (
 from harness.prediction.two_arm import ChainPredictor, gravity_torques, tool_wrench_from_torques
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.two_arms import TOOL_SITES, load_scene
-from harness.simulation.episodes import Status, Timeline
+from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.two_arms import simulate_two_arm_episodes
 
 TIMELINE = Timeline.from_seconds(

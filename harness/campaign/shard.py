@@ -26,7 +26,8 @@ from harness.prediction.limits import locked_deviation, predict_with_limits, sol
 from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM
 
 

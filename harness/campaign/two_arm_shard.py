@@ -34,7 +34,7 @@ from harness.prediction.two_arm import (
     tool_wrench_from_torques,
 )
 from harness.robot.two_arms import TwoArmScene, load_scene
-from harness.simulation.episodes import EpisodeResults, Status, Timeline
+from harness.simulation.lockstep import EpisodeResults, Status, Timeline
 from harness.simulation.two_arms import TwoArmResults, simulate_two_arm_episodes
 
 

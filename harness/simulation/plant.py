@@ -173,7 +173,7 @@ class Plant:
     @property
     def noisy(self) -> bool:
         """Whether any noise acts (then statics are window means, see
-        :mod:`harness.simulation.episodes`)."""
+        :mod:`harness.simulation.lockstep`)."""
         return bool(
             np.any(np.asarray(self.torque_noise_nm) > 0) or np.any(np.asarray(self.joint_noise_rad) > 0)
         )

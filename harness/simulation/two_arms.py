@@ -1,6 +1,6 @@
 """Two arms carrying one load: the closed-chain scene in lockstep, each arm its own controller.
 
-The episodes are those of one arm (:mod:`harness.simulation.episodes`, whose lockstep loop
+The episodes are those of one arm (:mod:`harness.simulation.lockstep`, whose lockstep loop
 runs them): hold, a load step, release, each episode on its own clock. What differs is the
 driver (:class:`TwoArmDriver`):
 
@@ -36,7 +36,14 @@ import numpy as np
 from controllers import Controller
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.two_arms import END_SITES, HOOK_SITE, INTERFACE, TOOL_SITES, TwoArmScene
-from harness.simulation.episodes import EpisodeResults, Status, Timeline, _batch, run_lockstep, step_batch
+from harness.simulation.lockstep import (
+    EpisodeResults,
+    Status,
+    Timeline,
+    run_lockstep,
+    shared_batch,
+    step_batch,
+)
 
 
 @dataclass(frozen=True)
@@ -218,7 +225,7 @@ def simulate_two_arm_episodes(
         nthread: MuJoCo threads stepping the batch.
     """
     model = scene.mujoco_model(timeline.dt)
-    batch = _batch(model, len(qpos), nthread)
+    batch = shared_batch(model, len(qpos), nthread)
     batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
     driver = TwoArmDriver(scene, model, batch, controllers, qpos)
     results = run_lockstep(
