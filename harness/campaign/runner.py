@@ -33,6 +33,7 @@ from harness.errors import CampaignInterruptedError, OutputError
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.collision import SelfCollisionChecker
 from harness.robot.model import load_robot
+from harness.stopwatch import Stopwatch
 
 DEFAULT_SHARD_CONFIGS = 128
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
@@ -167,13 +168,18 @@ def run_campaign(
         log: called with a line for each notable event (resume, damaged shard).
 
     Returns:
-        The summary (as written to ``summary.json``).
+        The summary (as written to ``summary.json``). The manifest records the wall time and,
+        in ``timings``, this process's own [s]: ``plan_s`` (sampling the configurations, their
+        collision checks, the shard tasks), ``check_s`` (reading the shards already written),
+        ``run_s`` (the shards' run, writing included), ``write_s`` (writing them) and
+        ``finalize_s`` (configs, profile and summary).
 
     Raises:
         OutputError: ``out_dir`` cannot be written or holds another campaign.
         CampaignInterruptedError: on Ctrl-C; the shards finished so far are kept.
     """
     start = time.perf_counter()
+    watch = Stopwatch()
     manifest = open_output(scenario, out_dir, shard_configs, overwrite, log)
     tasks: list[AnyTask]
     if isinstance(scenario, TwoArmScenario):
@@ -183,6 +189,7 @@ def run_campaign(
     else:
         plan = plan_campaign(scenario, manifest["shard_configs"])
         tasks = list(shard_tasks(scenario, plan))
+    watch.lap("plan_s")
     removed = store.remove_temporary_files(out_dir)
     if removed:
         log(f"removed {removed} partly written files of an interrupted run")
@@ -200,13 +207,17 @@ def run_campaign(
     manifest.update(complete=False, executor=executor, workers=workers)
     store.write_json(manifest, out_dir / store.MANIFEST)
     kept_before = done
+    watch.lap("check_s")
+    write_s = 0.0
     # Shards run in this process only with one local worker: Ctrl-C may then interrupt the
     # shard at once; a pool or a cluster is left to stop on the flag at a safe point.
     in_process = executor == "local" and workers <= 1
     with interrupt_flag(log, raise_at_once=in_process) as interrupted:
         try:
             for output in _execute(todo, executor, workers, scheduler, interrupted):
+                write_start = time.perf_counter()
                 store.write_shard(out_dir, output.name, output.episodes, output.traces)
+                write_s += time.perf_counter() - write_start
                 done += 1
                 if progress is not None:
                     progress(Progress(done, len(tasks), kept_before, output))
@@ -216,12 +227,15 @@ def run_campaign(
                 raise KeyboardInterrupt
         except KeyboardInterrupt:
             raise CampaignInterruptedError(done, len(tasks), out_dir) from None
+    watch.lap("run_s")
     if isinstance(scenario, TwoArmScenario):
         summary = two_arm_campaign.finalize(scenario, out_dir)
     else:
         summary = finalize(scenario, plan, out_dir)
+    watch.lap("finalize_s")
     manifest["complete"] = True
     manifest["wall_time_s"] = time.perf_counter() - start
+    manifest["timings"] = watch.seconds | {"write_s": write_s}
     store.write_json(manifest, out_dir / store.MANIFEST)
     return summary
 

@@ -9,6 +9,7 @@ gives the same tables on any worker.
 from __future__ import annotations
 
 import functools
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -27,8 +28,9 @@ from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import simulate_episodes
-from harness.simulation.lockstep import Status, Timeline
+from harness.simulation.lockstep import LOOP_PARTS, Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM
+from harness.stopwatch import Stopwatch
 
 
 @dataclass(frozen=True)
@@ -83,8 +85,11 @@ class ShardTask:
 
 @dataclass(frozen=True)
 class ShardOutput:
-    """A finished shard: its tables, its counts by status, its wall time [s], and the time
-    [s] of its parts (``simulate_s``, ``predict_exact_s``)."""
+    """A finished shard: its tables, its counts by status, its wall time [s], the time [s] of
+    its parts (:data:`SHARD_PARTS` and the lockstep loop's
+    :data:`~harness.simulation.lockstep.LOOP_PARTS`, which add up to its wall time, and
+    ``simulate_s``, the whole simulation), when it started (``time.time()`` [s]) and on which
+    process."""
 
     name: str
     episodes: pa.Table
@@ -92,6 +97,23 @@ class ShardOutput:
     status_counts: dict[str, int]
     wall_s: float
     timings: dict[str, float] = field(default_factory=dict)
+    started: float = 0.0
+    worker_pid: int = 0
+
+
+# The parts of a shard's time in :attr:`ShardOutput.timings`, beyond the lockstep loop's own
+# (:data:`harness.simulation.lockstep.LOOP_PARTS`, the simulation's set-up in its
+# bookkeeping): its set-up (the controllers, the episode arrays), each predictor (exact; the
+# linear ones a priori, online and at the fixed step; the limit-aware ones; the linear one
+# along the traces), and the building of its two tables.
+SHARD_PARTS = (
+    "setup_s",
+    "predict_exact_s",
+    "predict_linear_s",
+    "predict_limits_s",
+    "predict_traces_s",
+    "tables_s",
+)
 
 
 class _Timed(Protocol):
@@ -193,7 +215,8 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     """Simulate a shard's episodes and predict their deviations; return its two tables."""
     if not isinstance(task, ShardTask):
         return task.run(nthread)
-    start = time.perf_counter()
+    started, start = time.time(), time.perf_counter()
+    watch = Stopwatch()
     scenario, shard = task.scenario, task.shard
     spec = scenario.controllers[shard.controller_index]
     controller = spec.build()
@@ -209,11 +232,11 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     collision_free = ~task.self_collision[local]
 
     # The exact prediction needs nothing the simulation computes: it is made before it.
-    predict_start = time.perf_counter()
+    watch.lap("setup_s")
     exact = predict_shard_exact(
         scenario, spec.build(), np.where(collision_free[:, None], q_star, np.nan), force_world
     )
-    predict_exact_s = time.perf_counter() - predict_start
+    watch.lap("predict_exact_s")
 
     timeline = timeline_of(scenario)
     ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
@@ -235,7 +258,9 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         plant=scenario.plant,
         noise_seeds=noise_seeds(scenario, ids),
         start=start_configurations(scenario, len(local)),
+        stopwatch=watch,
     )
+    watch.lap("bookkeeping_s")
     simulate_s = time.perf_counter() - simulate_start
     n = len(local)
     status = np.where(collision_free, results.status, np.int8(Status.self_collision)).astype(np.int8)
@@ -252,11 +277,11 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         controller, dynamics, np.where(collision_free[:, None], results.q_fixed, np.nan), force_world
     )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
-    limits_start = time.perf_counter()
+    watch.lap("predict_linear_s")
     limit_columns = _limit_columns(
         scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
     )
-    predict_limits_s = time.perf_counter() - limits_start
+    watch.lap("predict_limits_s")
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
     episodes = pa.table(
         {
@@ -294,19 +319,20 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         timeline,
         results.trace_dev[collision_free],
         results.trace_q[collision_free],
+        watch,
     )
     counts = {s.name: int((status == s).sum()) for s in Status}
+    watch.lap("tables_s")
     return ShardOutput(
         name=task.name,
         episodes=episodes,
         traces=traces,
         status_counts=counts,
         wall_s=time.perf_counter() - start,
-        timings={
-            "simulate_s": simulate_s,
-            "predict_exact_s": predict_exact_s,
-            "predict_limits_s": predict_limits_s,
-        },
+        timings={part: watch.seconds.get(part, 0.0) for part in (*SHARD_PARTS, *LOOP_PARTS)}
+        | {"simulate_s": simulate_s},
+        started=started,
+        worker_pid=os.getpid(),
     )
 
 
@@ -406,18 +432,22 @@ def _trace_table(
     timeline: Timeline,
     trace_dev: np.ndarray,
     trace_q: np.ndarray,
+    watch: Stopwatch,
 ) -> pa.Table:
     """Long table of the recorded samples: simulated and online-predicted deviations.
 
     The prediction at a sample is H(q(t)) f(t), with f(t) the force acting then (zero before
-    the step and after the release); ``err`` is ‖ε̂(t)‖ - ‖ε_s(t)‖ [m].
+    the step and after the release); ``err`` is ‖ε̂(t)‖ - ‖ε_s(t)‖ [m]. The prediction's
+    time goes to ``predict_traces_s`` of ``watch``.
     """
     n, n_samples = trace_dev.shape[:2]
     on = timeline.sample_force_on
     pred = np.zeros((n, n_samples, 3))
     q_on = trace_q[:, on].reshape(-1, trace_q.shape[2])
     f_on = np.repeat(force_world, on.sum(), axis=0)
+    watch.lap("tables_s")
     pred[:, on] = predict_deviation(controller, dynamics, q_on, f_on).reshape(n, -1, 3)
+    watch.lap("predict_traces_s")
     return trace_samples(ids, timeline, trace_dev, pred)
 
 

@@ -33,6 +33,7 @@ from harness.simulation.lockstep import EpisodeResults, Timeline, run_lockstep, 
 from harness.simulation.plant import Plant, plant_model
 from harness.simulation.plant_loop import PlantLoop
 from harness.simulation.trajectory import JointMove
+from harness.stopwatch import Stopwatch
 
 
 def simulate_episodes(
@@ -50,6 +51,7 @@ def simulate_episodes(
     plant: Plant | None = None,
     noise_seeds: Sequence[np.random.SeedSequence] | None = None,
     start: np.ndarray | None = None,
+    stopwatch: Stopwatch | None = None,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
 
@@ -73,6 +75,8 @@ def simulate_episodes(
         noise_seeds: one seed sequence per episode, for a noisy plant.
         start: configurations the episodes start from [rad], (n, nv), moving to ``q_star``
             over ``timeline.move_steps``; None: they start at ``q_star``.
+        stopwatch: given the time of the lockstep loop's parts
+            (:data:`~harness.simulation.lockstep.LOOP_PARTS`), the set-up as bookkeeping.
     """
     n, nv = q_star.shape
     if plant is not None and plant.is_ideal(nv):
@@ -94,6 +98,7 @@ def simulate_episodes(
         settle_tol_rad=settle_tol_rad,
         stops=stops,
         noisy=plant is not None and plant.noisy,
+        stopwatch=stopwatch,
     )
     rot_sim = rotation_log(np.matmul(driver.R_final, driver.R_before.transpose(0, 2, 1)))
     rot_sim[np.isnan(results.q_final).any(axis=1)] = np.nan

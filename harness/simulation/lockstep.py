@@ -49,6 +49,8 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from harness.stopwatch import Stopwatch
+
 SETTLE_CHECK_PERIOD = 0.01  # [s] between two checks of whether a released episode is still
 NOISE_SIGMAS = 3.0  # under noise, a drift within this many standard errors of settle_tol is still
 
@@ -206,6 +208,12 @@ def shared_batch(model: mujoco.MjModel, n: int, nthread: int) -> mujoco.batch.Ba
     return mujoco.batch.Batch(model, n, nthread, persistent=True)
 
 
+# The parts of the lockstep loop that its stopwatch times: the driver's
+# MuJoCo step (with a plant's physics), its control law (with the external force and a plant's
+# actuation), its kinematics (with a plant's measurement); the loop's own bookkeeping, its
+# settle checks and its trace recording.
+LOOP_PARTS = ("mujoco_step_s", "control_s", "kinematics_s", "bookkeeping_s", "settle_s", "traces_s")
+
 # Phases of an episode.
 _HOLD, _FORCE, _RELEASE, _DONE = 0, 1, 2, 3
 
@@ -287,6 +295,7 @@ def run_lockstep(
     settle_tol_rad: float | None = None,
     stops: bool = False,
     noisy: bool = False,
+    stopwatch: Stopwatch | None = None,
 ) -> EpisodeResults:
     """The lockstep loop of force-step episodes (see the module's docstring), for any scene.
 
@@ -305,8 +314,11 @@ def run_lockstep(
         stops: joint stops hold the joints: leaving the range is not a failure.
         noisy: the measurements are noisy: settling is judged on the drift, and the static
             states are the settle window's means.
+        stopwatch: given the loop's time by part (:data:`LOOP_PARTS`), from its previous lap
+            on (the caller's set-up counts as bookkeeping); None: not timed.
     """
     tl = timeline
+    watch = Stopwatch() if stopwatch is None else stopwatch
     point, q_record = driver.point, driver.q_record
     n, nv = q_record.shape
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
@@ -341,6 +353,7 @@ def run_lockstep(
     spread_rad = np.full(n, np.nan)
     force_active = np.zeros_like(force_world, dtype=float)
     active = np.arange(n)
+    watch.lap("bookkeeping_s")
 
     for step in range(tl.force_off_max + tl.release_steps + 1):
         # Record the samples of the fixed timeline that fall on this step.
@@ -353,6 +366,7 @@ def run_lockstep(
             sample = nominal[rows] // tl.record_every
             trace_p[rows, sample] = point[rows]
             trace_q[rows, sample] = q_record[rows]
+        watch.lap("traces_s")
         recent_p[:, step % window] = point
         if keep_q:
             recent_q[:, step % window] = q_record
@@ -369,6 +383,7 @@ def run_lockstep(
             on = phase == _FORCE
             q_fixed[on] = recent_q[on].mean(axis=1) if noisy else q_record[on]
             p_fixed[on] = recent_p[on].mean(axis=1) if noisy else point[on]
+        watch.lap("bookkeeping_s")
         # Release the episodes found still (or out of time) at this step.
         checking = phase == _FORCE
         if step >= tl.static_step and checking.any():
@@ -399,6 +414,7 @@ def run_lockstep(
                 phase[going] = _RELEASE
                 if len(going):
                     driver.on_static(going)
+        watch.lap("settle_s")
         # This step's force acts on the episodes in their force phase, the last step of it
         # included for those released now.
         force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
@@ -410,8 +426,11 @@ def run_lockstep(
 
         everyone = len(active) == n
         ids = None if everyone else active
+        watch.lap("bookkeeping_s")
         driver.apply(ids, active, force_active)
+        watch.lap("control_s")
         failed = driver.advance(ids)
+        watch.lap("mujoco_step_s")
         q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
         diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
         diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
@@ -431,8 +450,11 @@ def run_lockstep(
                 trace_p[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
                 trace_q[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
             active = np.flatnonzero(phase != _DONE)
+        watch.lap("bookkeeping_s")
         driver.update(None if len(active) == n else active)
+        watch.lap("kinematics_s")
 
+    watch.lap("bookkeeping_s")
     dev_sim = p_final - p_before
     dev_fixed = p_fixed - p_before
     trace_dev = trace_p - p_before[:, None, :]
