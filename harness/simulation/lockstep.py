@@ -21,7 +21,11 @@ left out of its trace, and given in ``force_s``.
 
 An episode that diverges, whose joints leave their range (unless the plant's stops hold them),
 or whose controller fails (a QP without solution), is marked and no longer stepped; the others
-run on. No Python loop runs over episodes.
+run on. No Python loop runs over episodes. Divergence is read from MuJoCo's warning counters
+(a NaN or huge acceleration, velocity or position, after which MuJoCo resets the simulation to
+its default state), from a non-finite state, or from a joint faster than ``max_joint_speed``;
+it is checked before the joint ranges, so a reset simulation counts as ``unstable``, not as
+``joint_limit``.
 
 The loop (:func:`run_lockstep`) is the same for every scene: it runs a *driver*
 (:class:`LockstepDriver`), which says which point is watched, which configuration is recorded,
@@ -51,6 +55,13 @@ import numpy as np
 
 from harness.stopwatch import Stopwatch
 
+# MuJoCo's warnings of a diverged simulation: a non-finite or huge position, velocity or
+# acceleration. MuJoCo then resets the simulation to the model's default state, whose finite
+# values would pass every other check (and leave the episode as a joint_limit at qpos0).
+DIVERGENCE_WARNINGS = np.array(
+    [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC],
+    dtype=np.int64,
+)
 SETTLE_CHECK_PERIOD = 0.01  # [s] between two checks of whether a released episode is still
 NOISE_SIGMAS = 3.0  # under noise, a drift within this many standard errors of settle_tol is still
 
@@ -322,6 +333,7 @@ def run_lockstep(
     point, q_record = driver.point, driver.q_record
     n, nv = q_record.shape
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
+    warnings = batch.warning  # (n, warning kinds, 2): the last info and the count of each
     # A joint without limits (continuous) never leaves its range.
     q_lower, q_upper = qpos_bounds(model)
 
@@ -432,7 +444,8 @@ def run_lockstep(
         failed = driver.advance(ids)
         watch.lap("mujoco_step_s")
         q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
-        diverged = failed[active] | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
+        warned = (warnings[active][:, DIVERGENCE_WARNINGS, 1] > 0).any(axis=1)
+        diverged = failed[active] | warned | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
         diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
         out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1) & (not stops)
         qp_failed = driver.failed[active]
