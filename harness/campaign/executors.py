@@ -3,6 +3,13 @@
 An executor takes shard tasks and yields their outputs as they finish, in any order; the
 campaign writes each one as it arrives. Shards are independent and pure, so where they ran,
 and how often, does not change their results.
+
+On several workers, the kernels are compiled once, not once per worker: each controller's
+warm-up (:func:`~harness.campaign.shard.warm_up_tasks`, a shard of one configuration over a
+timeline of a few steps) runs first, the warm-ups side by side on the workers, and Numba
+writes what they compile to its disk cache; a shard starts once its controller's warm-up is
+done (or when nothing else is left to start), and loads the kernels from there. The
+outputs of the warm-ups are dropped.
 """
 
 from __future__ import annotations
@@ -11,9 +18,9 @@ import concurrent.futures
 import multiprocessing
 import signal
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Hashable, Iterable, Iterator
 
-from harness.campaign.shard import AnyTask, ShardOutput, run_shard
+from harness.campaign.shard import AnyTask, ShardOutput, kernel_key, run_shard, warm_up_tasks
 from harness.errors import HarnessError
 
 EXECUTORS = ("local", "dask")
@@ -32,6 +39,37 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class Schedule:
+    """The order tasks are handed to the workers: the warm-ups first, then the shards in their
+    order, each once no warm-up of its kernels is still running, or when nothing else is left.
+
+    Args:
+        tasks: the shards to run.
+        warm_ups: the warm-ups that compile their kernels.
+    """
+
+    def __init__(self, tasks: Iterable[AnyTask], warm_ups: Iterable[AnyTask] = ()) -> None:
+        self._warm_ups = list(warm_ups)
+        self._tasks = list(tasks)
+        self._warming: list[Hashable] = []
+
+    def __bool__(self) -> bool:
+        return bool(self._warm_ups or self._tasks)
+
+    def next(self) -> tuple[AnyTask, bool]:
+        """The next task to start, and whether it is a warm-up."""
+        if self._warm_ups:
+            task = self._warm_ups.pop(0)
+            self._warming.append(kernel_key(task))
+            return task, True
+        index = next((i for i, t in enumerate(self._tasks) if kernel_key(t) not in self._warming), 0)
+        return self._tasks.pop(index), False
+
+    def warmed(self, task: AnyTask) -> None:
+        """A warm-up is done: its kernels are in the cache."""
+        self._warming.remove(kernel_key(task))
+
+
 def run_local(
     tasks: Iterable[AnyTask], workers: int, interrupted: threading.Event | None = None
 ) -> Iterator[ShardOutput]:
@@ -39,7 +77,8 @@ def run_local(
 
     A worker process that dies (killed, out of memory) loses only the shard it was running,
     which runs again in a fresh pool, up to a few times. Once ``interrupted`` is set, the
-    pool is stopped and KeyboardInterrupt raised, within :data:`POLL_S` of it.
+    pool is stopped and KeyboardInterrupt raised, within :data:`POLL_S` of it. Each worker
+    has a task running and one waiting (the next starts while the campaign writes).
     """
     pending = {task.name: task for task in tasks}
     if workers <= 1:
@@ -48,17 +87,27 @@ def run_local(
             yield run_shard(task)
         return
     context = multiprocessing.get_context("spawn")
+    warm_ups = warm_up_tasks(pending.values())
     for attempt in range(_POOL_RESTARTS + 1):
         pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
-        futures = {pool.submit(run_shard, task): name for name, task in pending.items()}
+        # The kernels are in the disk cache once the first pool has compiled them.
+        schedule = Schedule(pending.values(), warm_ups if attempt == 0 else ())
+        futures: dict[concurrent.futures.Future[ShardOutput], tuple[AnyTask, bool]] = {}
         try:
-            while futures:
+            while futures or schedule:
+                while schedule and len(futures) < 2 * workers:
+                    task, warm_up = schedule.next()
+                    futures[pool.submit(run_shard, task)] = task, warm_up
                 _check(interrupted)
                 finished, _ = concurrent.futures.wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED")
                 for future in finished:
                     output = future.result()  # raises BrokenProcessPool if its worker died
                     # Drop our references at once: a kept future keeps its shard's tables alive.
-                    del pending[futures.pop(future)]
+                    task, warm_up = futures.pop(future)
+                    if warm_up:
+                        schedule.warmed(task)
+                        continue
+                    del pending[task.name]
                     yield output
         except concurrent.futures.process.BrokenProcessPool:
             if attempt == _POOL_RESTARTS:
@@ -132,18 +181,30 @@ def run_dask(
             except OSError as exc:
                 raise HarnessError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         with client:
-            # pure=False: a rerun after an interruption must really run again.
-            futures = {client.submit(run_shard, task, key=f"shard-{task.name}", pure=False) for task in tasks}
-            while futures:
+            tasks = list(tasks)
+            schedule = Schedule(tasks, warm_up_tasks(tasks))
+            # Tasks are handed to the cluster a few at a time, so that the client holds the
+            # futures of a few shards, not of the whole campaign.
+            futures: dict[distributed.Future, tuple[AnyTask, bool]] = {}
+            while futures or schedule:
+                limit = 2 * max(workers, len(client.scheduler_info().get("workers", ())))
+                while schedule and len(futures) < limit:
+                    task, warm_up = schedule.next()
+                    key = f"{'warm-up' if warm_up else 'shard'}-{task.name}"
+                    # pure=False: a rerun after an interruption must really run again.
+                    futures[client.submit(run_shard, task, key=key, pure=False)] = task, warm_up
                 _check(interrupted)
                 try:
                     finished = distributed.wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED").done
                 except distributed.TimeoutError:
                     continue
                 for future in finished:
-                    futures.discard(future)
+                    task, warm_up = futures.pop(future)
                     output = future.result()
                     future.release()  # the cluster may forget the shard's tables now
+                    if warm_up:
+                        schedule.warmed(task)
+                        continue
                     yield output
     finally:
         if cluster is not None:

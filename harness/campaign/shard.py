@@ -8,9 +8,11 @@ gives the same tables on any worker.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import time
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -28,7 +30,7 @@ from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
 from harness.simulation.episodes import simulate_episodes
-from harness.simulation.lockstep import LOOP_PARTS, Status, Timeline
+from harness.simulation.lockstep import LOOP_PARTS, SETTLE_CHECK_PERIOD, Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM
 from harness.stopwatch import Stopwatch
 
@@ -87,9 +89,9 @@ class ShardTask:
 class ShardOutput:
     """A finished shard: its tables, its counts by status, its wall time [s], the time [s] of
     its parts (:data:`SHARD_PARTS` and the lockstep loop's
-    :data:`~harness.simulation.lockstep.LOOP_PARTS`, which add up to its wall time, and
-    ``simulate_s``, the whole simulation), when it started (``time.time()`` [s]) and on which
-    process."""
+    :data:`~harness.simulation.lockstep.LOOP_PARTS`, which add up to its wall time;
+    ``simulate_s``, the whole simulation; ``cpu_s``, the processor time its process had), when
+    it started (``time.time()`` [s]) and on which process."""
 
     name: str
     episodes: pa.Table
@@ -210,12 +212,56 @@ class SelfRunningTask(Protocol):
 
 AnyTask = ShardTask | SelfRunningTask
 
+# A warm-up's timeline: a few steps of each phase [s], a settle window of two steps, and two
+# settle checks after the shortest force phase.
+_WARM_UP_STEPS = {"hold": 3, "force": 6, "release": 3, "settle_window": 2, "move": 4}
+
+
+def warm_up_tasks(tasks: Iterable[AnyTask]) -> list[ShardTask]:
+    """The warm-ups of a campaign's single-arm shards: per controller, a shard of one
+    configuration (the first that does not collide with itself) whose timeline lasts a few
+    steps, which calls every kernel its shards call, so compiles them (see
+    :mod:`harness.campaign.executors`). Its output means nothing and is dropped."""
+    warm_ups: dict[Hashable, ShardTask] = {}
+    for task in tasks:
+        if not isinstance(task, ShardTask) or kernel_key(task) in warm_ups:
+            continue
+        scenario = task.scenario
+        t, steps = scenario.timing, _WARM_UP_STEPS
+        timing = dataclasses.replace(
+            t,
+            hold=steps["hold"] * t.dt,
+            force=steps["force"] * t.dt,
+            force_max=steps["force"] * t.dt + 2 * SETTLE_CHECK_PERIOD,
+            release=steps["release"] * t.dt,
+        )
+        criteria = dataclasses.replace(scenario.criteria, settle_window=steps["settle_window"] * t.dt)
+        trajectory = scenario.trajectory
+        if trajectory is not None:
+            trajectory = dataclasses.replace(trajectory, duration=steps["move"] * t.dt)
+        free = np.flatnonzero(~task.self_collision)
+        k = int(free[0]) if len(free) else 0
+        config = task.shard.first_config + k
+        warm_ups[kernel_key(task)] = ShardTask(
+            scenario=dataclasses.replace(scenario, timing=timing, criteria=criteria, trajectory=trajectory),
+            shard=Shard(task.shard.controller_index, config, config + 1),
+            q_star=task.q_star[k : k + 1],
+            self_collision=task.self_collision[k : k + 1],
+        )
+    return list(warm_ups.values())
+
+
+def kernel_key(task: AnyTask) -> Hashable:
+    """What decides which kernels a task compiles: a single-arm shard's controller (the robot,
+    the plant and the timeline are the campaign's); None for another kind of task."""
+    return task.shard.controller_index if isinstance(task, ShardTask) else None
+
 
 def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     """Simulate a shard's episodes and predict their deviations; return its two tables."""
     if not isinstance(task, ShardTask):
         return task.run(nthread)
-    started, start = time.time(), time.perf_counter()
+    started, start, cpu_start = time.time(), time.perf_counter(), time.process_time()
     watch = Stopwatch()
     scenario, shard = task.scenario, task.shard
     spec = scenario.controllers[shard.controller_index]
@@ -330,7 +376,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         status_counts=counts,
         wall_s=time.perf_counter() - start,
         timings={part: watch.seconds.get(part, 0.0) for part in (*SHARD_PARTS, *LOOP_PARTS)}
-        | {"simulate_s": simulate_s},
+        | {"simulate_s": simulate_s, "cpu_s": time.process_time() - cpu_start},
         started=started,
         worker_pid=os.getpid(),
     )

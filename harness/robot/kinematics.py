@@ -121,10 +121,12 @@ class KinematicsReader:
         self._subtree_com = batch.bind("subtree_com")
         self._site_xpos = batch.bind("site_xpos")
         self._site_xmat = batch.bind("site_xmat")
-        # Bind only what is needed: every bound output is copied out after each step.
-        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else np.zeros((n, model.nv, 6))
-        self._qM = batch.bind("M") if MASS_MATRIX in needs else np.zeros((n, model.nM))
-        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else np.zeros((n, model.nv))
+        # Bind only what is needed: every bound output is copied out after each step. What is
+        # not is zeros, read-only as the bound fields are, so that the kernel sees the same
+        # types whatever the needs, and is compiled once.
+        self._cdof_dot = batch.bind("cdof_dot") if JDOT_QDOT in needs else _read_only((n, model.nv, 6))
+        self._qM = batch.bind("M") if MASS_MATRIX in needs else _read_only((n, model.nM))
+        self._qfrc_bias = batch.bind("qfrc_bias") if BIAS in needs else _read_only((n, model.nv))
         # Sparse lower-triangular M: (row, col) of each stored value, the arm's block only.
         rows = np.repeat(np.arange(model.nv), model.M_rownnz)
         self._M_index = np.flatnonzero((rows >= dofs.start) & (rows < dofs.stop))
@@ -169,6 +171,13 @@ class KinematicsReader:
             s.gravity,
         )
         return s
+
+
+def _read_only(shape: tuple[int, ...]) -> np.ndarray:
+    """Zeros that cannot be written, as a batch's bound outputs."""
+    zeros = np.zeros(shape)
+    zeros.setflags(write=False)
+    return zeros
 
 
 def kinematics_at(

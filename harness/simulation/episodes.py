@@ -153,6 +153,9 @@ class ToolForceDriver:
         self._qvel[:] = 0.0
         batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         self._kin = self._reader.update()
+        # The state the controller reads, C-ordered as the predictors' arrays are (the batch's
+        # own are strided views): Numba then compiles each law for one layout only.
+        self._q_now, self._v_now = np.ascontiguousarray(self._qpos), np.ascontiguousarray(self._qvel)
         self._move = None
         if plant is None and start is None:
             controller.reset(q_star, self._kin)
@@ -182,10 +185,18 @@ class ToolForceDriver:
     def _measure(self, ids: np.ndarray | None) -> None:
         """What the controller reads at this step: the plant's state, or the loop's view of it
         (noisy, filtered, delayed, or its own model's dynamics)."""
-        if self._loop is None:
-            self._view, self._q_ctrl, self._v_ctrl = self._kin, self._qpos, self._qvel
+        if ids is None:
+            np.copyto(self._q_now, self._qpos)
+            np.copyto(self._v_now, self._qvel)
         else:
-            self._view, self._q_ctrl, self._v_ctrl = self._loop.measure(self._step, self._kin, ids)
+            self._q_now[ids] = self._qpos[ids]
+            self._v_now[ids] = self._qvel[ids]
+        if self._loop is None:
+            self._view, self._q_ctrl, self._v_ctrl = self._kin, self._q_now, self._v_now
+        else:
+            self._view, self._q_ctrl, self._v_ctrl = self._loop.measure(
+                self._step, self._kin, self._q_now, self._v_now, ids
+            )
 
     def apply(self, ids: np.ndarray | None, active: np.ndarray, force_active: np.ndarray) -> None:
         if self._move is not None and self._step <= self._move_steps:
@@ -212,8 +223,7 @@ class ToolForceDriver:
     def update(self, ids: np.ndarray | None) -> None:
         self._kin = self._reader.update(ids)
         self._step += 1
-        if self._loop is not None:
-            self._measure(ids)
+        self._measure(ids)
 
     def on_onset(self, rows: np.ndarray) -> None:
         self.R_before[rows] = self._kin.R_world_tcp[rows]

@@ -113,7 +113,6 @@ class PlantLoop:
         self.nv = nv
         self.substeps = plant.physics_substeps
         self.h = plant_model.opt.timestep
-        self._qpos = batch.bind("qpos")
         self._qvel = batch.bind("qvel")
         self._qfrc = batch.bind("qfrc_applied")
         # What the controller computes from.
@@ -175,17 +174,17 @@ class PlantLoop:
         return self.model is None
 
     def measure(
-        self, step: int, kin: BatchKinematics, ids: np.ndarray | None
+        self, step: int, kin: BatchKinematics, q: np.ndarray, v: np.ndarray, ids: np.ndarray | None
     ) -> tuple[BatchKinematics, np.ndarray, np.ndarray]:
         """What the controller reads at a control step: its kinematics, q_m and q̇_m.
 
         Args:
             step: the control step (the noise's index).
             kin: the plant's kinematics at its true state, read from MuJoCo.
+            q, v: the plant's true joint positions [rad] and velocities [rad/s], (n, nv), C-ordered.
             ids: the simulations still running; all when None.
         """
         rows = slice(None) if ids is None else ids
-        q, v = self._qpos, self._qvel
         if self._alpha is None:
             v_meas = v
         else:
