@@ -53,6 +53,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from harness.simulation import lockstep_kernels as kernels
 from harness.stopwatch import Stopwatch
 
 # MuJoCo's warnings of a diverged simulation: a non-finite or huge position, velocity or
@@ -226,7 +227,7 @@ def shared_batch(model: mujoco.MjModel, n: int, nthread: int) -> mujoco.batch.Ba
 LOOP_PARTS = ("mujoco_step_s", "control_s", "kinematics_s", "bookkeeping_s", "settle_s", "traces_s")
 
 # Phases of an episode.
-_HOLD, _FORCE, _RELEASE, _DONE = 0, 1, 2, 3
+_HOLD, _FORCE, _RELEASE, _DONE = kernels.HOLD, kernels.FORCE, kernels.RELEASE, kernels.DONE
 
 
 class LockstepDriver(Protocol):
@@ -364,24 +365,19 @@ def run_lockstep(
     window_steps = np.arange(window)
     spread_rad = np.full(n, np.nan)
     force_active = np.zeros_like(force_world, dtype=float)
+    # The episodes still running, in the first n_active entries; ids: the same for the driver
+    # (None: all of them), rebuilt only when one ends.
     active = np.arange(n)
+    n_active, ids = n, None
     watch.lap("bookkeeping_s")
 
     for step in range(tl.force_off_max + tl.release_steps + 1):
-        # Record the samples of the fixed timeline that fall on this step.
-        nominal = step - delay
-        sampling = (
-            (phase != _DONE) & (nominal % tl.record_every == 0) & ((phase != _FORCE) | (step < tl.force_off))
-        )
-        if sampling.any():
-            rows = np.flatnonzero(sampling)
-            sample = nominal[rows] // tl.record_every
-            trace_p[rows, sample] = point[rows]
-            trace_q[rows, sample] = q_record[rows]
+        # Record the samples of the fixed timeline that fall on this step, and the settle window.
+        kernels.record(
+            step, active, n_active, phase, delay, tl.record_every, tl.force_off, point, q_record,
+            trace_p, trace_q, recent_p, recent_q,
+        )  # fmt: skip
         watch.lap("traces_s")
-        recent_p[:, step % window] = point
-        if keep_q:
-            recent_q[:, step % window] = q_record
         if step == tl.force_on:
             starting = phase == _HOLD
             p_before[starting] = recent_p[starting].mean(axis=1) if noisy else point[starting]
@@ -397,11 +393,10 @@ def run_lockstep(
             p_fixed[on] = recent_p[on].mean(axis=1) if noisy else point[on]
         watch.lap("bookkeeping_s")
         # Release the episodes found still (or out of time) at this step.
-        checking = phase == _FORCE
-        if step >= tl.static_step and checking.any():
-            last = step == tl.force_off_max - 1
-            due = (step - tl.static_step) % tl.check_every == 0
-            if due or last:
+        last = step == tl.force_off_max - 1
+        if step >= tl.static_step and ((step - tl.static_step) % tl.check_every == 0 or last):
+            checking = phase == _FORCE
+            if checking.any():
                 rows = np.flatnonzero(checking)
                 window_p = recent_p[rows]
                 spread_now = _spread(window_p)
@@ -426,45 +421,29 @@ def run_lockstep(
                 phase[going] = _RELEASE
                 if len(going):
                     driver.on_static(going)
-        watch.lap("settle_s")
+            watch.lap("settle_s")
         # This step's force acts on the episodes in their force phase, the last step of it
-        # included for those released now.
-        force_active[(phase != _FORCE) & (released != step + 1)] = 0.0
-        finished = (phase == _RELEASE) & (step - released >= tl.release_steps)
-        phase[finished] = _DONE
-        active = np.flatnonzero(phase != _DONE)
-        if len(active) == 0:
+        # included for those released now; those whose release is over are done.
+        n_running = kernels.end_phases(
+            step, active, n_active, phase, released, tl.release_steps, force_active
+        )
+        if n_running == 0:
             break
-
-        everyone = len(active) == n
-        ids = None if everyone else active
+        if n_running != n_active:
+            n_active, ids = n_running, active[:n_running].copy()
         watch.lap("bookkeeping_s")
-        driver.apply(ids, active, force_active)
+        driver.apply(ids, active[:n_active], force_active)
         watch.lap("control_s")
         failed = driver.advance(ids)
         watch.lap("mujoco_step_s")
-        q_now, v_now = (qpos, qvel) if everyone else (qpos[active], qvel[active])
-        warned = (warnings[active][:, DIVERGENCE_WARNINGS, 1] > 0).any(axis=1)
-        diverged = failed[active] | warned | ~np.isfinite(v_now).all(axis=1) | ~np.isfinite(q_now).all(axis=1)
-        diverged |= np.abs(v_now).max(axis=1, initial=0.0, where=np.isfinite(v_now)) > max_joint_speed
-        out_of_range = ((q_now < q_lower) | (q_now > q_upper)).any(axis=1) & (not stops)
-        qp_failed = driver.failed[active]
-        newly_failed = active[(status[active] == Status.ok) & (diverged | out_of_range | qp_failed)]
-        if len(newly_failed):
-            rows = np.searchsorted(active, newly_failed)
-            status[newly_failed] = np.where(
-                diverged[rows],
-                Status.unstable,
-                np.where(qp_failed[rows], Status.qp_failed, Status.joint_limit),
-            )
-            # A failed episode is no longer stepped: its trace ends here, its statics are lost.
-            phase[newly_failed] = _DONE
-            for row in newly_failed:
-                trace_p[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
-                trace_q[row, (step - delay[row]) // tl.record_every + 1 :] = np.nan
-            active = np.flatnonzero(phase != _DONE)
+        n_running = kernels.end_failed(
+            step, active, n_active, failed, warnings, DIVERGENCE_WARNINGS, qpos, qvel, q_lower, q_upper,
+            max_joint_speed, stops, driver.failed, status, phase, delay, tl.record_every, trace_p, trace_q,
+        )  # fmt: skip
+        if n_running != n_active:
+            n_active, ids = n_running, active[:n_running].copy()
         watch.lap("bookkeeping_s")
-        driver.update(None if len(active) == n else active)
+        driver.update(ids)
         watch.lap("kinematics_s")
 
     watch.lap("bookkeeping_s")
