@@ -30,7 +30,11 @@ and is counted apart from the rest (``main_writing_s``); the other shares add up
 
 Prints one JSON object: ``wall_s``, ``workers``, ``shares`` and ``seconds`` per part,
 ``simulated_steps``, ``bare_us_per_step`` (the median of measurements before and after),
-``floor_s``, ``wall_over_floor``; with ``--markdown``, the table on stderr.
+``floor_s``, ``wall_over_floor``; and in processor time, which other work on a shared machine
+leaves nearly alone, ``shards_cpu_over_wall`` (the share of a processor the shards' processes
+had), ``bare_cpu_us_per_step`` and ``shards_cpu_over_floor`` (the shards' processor time over
+the campaign's steps at the bare step's). With ``--markdown``, the table on stderr; with
+``--shards FILE``, every shard's timers in a JSON file.
 
     python3 benchmarks/campaign_profile.py [SCENARIO] [--workers N] [--out DIR] [--markdown]
 """
@@ -138,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=default_workers())
     parser.add_argument("--bare-repeat", type=int, default=5, help="bare-step measurements, before and after")
     parser.add_argument("--markdown", action="store_true", help="also print the table (stderr)")
+    parser.add_argument("--shards", type=Path, default=None, help="every shard's timers to this JSON file")
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario)
     outputs: list[ShardOutput] = []
@@ -157,11 +162,14 @@ def main(argv: list[str] | None = None) -> int:
         bare += bare_step_times(scenario, repeat=args.bare_repeat)
         timings = store.read_json(out / store.MANIFEST)["timings"]
         steps = simulated_steps(scenario, out)
-    bare_s = statistics.median(bare)
+    bare_s = statistics.median(wall for wall, _ in bare)
+    bare_cpu_s = statistics.median(cpu for _, cpu in bare)
     # The shards' clocks count from the campaign's start; the bare steps before it are left out.
     seconds = profile(outputs, timings, args.workers, run_start_epoch - start_s, wall_s)
     capacity = args.workers * wall_s
     floor = floor_s(steps, bare_s, args.workers)
+    shard_wall = sum(o.wall_s for o in outputs)
+    shard_cpu = sum(o.timings["cpu_s"] for o in outputs)
     figures = {
         "scenario": scenario.name,
         "workers": args.workers,
@@ -173,11 +181,21 @@ def main(argv: list[str] | None = None) -> int:
         "bare_us_per_step": round(bare_s * 1e6, 3),
         "floor_s": round(floor, 2),
         "wall_over_floor": round(wall_s / floor, 3),
+        # Processor time: the shards' own, against the bare step's (what a quiet machine gives).
+        "shards_cpu_over_wall": round(shard_cpu / shard_wall, 3),
+        "bare_cpu_us_per_step": round(bare_cpu_s * 1e6, 3),
+        "shards_cpu_over_floor": round(shard_cpu / (steps * bare_cpu_s), 3),
     }
     print(json.dumps(figures))
     if args.markdown:
         print(markdown(seconds, capacity), file=sys.stderr)
         print(f"| writing (main process, beside the workers) | {timings['write_s']:.1f} | |", file=sys.stderr)
+    if args.shards is not None:
+        shards = [
+            {"name": o.name, "wall_s": o.wall_s, "started": o.started, "worker": o.worker_pid, **o.timings}
+            for o in outputs
+        ]
+        args.shards.write_text(json.dumps({"figures": figures, "timings": timings, "shards": shards}))
     return 0
 
 

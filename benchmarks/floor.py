@@ -7,6 +7,10 @@ for nothing), times the bare ``mujoco.batch`` step of its robot (zero torques, o
 batch of a shard's size, only ``qpos`` bound), divided by the workers. Shared by
 ``campaign_cost.py`` and ``campaign_profile.py``, which measure the bare step in the same run
 as the campaign, before and after it.
+
+On a machine shared with other work, wall times say how much of the processors the campaign
+got as much as what it costs; the same ratio in processor time (the campaign's processes'
+against the bare step's) says what it costs alone.
 """
 
 from __future__ import annotations
@@ -29,24 +33,26 @@ BARE_NSIM = 768  # simulations of the bare batch: a shard of the default campaig
 
 def bare_step_times(
     scenario: Scenario, nsim: int = BARE_NSIM, steps: int = BARE_STEPS, repeat: int = 5
-) -> list[float]:
-    """MuJoCo's bare step of the scenario's robot, seconds per simulation and step, ``repeat``
-    measurements: a persistent one-thread batch of random configurations within the joint
-    limits, zero torques, stepped with ``mjSTAGE_VEL`` as the harness steps it."""
+) -> list[tuple[float, float]]:
+    """MuJoCo's bare step of the scenario's robot, ``repeat`` measurements of (wall time,
+    processor time) per simulation and step [s]: a persistent one-thread batch of random
+    configurations within the joint limits, zero torques, stepped with ``mjSTAGE_VEL`` as the
+    harness steps it."""
     model = load_robot(scenario.robot).mujoco_model(scenario.timing.dt, stops=scenario.plant.stops)
     rng = np.random.default_rng(0)
     lower, upper = model.jnt_range[:, 0], model.jnt_range[:, 1]
     q = rng.uniform(lower + 0.3, upper - 0.3, size=(nsim, model.nv))
     batch = mujoco.batch.Batch(model, nsim, 1, persistent=True)
-    times = []
+    times: list[tuple[float, float]] = []
     for _ in range(repeat):
         batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         batch.bind("qpos")[:] = q
         batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         for _ in range(steps):
             batch.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
-        times.append((time.perf_counter() - start) / (nsim * steps))
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+        times.append((wall / (nsim * steps), cpu / (nsim * steps)))
     return times
 
 
