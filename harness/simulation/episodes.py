@@ -32,6 +32,7 @@ from harness.robot.rigid_body import RigidBodyModel
 from harness.simulation.lockstep import EpisodeResults, Timeline, run_lockstep, shared_batch, step_batch
 from harness.simulation.plant import Plant, plant_model
 from harness.simulation.plant_loop import PlantLoop
+from harness.simulation.small_linalg import jit
 from harness.simulation.trajectory import JointMove
 from harness.stopwatch import Stopwatch
 
@@ -139,6 +140,7 @@ class ToolForceDriver:
         self._dt, self._move_steps = timeline.dt, timeline.move_steps
         self._qpos, self._qvel = batch.bind("qpos"), batch.bind("qvel")
         self._qfrc_applied = batch.bind("qfrc_applied")
+        self._all = np.arange(n)
         step_needs = controller.step_needs if controller.step_needs is not None else controller.needs
         self._loop = (
             None
@@ -171,8 +173,7 @@ class ToolForceDriver:
                 controller.track(self._move.reference)
         self._step = 0
         self._measure(None)
-        self._force_torque = np.zeros((n, nv))
-        self._applied = self._force_torque
+        self._applied = np.zeros((n, nv))
         self.point = self._kin.p_world_tcp
         self.q_record = self._qpos
         self.R_before = self._kin.R_world_tcp.copy()
@@ -185,12 +186,7 @@ class ToolForceDriver:
     def _measure(self, ids: np.ndarray | None) -> None:
         """What the controller reads at this step: the plant's state, or the loop's view of it
         (noisy, filtered, delayed, or its own model's dynamics)."""
-        if ids is None:
-            np.copyto(self._q_now, self._qpos)
-            np.copyto(self._v_now, self._qvel)
-        else:
-            self._q_now[ids] = self._qpos[ids]
-            self._v_now[ids] = self._qvel[ids]
+        _copy_state(self._all if ids is None else ids, self._qpos, self._qvel, self._q_now, self._v_now)
         if self._loop is None:
             self._view, self._q_ctrl, self._v_ctrl = self._kin, self._q_now, self._v_now
         else:
@@ -202,16 +198,12 @@ class ToolForceDriver:
         if self._move is not None and self._step <= self._move_steps:
             self._move.update(self._step * self._dt, active)
         tau = self._controller.torque(self._view, self._q_ctrl, self._v_ctrl, ids)
-        # The external force at the tool point, as joint torques: Jᵀ f.
-        force_torque = self._force_torque
-        np.matmul(force_active[:, None, :], self._kin.J_world_tcp[:, :3, :], out=force_torque[:, None, :])
-        if self._loop is not None:
-            self._applied = self._loop.actuate(self._step, tau, ids)
-            self._applied += force_torque
-        elif ids is None:
-            self._qfrc_applied[:] = tau + force_torque
+        rows = self._all if ids is None else ids
+        if self._loop is None:
+            _add_tool_force(rows, force_active, self._kin.J_world_tcp, tau, self._qfrc_applied)
         else:
-            self._qfrc_applied[active] = tau[active] + force_torque[active]
+            self._applied = self._loop.actuate(self._step, tau, ids)
+            _add_tool_force(rows, force_active, self._kin.J_world_tcp, self._applied, self._applied)
 
     def advance(self, ids: np.ndarray | None) -> np.ndarray:
         if self._loop is None:
@@ -230,3 +222,25 @@ class ToolForceDriver:
 
     def on_static(self, rows: np.ndarray) -> None:
         self.R_final[rows] = self._kin.R_world_tcp[rows]
+
+
+@jit
+def _copy_state(rows, qpos, qvel, q_now, v_now):
+    """q_now, v_now ← qpos, qvel for the rows (the batch's state into the controller's copy)."""
+    for s in rows:
+        for j in range(q_now.shape[1]):
+            q_now[s, j] = qpos[s, j]
+            v_now[s, j] = qvel[s, j]
+
+
+@jit
+def _add_tool_force(rows, force, J, tau, out):
+    """out ← tau + Jᵀ f for the rows: the joint torques [N·m] of the control, ``tau`` (n, nv),
+    and of the tool force f [N] (n, 3) through the position rows of the tool Jacobian J (n, 6,
+    nv). ``out`` may be ``tau``. The sum runs over x, y, z in order, as NumPy's product did."""
+    for s in rows:
+        for j in range(out.shape[1]):
+            acc = force[s, 0] * J[s, 0, j]
+            acc += force[s, 1] * J[s, 1, j]
+            acc += force[s, 2] * J[s, 2, j]
+            out[s, j] = tau[s, j] + acc

@@ -399,9 +399,10 @@ def run_lockstep(
             if checking.any():
                 rows = np.flatnonzero(checking)
                 window_p = recent_p[rows]
+                age = (step - window_steps) % window
                 spread_now = _spread(window_p)
-                drift_now, drift_se = _window_drift(window_p, (step - window_steps) % window)
                 if noisy:
+                    drift_now, drift_se = _window_drift(window_p, age)
                     still = drift_now <= settle_tol + NOISE_SIGMAS * drift_se
                 else:
                     still = spread_now <= settle_tol
@@ -412,7 +413,10 @@ def run_lockstep(
                     spread_rad[rows[still | last]] = joints_now[still | last]
                 going = rows[still | last]
                 spread[going] = spread_now[still | last]
-                drift[going] = drift_now[still | last]
+                if noisy:
+                    drift[going] = drift_now[still | last]
+                else:  # only for the rows that go (row by row, the same as among all)
+                    drift[going] = _window_drift(window_p[still | last], age)[0]
                 q_final[going] = recent_q[going].mean(axis=1) if noisy else q_record[going]
                 p_final[going] = recent_p[going].mean(axis=1) if noisy else point[going]
                 status[rows[~still & last]] = Status.not_settled
