@@ -287,9 +287,9 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     timeline = timeline_of(scenario)
     ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
     simulate_start = time.perf_counter()
-    # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
-    # size is then the shard's alone, so a worker steps batches of at most two sizes (full
-    # shards and the campaign's last, shorter one), each built once.
+    # The self-colliding episodes keep their place in the batch, but are not stepped: the
+    # batch size is then the shard's alone, so a worker steps batches of at most two sizes
+    # (full shards and the campaign's last, shorter one), each built once.
     results = simulate_episodes(
         _mujoco_model(scenario.robot, scenario.timing.dt, scenario.plant.stops),
         controller,
@@ -304,6 +304,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         plant=scenario.plant,
         noise_seeds=noise_seeds(scenario, ids),
         start=start_configurations(scenario, len(local)),
+        skip=~collision_free,
         stopwatch=watch,
     )
     watch.lap("bookkeeping_s")

@@ -52,6 +52,7 @@ def simulate_episodes(
     plant: Plant | None = None,
     noise_seeds: Sequence[np.random.SeedSequence] | None = None,
     start: np.ndarray | None = None,
+    skip: np.ndarray | None = None,
     stopwatch: Stopwatch | None = None,
 ) -> EpisodeResults:
     """Run force-step episodes in lockstep.
@@ -76,6 +77,7 @@ def simulate_episodes(
         noise_seeds: one seed sequence per episode, for a noisy plant.
         start: configurations the episodes start from [rad], (n, nv), moving to ``q_star``
             over ``timeline.move_steps``; None: they start at ``q_star``.
+        skip: episodes not to simulate, (n,) bool (see :func:`~harness.simulation.lockstep.run_lockstep`).
         stopwatch: given the time of the lockstep loop's parts
             (:data:`~harness.simulation.lockstep.LOOP_PARTS`), the set-up as bookkeeping.
     """
@@ -99,6 +101,7 @@ def simulate_episodes(
         settle_tol_rad=settle_tol_rad,
         stops=stops,
         noisy=plant is not None and plant.noisy,
+        skip=skip,
         stopwatch=stopwatch,
     )
     rot_sim = rotation_log(np.matmul(driver.R_final, driver.R_before.transpose(0, 2, 1)))

@@ -307,6 +307,7 @@ def run_lockstep(
     settle_tol_rad: float | None = None,
     stops: bool = False,
     noisy: bool = False,
+    skip: np.ndarray | None = None,
     stopwatch: Stopwatch | None = None,
 ) -> EpisodeResults:
     """The lockstep loop of force-step episodes (see the module's docstring), for any scene.
@@ -326,6 +327,9 @@ def run_lockstep(
         stops: joint stops hold the joints: leaving the range is not a failure.
         noisy: the measurements are noisy: settling is judged on the drift, and the static
             states are the settle window's means.
+        skip: the episodes not to run at all, (n,) bool: their status stays ``ok`` and every
+            result NaN, the caller's to mark (a configuration that collides with itself);
+            None: run them all.
         stopwatch: given the loop's time by part (:data:`LOOP_PARTS`), from its previous lap
             on (the caller's set-up counts as bookkeeping); None: not timed.
     """
@@ -367,8 +371,11 @@ def run_lockstep(
     force_active = np.zeros_like(force_world, dtype=float)
     # The episodes still running, in the first n_active entries; ids: the same for the driver
     # (None: all of them), rebuilt only when one ends.
-    active = np.arange(n)
-    n_active, ids = n, None
+    active = np.arange(n) if skip is None else np.flatnonzero(~skip)
+    if skip is not None:
+        phase[skip] = _DONE
+    n_active = len(active)
+    ids = None if n_active == n else active.copy()
     watch.lap("bookkeeping_s")
 
     for step in range(tl.force_off_max + tl.release_steps + 1):
