@@ -55,7 +55,12 @@ from pathlib import Path  # noqa: E402
 from floor import bare_step_times, floor_s, simulated_steps  # noqa: E402
 
 from harness.campaign import store  # noqa: E402
-from harness.campaign.runner import Progress, default_workers, run_campaign  # noqa: E402
+from harness.campaign.runner import (  # noqa: E402
+    Progress,
+    default_shard_configs,
+    default_workers,
+    run_campaign,
+)
 from harness.campaign.scenario import load_scenario  # noqa: E402
 from harness.campaign.shard import ShardOutput  # noqa: E402
 
@@ -157,7 +162,10 @@ def main(argv: list[str] | None = None) -> int:
         # The campaign's wall time: its start-up (to the imports) and its run, not the bare steps.
         start_s = IMPORTED - STARTED
         run_start, run_start_epoch = time.perf_counter(), time.time()
-        run_campaign(scenario, out, workers=args.workers, overwrite=True, progress=collect)
+        shard_configs = default_shard_configs(scenario, args.workers)  # as run-campaign's
+        run_campaign(
+            scenario, out, workers=args.workers, shard_configs=shard_configs, overwrite=True, progress=collect
+        )
         wall_s = start_s + time.perf_counter() - run_start
         bare += bare_step_times(scenario, repeat=args.bare_repeat)
         timings = store.read_json(out / store.MANIFEST)["timings"]

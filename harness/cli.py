@@ -143,7 +143,13 @@ def _progress(start: float):
 def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
     from harness.campaign.executors import EXECUTORS
-    from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_workers, run_campaign
+    from harness.campaign.runner import (
+        DEFAULT_SHARD_CONFIGS,
+        MIN_SHARDS_PER_WORKER,
+        default_shard_configs,
+        default_workers,
+        run_campaign,
+    )
     from harness.campaign.scenario import Scenario, load_campaign_scenario
     from harness.campaign.two_arm_campaign import TWO_ARM_SHARD_CONFIGS
     from harness.campaign.two_arm_scenario import TwoArmScenario
@@ -178,8 +184,9 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         "--shard-configs",
         type=int,
         default=None,
-        help=f"configurations per shard (default: {DEFAULT_SHARD_CONFIGS}; {TWO_ARM_SHARD_CONFIGS} for a "
-        "two-arm campaign, whose configurations have an episode per gain variant)",
+        help=f"configurations per shard (default: {DEFAULT_SHARD_CONFIGS}, fewer for a campaign too small to "
+        f"give every worker {MIN_SHARDS_PER_WORKER} shards; {TWO_ARM_SHARD_CONFIGS} for a two-arm campaign, "
+        "whose configurations have an episode per gain variant)",
     )
     parser.add_argument(
         "--overwrite", action="store_true", help="delete what the output directory holds, start afresh"
@@ -216,7 +223,11 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             workers=args.workers,
             scheduler=args.scheduler,
             shard_configs=args.shard_configs
-            or (TWO_ARM_SHARD_CONFIGS if isinstance(scenario, TwoArmScenario) else DEFAULT_SHARD_CONFIGS),
+            or (
+                TWO_ARM_SHARD_CONFIGS
+                if isinstance(scenario, TwoArmScenario)
+                else default_shard_configs(scenario, args.workers)
+            ),
             overwrite=args.overwrite,
             progress=_progress(start),
             log=log,

@@ -8,6 +8,7 @@ missing or damaged ones are run. Another scenario is refused unless ``overwrite`
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -36,6 +37,7 @@ from harness.robot.model import load_robot
 from harness.stopwatch import Stopwatch
 
 DEFAULT_SHARD_CONFIGS = 128
+MIN_SHARDS_PER_WORKER = 4  # of a small campaign, so that no worker idles long at its end
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
 
 
@@ -70,6 +72,16 @@ def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS
         for first in range(0, scenario.n_configs, shard_configs)
     )
     return CampaignPlan(q_star=q_star, self_collision=self_collision, shards=shards)
+
+
+def default_shard_configs(scenario: Scenario, workers: int) -> int:
+    """Configurations per shard for a new campaign on ``workers`` workers:
+    :data:`DEFAULT_SHARD_CONFIGS`, or fewer for a small campaign, so that it has at least
+    :data:`MIN_SHARDS_PER_WORKER` shards per worker, each controller's configurations cut into
+    pieces of equal size. With fewer shards than that, one worker would run the last shard
+    alone while the others wait (a shard's episodes do not depend on its size)."""
+    pieces = math.ceil(MIN_SHARDS_PER_WORKER * max(1, workers) / max(1, len(scenario.controllers)))
+    return max(1, min(DEFAULT_SHARD_CONFIGS, math.ceil(scenario.n_configs / pieces)))
 
 
 def shard_tasks(scenario: Scenario, plan: CampaignPlan) -> list[ShardTask]:
