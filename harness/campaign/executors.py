@@ -15,6 +15,7 @@ outputs of the warm-ups are dropped.
 from __future__ import annotations
 
 import concurrent.futures
+import math
 import multiprocessing
 import signal
 import threading
@@ -40,8 +41,14 @@ def _ignore_sigint() -> None:
 
 
 class Schedule:
-    """The order tasks are handed to the workers: the warm-ups first, then the shards in their
-    order, each once no warm-up of its kernels is still running, or when nothing else is left.
+    """The order tasks are handed to the workers.
+
+    The warm-ups first; then the longest shard first, so that the shards left when the workers
+    start to run out of work are the shortest, and no worker runs a long one alone at the end.
+    A shard's time is estimated as its episodes times the time per episode of its controller's
+    shards done so far; a controller none of whose shards has started goes first, so that its
+    time is learnt early, one whose shards are all still running counts at the mean of the
+    others. A shard waits while a warm-up of its kernels runs, unless nothing else is left.
 
     Args:
         tasks: the shards to run.
@@ -52,6 +59,9 @@ class Schedule:
         self._warm_ups = list(warm_ups)
         self._tasks = list(tasks)
         self._warming: list[Hashable] = []
+        self._started: set[Hashable] = set()
+        self._seconds: dict[Hashable, float] = {}  # by kernel key: shard seconds, episodes done
+        self._episodes: dict[Hashable, int] = {}
 
     def __bool__(self) -> bool:
         return bool(self._warm_ups or self._tasks)
@@ -62,12 +72,34 @@ class Schedule:
             task = self._warm_ups.pop(0)
             self._warming.append(kernel_key(task))
             return task, True
-        index = next((i for i, t in enumerate(self._tasks) if kernel_key(t) not in self._warming), 0)
-        return self._tasks.pop(index), False
+        ready = [i for i, t in enumerate(self._tasks) if kernel_key(t) not in self._warming]
+        index = max(ready or range(len(self._tasks)), key=lambda i: (self._estimate(self._tasks[i]), -i))
+        task = self._tasks.pop(index)
+        self._started.add(kernel_key(task))
+        return task, False
+
+    def _estimate(self, task: AnyTask) -> float:
+        """The task's expected time, in seconds per episode of the campaign so far."""
+        key = kernel_key(task)
+        if key not in self._started:
+            return math.inf
+        if key in self._episodes:
+            per_episode = self._seconds[key] / self._episodes[key]
+        elif self._episodes:
+            per_episode = sum(self._seconds.values()) / sum(self._episodes.values())
+        else:
+            per_episode = 1.0
+        return task.expected_rows[0] * per_episode
 
     def warmed(self, task: AnyTask) -> None:
         """A warm-up is done: its kernels are in the cache."""
         self._warming.remove(kernel_key(task))
+
+    def done(self, task: AnyTask, output: ShardOutput) -> None:
+        """A shard is done, in ``output.wall_s``: its controller's time per episode."""
+        key = kernel_key(task)
+        self._seconds[key] = self._seconds.get(key, 0.0) + output.wall_s
+        self._episodes[key] = self._episodes.get(key, 0) + max(1, task.expected_rows[0])
 
 
 def run_local(
@@ -107,6 +139,7 @@ def run_local(
                     if warm_up:
                         schedule.warmed(task)
                         continue
+                    schedule.done(task, output)
                     del pending[task.name]
                     yield output
         except concurrent.futures.process.BrokenProcessPool:
@@ -205,6 +238,7 @@ def run_dask(
                     if warm_up:
                         schedule.warmed(task)
                         continue
+                    schedule.done(task, output)
                     yield output
     finally:
         if cluster is not None:
