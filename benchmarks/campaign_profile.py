@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         "main_writing_s": round(timings["write_s"], 2),
         "simulated_steps": steps,
         "bare_us_per_step": round(bare_s * 1e6, 3),
-        "floor_s": round(floor, 2),
+        "floor_s": round(floor, 6),
         "wall_over_floor": round(wall_s / floor, 3),
         # Processor time: the shards' own, against the bare step's (what a quiet machine gives).
         "shards_cpu_over_wall": round(shard_cpu / shard_wall, 3),

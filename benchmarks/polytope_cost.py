@@ -125,13 +125,13 @@ def step_ratio(nsim: int, steps: int, repeat: int) -> dict[str, float]:
     return ratios
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1000)
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--nsim", type=int, default=256, help="episodes of the step-ratio batches")
     parser.add_argument("--steps", type=int, default=300, help="force steps of the step-ratio episodes")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     figures = polytope_costs(args.configs, args.repeat)
     figures["box_over_axis_step_ratio"] = step_ratio(args.nsim, args.steps, args.repeat)
     figures["repeats"] = args.repeat

@@ -1,99 +1,189 @@
-"""The benchmark scripts still run, at a tiny size, and report what their README quotes."""
+"""The benchmark scripts still run, at a tiny size, and report figures that hold together.
+
+Each runs in this process (its kernels loaded once for all), except the campaign that
+``campaign_cost.py`` starts as ``run-campaign`` does. Timings at this size mean nothing, so
+the checks are what a regression would break without the machine's speed mattering: every
+figure present, the ratios the same as the times they are made of, sums that add up, the
+floor computed from the campaign's own episodes (counted here independently), and bounds that
+hold on any machine.
+"""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+import runpy
+import statistics
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 from tests.conftest import write_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
+# A campaign whose steps are known: READY, ±20 N on x, joint_ct, a fixed force phase (force_max
+# = force), every episode ok: 2 episodes × (20 + 100 + 20) steps of 1 ms.
+FIXED_STEP_SCENARIO = """
+name = "fixed-step"
+seed = 1
 
-def _run_benchmark(script: str, *args: str) -> dict:
-    """Run a benchmark script from the repository root; its JSON output."""
-    command = [sys.executable, f"benchmarks/{script}", *args]
-    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True, timeout=120)
-    return json.loads(result.stdout)
+[sampling]
+configurations = [[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]]
+
+[timing]
+dt = 0.001
+hold = 0.02
+force = 0.1
+release = 0.02
+
+[forces]
+magnitudes_n = [20.0, -20.0]
+axes = ["x"]
+
+[criteria]
+settle_window = 0.01
+settle_tol = 1e-3
+
+[controllers.joint_ct]
+kp = 500.0
+"""
+FIXED_STEPS = 2 * (20 + 100 + 20)
+WHOLES = ("wall_s", "simulate_s", "cpu_s")  # a shard's timers that are not one of its parts
 
 
-def test_step_cost_benchmark_runs_and_reports_every_figure():
-    """step_cost.py prints one JSON object with the bare, controlled and naive costs per
-    env-step, all positive, and their ratios."""
-    figures = _run_benchmark(
+@pytest.fixture
+def benchmark(monkeypatch, capsys):
+    """Run a benchmark script's ``main`` here, from the repository root; its JSON output."""
+    monkeypatch.chdir(ROOT)
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+
+    def run(script: str, *args: str) -> dict[str, Any]:
+        code = runpy.run_path(str(ROOT / "benchmarks" / script), run_name="benchmark")["main"](list(args))
+        assert code in (None, 0)
+        return json.loads(capsys.readouterr().out)
+
+    return run
+
+
+def test_step_cost_ratios_are_those_of_its_times(benchmark):
+    """step_cost.py: every controller's controlled cost, the bare and naive ones. Each ratio
+    is a controlled time over the bare time measured just before it: with one repetition,
+    the bare times these imply are the very ones whose median is reported; the naive Python
+    loop (several MuJoCo calls and NumPy per step) costs microseconds on any machine."""
+    figures = benchmark(
         "step_cost.py", "--nsim", "4", "--steps", "30", "--repeat", "1", "--naive-episodes", "1"
     )
-    assert figures["bare_us_per_env_step"] > 0 and figures["naive_us_per_env_step"] > 0
-    assert set(figures["controlled_us_per_env_step"]) == {
-        "joint_ct",
-        "cartesian_ct",
-        "jacobian_transpose",
-        "cartesian_qp",
-    }
-    assert all(v > 0 for v in figures["ratio_controlled_over_bare"].values())
-    assert figures["ratio_naive_over_controlled"] > 0
-    assert figures["nsim"] == 4 and figures["nthread"] == 1 and figures["mujoco_version"]
-
-
-def test_campaign_cost_benchmark_measures_a_real_run(tmp_path):
-    """campaign_cost.py runs a campaign to completion and reports its wall time and the
-    peak memory of its process tree."""
-    out = tmp_path / "out"
-    figures = _run_benchmark(
-        "campaign_cost.py", str(write_scenario(tmp_path)), "--out", str(out), "--workers", "1"
+    controlled = figures["controlled_us_per_env_step"]
+    assert set(controlled) == {"joint_ct", "cartesian_ct", "jacobian_transpose", "cartesian_qp"}
+    ratios = figures["ratio_controlled_over_bare"]
+    implied_bare = [controlled[name] / ratios[name] for name in controlled]
+    assert statistics.median(implied_bare) == pytest.approx(figures["bare_us_per_env_step"], rel=1e-9)
+    naive = figures["naive_us_per_env_step"]
+    assert figures["ratio_naive_over_controlled"] == pytest.approx(
+        naive / controlled["cartesian_ct"], rel=1e-9
     )
-    assert figures["returncode"] == 0 and figures["wall_s"] > 0 and figures["peak_pss_mb"] > 10
-    assert (out / "summary.json").is_file()
+    assert min(implied_bare) > 0 and naive > 5.0
+    assert (figures["nsim"], figures["nthread"], figures["repeats"]) == (4, 1, 1) and figures[
+        "mujoco_version"
+    ]
 
 
-def test_polytope_cost_benchmark_runs_and_reports_every_figure():
-    """polytope_cost.py prints the polytope timings (positive) and the box-over-axis step-cost
-    ratio of every controller."""
-    figures = _run_benchmark(
+def test_campaign_cost_floor_comes_from_the_campaigns_own_steps(benchmark, tmp_path):
+    """campaign_cost.py runs run-campaign to completion; its floor is the episodes' steps
+    (known here: every episode ok, a fixed force phase) times the bare step it measured, and
+    the campaign, interpreter and imports included, costs more than that floor; the memory
+    of the whole tree is at least that of its main process, a Python with MuJoCo loaded."""
+    out = tmp_path / "out"
+    scenario = write_scenario(tmp_path, FIXED_STEP_SCENARIO)
+    figures = benchmark(
+        "campaign_cost.py", str(scenario), "--out", str(out), "--workers", "1", "--bare-repeat", "1"
+    )
+    assert figures["returncode"] == 0 and (out / "summary.json").is_file()
+    assert figures["simulated_steps"] == FIXED_STEPS
+    assert figures["floor_s"] == pytest.approx(FIXED_STEPS * figures["bare_us_per_step"] * 1e-6, rel=1e-9)
+    assert figures["wall_over_floor"] == pytest.approx(figures["wall_s"] / figures["floor_s"], rel=1e-9)
+    cpu_floor = FIXED_STEPS * figures["bare_cpu_us_per_step"] * 1e-6
+    assert figures["cpu_over_floor"] == pytest.approx(figures["cpu_s"] / cpu_floor, rel=1e-9)
+    assert figures["wall_over_floor"] > 1 and figures["cpu_over_floor"] > 1
+    assert figures["peak_rss_mb"] >= figures["peak_main_rss_mb"] > 50 and figures["peak_pss_mb"] > 50
+
+
+def test_campaign_profile_parts_add_up_to_the_campaign(benchmark, tmp_path):
+    """campaign_profile.py: the parts' seconds add up to workers × wall time (the last part,
+    ``other``, is what is left, and close to nothing), every share is a fraction, the
+    MuJoCo step and the control laws took time, and the floor is the episodes' steps times
+    the bare step."""
+    scenario = write_scenario(tmp_path, FIXED_STEP_SCENARIO)
+    shards = tmp_path / "shards.json"
+    figures = benchmark(
+        "campaign_profile.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1",
+        "--bare-repeat", "1", "--shards", str(shards),
+    )  # fmt: skip
+    seconds, shares, wall = figures["seconds"], figures["shares"], figures["wall_s"]
+    assert sum(seconds.values()) == pytest.approx(wall, abs=0.05)
+    assert -0.01 < shares["other"] < 0.05 and all(0 <= v <= 1 for k, v in shares.items() if k != "other")
+    assert seconds["startup"] > 0 and figures["simulated_steps"] == FIXED_STEPS
+    assert figures["floor_s"] == pytest.approx(FIXED_STEPS * figures["bare_us_per_step"] * 1e-6, rel=1e-2)
+    (shard,) = json.loads(shards.read_text())["shards"]
+    assert shard["name"] == "joint_ct-000000-000001"
+    assert shard["mujoco_step_s"] > 0 and shard["control_s"] > 0
+    parts = sum(value for key, value in shard.items() if key.endswith("_s") and key not in WHOLES)
+    assert parts <= shard["wall_s"]
+
+
+def test_polytope_cost_total_is_the_sum_of_its_parts(benchmark):
+    """polytope_cost.py: with one repetition, the total is Pinocchio's, the compliances' and
+    the polytopes' times added; every controller's box-over-axis step ratio is there."""
+    figures = benchmark(
         "polytope_cost.py", "--configs", "20", "--repeat", "1", "--nsim", "4", "--steps", "10"
     )
-    for key in ("pinocchio_s", "compliance_s", "polytopes_s", "total_s", "wrench_polytopes_s"):
-        assert figures[key] > 0
-    assert figures["configs"] == 20 and figures["signed_distance_us_per_point"] > 0
-    assert set(figures["box_over_axis_step_ratio"]) == {"joint_ct", "cartesian_ct", "jacobian_transpose"}
-
-
-def test_predictor_cost_benchmark_times_the_predictor_inside_a_real_run(tmp_path):
-    """predictor_cost.py runs a campaign to completion and reports, per controller and in all,
-    the predictor's and the simulation's summed seconds and the predictor's share, a fraction."""
-    out = tmp_path / "out"
-    figures = _run_benchmark(
-        "predictor_cost.py", str(write_scenario(tmp_path)), "--out", str(out), "--workers", "1"
+    parts = figures["pinocchio_s"] + figures["compliance_s"] + figures["polytopes_s"]
+    assert figures["total_s"] == pytest.approx(parts, rel=1e-6)
+    assert figures["wrench_polytopes_s"] > 0 and figures["signed_distance_us_per_point"] > 0
+    assert figures["configs"] == 20 and figures["controllers"] == 3
+    ratios = figures["box_over_axis_step_ratio"]
+    assert set(ratios) == {"joint_ct", "cartesian_ct", "jacobian_transpose"} and all(
+        r > 0 for r in ratios.values()
     )
-    assert set(figures["controllers"]) == {"cartesian_ct", "jacobian_transpose"}
-    for entry in (*figures["controllers"].values(), figures["all"]):
-        assert entry["predict_exact_s"] > 0 and entry["simulate_s"] > 0 and entry["predict_limits_s"] > 0
-        assert 0 < entry["predict_over_shard"] < 1
-    assert (out / "summary.json").is_file()
 
 
-def test_qp_cost_benchmark_compares_the_solvers_on_the_same_qps():
-    """qp_cost.py times cartesian_qp's law (far from and near a limit) and proxsuite on the same
-    QPs, all positive, and says how far apart their solutions are."""
-    figures = _run_benchmark("qp_cost.py", "--nsim", "8", "--prox-nsim", "4", "--repeat", "1")
-    assert all(v > 0 for v in figures["law_us"].values())
+def test_predictor_cost_shares_are_fractions_of_consistent_sums(benchmark, tmp_path):
+    """predictor_cost.py: per controller, the predictor's and the simulation's times lie
+    within their shards' (they are parts of them), the totals are the controllers' sums, and
+    each share is the quotient of two of them."""
+    scenario = write_scenario(tmp_path)
+    figures = benchmark("predictor_cost.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1")
+    controllers = figures["controllers"]
+    assert set(controllers) == {"cartesian_ct", "jacobian_transpose"}
+    for entry in controllers.values():
+        assert 0 < entry["predict_exact_s"] + entry["simulate_s"] <= entry["shard_s"]
+        assert entry["predict_over_shard"] == pytest.approx(
+            entry["predict_exact_s"] / entry["shard_s"], abs=1e-3
+        )
+    for key in ("shards", "shard_s", "simulate_s", "predict_exact_s", "predict_limits_s"):
+        assert figures["all"][key] == pytest.approx(sum(e[key] for e in controllers.values()), abs=2e-3)
+
+
+def test_qp_cost_solvers_agree_on_the_same_qps(benchmark):
+    """qp_cost.py times cartesian_qp's law and proxsuite on the same QPs; the two solutions
+    agree within proxsuite's tolerance along the weakly regularised null space (2 rad/s² on
+    the README's 768 QPs; a wrong QP would be off by the task's accelerations, 1e2–1e4)."""
+    figures = benchmark("qp_cost.py", "--nsim", "8", "--prox-nsim", "4", "--repeat", "1")
+    assert set(figures["law_us"]) == {"far", "cartesian_ct_far", "near"}
     for case in ("far", "near"):
         assert set(figures["proxsuite_us"][case]) == {"cold", "warm", "batch"}
-        assert all(v > 0 for v in figures["proxsuite_us"][case].values())
-    assert figures["max_disagreement"] >= 0
+    assert 0 <= figures["max_disagreement"] < 10.0
 
 
-def test_plant_cost_benchmark_reports_a_ratio_per_effect():
-    """plant_cost.py prints, per controller and plant effect, the cost per step over the ideal
-    plant's, all positive."""
-    figures = _run_benchmark(
+def test_plant_cost_reports_each_effect_with_its_settings(benchmark):
+    """plant_cost.py: a ratio per controller and effect, and each effect's plant settings as
+    a scenario would resolve them."""
+    figures = benchmark(
         "plant_cost.py", "--nsim", "4", "--steps", "24", "--repeat", "1", "--controllers", "joint_ct",
         "--effects", "coulomb,joint_noise,physics_substeps",
     )  # fmt: skip
     ratios = figures["ratio_over_ideal"]["joint_ct"]
-    assert set(ratios) == {"coulomb", "joint_noise", "physics_substeps"} and all(
-        r > 0 for r in ratios.values()
-    )
-    assert figures["ideal_us_per_env_step"]["joint_ct"] > 0
+    assert set(ratios) == set(figures["effects"]) == {"coulomb", "joint_noise", "physics_substeps"}
+    assert all(r > 0 for r in ratios.values()) and figures["ideal_us_per_env_step"]["joint_ct"] > 0
+    assert figures["effects"]["physics_substeps"]["physics_substeps"] == 2
