@@ -187,3 +187,18 @@ def test_plant_cost_reports_each_effect_with_its_settings(benchmark):
     assert set(ratios) == set(figures["effects"]) == {"coulomb", "joint_noise", "physics_substeps"}
     assert all(r > 0 for r in ratios.values()) and figures["ideal_us_per_env_step"]["joint_ct"] > 0
     assert figures["effects"]["physics_substeps"]["physics_substeps"] == 2
+
+
+def test_read_datasets_three_libraries_agree_on_a_campaign(benchmark, tmp_path):
+    """read_datasets.py: pandas, DuckDB and polars read the same rows and compute the same
+    counts and medians from a campaign's Parquet folders (the ``bench`` extra)."""
+    pytest.importorskip("duckdb")
+    pytest.importorskip("polars")
+    from harness.campaign.runner import run_campaign
+    from harness.campaign.scenario import load_scenario
+
+    out = tmp_path / "out"
+    run_campaign(load_scenario(write_scenario(tmp_path, FIXED_STEP_SCENARIO)), out, workers=1)
+    figures = benchmark("read_datasets.py", str(out))
+    assert figures["agree"] and figures["pandas"]["episodes"] == 2
+    assert figures["duckdb"]["by_status"] == {"joint_ct/ok": 2}
