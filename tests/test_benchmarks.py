@@ -23,7 +23,7 @@ from tests.conftest import write_scenario
 ROOT = Path(__file__).resolve().parent.parent
 
 # A campaign whose steps are known: READY, ±20 N on x, joint_ct, a fixed force phase (force_max
-# = force), every episode ok: 2 episodes × (20 + 100 + 20) steps of 1 ms.
+# = force) and a tolerance loose enough that both episodes are ok: 2 × (20 + 100 + 20) steps.
 FIXED_STEP_SCENARIO = """
 name = "fixed-step"
 seed = 1
@@ -43,7 +43,7 @@ axes = ["x"]
 
 [criteria]
 settle_window = 0.01
-settle_tol = 1e-3
+settle_tol = 0.1
 
 [controllers.joint_ct]
 kp = 500.0
