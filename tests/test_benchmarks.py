@@ -158,9 +158,11 @@ def test_predictor_cost_shares_are_fractions_of_consistent_sums(benchmark, tmp_p
     assert set(controllers) == {"cartesian_ct", "jacobian_transpose"}
     for entry in controllers.values():
         assert 0 < entry["predict_exact_s"] + entry["simulate_s"] <= entry["shard_s"]
-        assert entry["predict_over_shard"] == pytest.approx(
-            entry["predict_exact_s"] / entry["shard_s"], abs=1e-3
-        )
+        # The script rounds the times to 1e-3 s and the share to 1e-4: the quotient of the
+        # rounded times is within the rounding's bound of the share.
+        share = entry["predict_exact_s"] / entry["shard_s"]
+        bound = share * (5e-4 / entry["predict_exact_s"] + 5e-4 / entry["shard_s"]) + 5e-5
+        assert entry["predict_over_shard"] == pytest.approx(share, abs=bound)
     for key in ("shards", "shard_s", "simulate_s", "predict_exact_s", "predict_limits_s"):
         assert figures["all"][key] == pytest.approx(sum(e[key] for e in controllers.values()), abs=2e-3)
 
