@@ -121,7 +121,7 @@ def test_campaign_profile_parts_add_up_to_the_campaign(benchmark, tmp_path):
         "--bare-repeat", "1", "--shards", str(shards),
     )  # fmt: skip
     seconds, shares, wall = figures["seconds"], figures["shares"], figures["wall_s"]
-    assert sum(seconds.values()) == pytest.approx(wall, abs=0.05)
+    assert sum(seconds.values()) == pytest.approx(wall, abs=0.1)  # 15 parts rounded to 0.01 s
     assert -0.01 < shares["other"] < 0.05 and all(0 <= v <= 1 for k, v in shares.items() if k != "other")
     assert seconds["startup"] > 0 and figures["simulated_steps"] == FIXED_STEPS
     assert figures["floor_s"] == pytest.approx(FIXED_STEPS * figures["bare_us_per_step"] * 1e-6, rel=1e-2)
