@@ -228,7 +228,9 @@ def run_dask(
                     futures[client.submit(run_shard, task, key=key, pure=False)] = task, warm_up
                 _check(interrupted)
                 try:
-                    finished = distributed.wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED").done
+                    finished = distributed.wait(
+                        list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED"
+                    ).done
                 except distributed.TimeoutError:
                     continue
                 for future in finished:
