@@ -29,7 +29,7 @@ from harness.robot.chain_configurations import ChainConfiguration, holding_qpos
 from harness.robot.scene import Scene
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_results import ChainResults, merge_results
-from harness.simulation.episodes import Timeline
+from harness.simulation.lockstep import Timeline
 from harness.simulation.plant import Plant
 
 # The paper's timing (section VI-B): a 1.5 s pause, the load for at least 2 s and until still.

@@ -35,7 +35,8 @@ from harness.campaign.scenario import load_scenario
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Box, zonotopes
 from harness.robot.model import load_robot
-from harness.simulation.episodes import Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Timeline
 
 GAINS: dict[str, dict[str, Any]] = {
     "joint_ct": {"kp": 500.0},
@@ -130,13 +131,13 @@ def step_ratio(nsim: int, steps: int, repeat: int) -> dict[str, float]:
     return ratios
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1000)
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--nsim", type=int, default=256, help="episodes of the step-ratio batches")
     parser.add_argument("--steps", type=int, default=300, help="force steps of the step-ratio episodes")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     figures = polytope_costs(args.configs, args.repeat)
     figures["box_over_axis_step_ratio"] = step_ratio(args.nsim, args.steps, args.repeat)
     figures["repeats"] = args.repeat

@@ -29,8 +29,9 @@ from harness.robot.scene import SceneDescription, load_scene
 from harness.robot.two_arms import load_scene as load_two_arm_scene
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_plant import ChainPlantError
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
+from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.plant import Plant
 from harness.simulation.two_arms import simulate_two_arm_episodes
 from tests.chain_fixtures import scene_of

@@ -38,7 +38,7 @@ from harness.robot.scene import load_scene
 from harness.robot.two_arms import load_scene as load_two_arm_scene
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_results import merge_results
-from harness.simulation.episodes import Timeline
+from harness.simulation.lockstep import Timeline
 from tests.chain_fixtures import LOAD, THREE_PANDAS, neutral, scene_of
 from tests.conftest import write_scenario
 from tests.test_two_arm_campaign import TINY

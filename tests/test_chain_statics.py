@@ -21,7 +21,7 @@ from harness.prediction.chain_statics import ClosedChainStatics, predict_chain_e
 from harness.robot.chain_configurations import holding_qpos, solve_configuration
 from harness.robot.scene import load_scene
 from harness.simulation.chain_driver import simulate_chain_episodes
-from harness.simulation.episodes import Status, Timeline
+from harness.simulation.lockstep import Status, Timeline
 from tests.chain_fixtures import LOAD, THREE_PANDAS, neutral, scene_of
 
 # Long enough, and still enough, that the simulation is at its rest to a nanometre.

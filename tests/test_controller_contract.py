@@ -22,7 +22,8 @@ from harness.prediction.compliance import FORCE, POSE, WRENCH, numerical_complia
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import EXAMPLE_CLASS, ROOT, random_configurations
 
 CONTRACT = [*registered(), *([] if "joint_impedance" in registered() else [EXAMPLE_CLASS])]

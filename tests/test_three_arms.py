@@ -22,7 +22,7 @@ from harness.prediction.chain_episodes import compensate, predict_chain_episodes
 from harness.robot.chain_configurations import holding_qpos, solve_configuration
 from harness.robot.scene import load_scene
 from harness.simulation.chain_driver import simulate_chain_episodes
-from harness.simulation.episodes import Status, Timeline
+from harness.simulation.lockstep import Status, Timeline
 from tests.chain_fixtures import LOAD, THREE_PANDAS, neutral
 from tests.conftest import write_scenario
 

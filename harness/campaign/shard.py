@@ -8,8 +8,11 @@ gives the same tables on any worker.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import os
 import time
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -26,8 +29,10 @@ from harness.prediction.limits import locked_deviation, predict_with_limits, sol
 from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.model import RobotDescription, load_robot
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import LOOP_PARTS, SETTLE_CHECK_PERIOD, Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM
+from harness.stopwatch import Stopwatch
 
 
 @dataclass(frozen=True)
@@ -89,8 +94,11 @@ class ShardTask:
 
 @dataclass(frozen=True)
 class ShardOutput:
-    """A finished shard: its tables, its counts by status, its wall time [s], and the time
-    [s] of its parts (``simulate_s``, ``predict_exact_s``)."""
+    """A finished shard: its tables, its counts by status, its wall time [s], the time [s] of
+    its parts (:data:`SHARD_PARTS` and the lockstep loop's
+    :data:`~harness.simulation.lockstep.LOOP_PARTS`, which add up to its wall time;
+    ``simulate_s``, the whole simulation; ``cpu_s``, the processor time its process had), when
+    it started (``time.time()`` [s]) and on which process."""
 
     name: str
     episodes: pa.Table
@@ -98,6 +106,23 @@ class ShardOutput:
     status_counts: dict[str, int]
     wall_s: float
     timings: dict[str, float] = field(default_factory=dict)
+    started: float = 0.0
+    worker_pid: int = 0
+
+
+# The parts of a shard's time in :attr:`ShardOutput.timings`, beyond the lockstep loop's own
+# (:data:`harness.simulation.lockstep.LOOP_PARTS`, the simulation's set-up in its
+# bookkeeping): its set-up (the controllers, the episode arrays), each predictor (exact; the
+# linear ones a priori, online and at the fixed step; the limit-aware ones; the linear one
+# along the traces), and the building of its two tables.
+SHARD_PARTS = (
+    "setup_s",
+    "predict_exact_s",
+    "predict_linear_s",
+    "predict_limits_s",
+    "predict_traces_s",
+    "tables_s",
+)
 
 
 class _Timed(Protocol):
@@ -197,12 +222,57 @@ class SelfRunningTask(Protocol):
 
 AnyTask = ShardTask | SelfRunningTask
 
+# A warm-up's timeline: a few steps of each phase [s], a settle window of two steps, and two
+# settle checks after the shortest force phase.
+_WARM_UP_STEPS = {"hold": 3, "force": 6, "release": 3, "settle_window": 2, "move": 4}
+
+
+def warm_up_tasks(tasks: Iterable[AnyTask]) -> list[ShardTask]:
+    """The warm-ups of a campaign's single-arm shards: per controller, a shard of one
+    configuration (the first that does not collide with itself) whose timeline lasts a few
+    steps, which calls every kernel its shards call, so compiles them (see
+    :mod:`harness.campaign.executors`). Its output means nothing and is dropped."""
+    warm_ups: dict[Hashable, ShardTask] = {}
+    for task in tasks:
+        if not isinstance(task, ShardTask) or kernel_key(task) in warm_ups:
+            continue
+        scenario = task.scenario
+        t, steps = scenario.timing, _WARM_UP_STEPS
+        timing = dataclasses.replace(
+            t,
+            hold=steps["hold"] * t.dt,
+            force=steps["force"] * t.dt,
+            force_max=steps["force"] * t.dt + 2 * SETTLE_CHECK_PERIOD,
+            release=steps["release"] * t.dt,
+        )
+        criteria = dataclasses.replace(scenario.criteria, settle_window=steps["settle_window"] * t.dt)
+        trajectory = scenario.trajectory
+        if trajectory is not None:
+            trajectory = dataclasses.replace(trajectory, duration=steps["move"] * t.dt)
+        free = np.flatnonzero(~task.self_collision)
+        k = int(free[0]) if len(free) else 0
+        config = task.shard.first_config + k
+        warm_ups[kernel_key(task)] = ShardTask(
+            scenario=dataclasses.replace(scenario, timing=timing, criteria=criteria, trajectory=trajectory),
+            shard=Shard(task.shard.controller_index, config, config + 1),
+            q_star=task.q_star[k : k + 1],
+            self_collision=task.self_collision[k : k + 1],
+        )
+    return list(warm_ups.values())
+
+
+def kernel_key(task: AnyTask) -> Hashable:
+    """What decides which kernels a task compiles: a single-arm shard's controller (the robot,
+    the plant and the timeline are the campaign's); None for another kind of task."""
+    return task.shard.controller_index if isinstance(task, ShardTask) else None
+
 
 def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     """Simulate a shard's episodes and predict their deviations; return its two tables."""
     if not isinstance(task, ShardTask):
         return task.run(nthread)
-    start = time.perf_counter()
+    started, start, cpu_start = time.time(), time.perf_counter(), time.process_time()
+    watch = Stopwatch()
     scenario, shard = task.scenario, task.shard
     spec = scenario.controllers[shard.controller_index]
     controller = spec.build()
@@ -218,18 +288,18 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     collision_free = ~task.self_collision[local]
 
     # The exact prediction needs nothing the simulation computes: it is made before it.
-    predict_start = time.perf_counter()
+    watch.lap("setup_s")
     exact = predict_shard_exact(
         scenario, spec.build(), np.where(collision_free[:, None], q_star, np.nan), force_world
     )
-    predict_exact_s = time.perf_counter() - predict_start
+    watch.lap("predict_exact_s")
 
     timeline = timeline_of(scenario)
     ids = episode_ids(scenario, shard.controller_index, config_ids, force_index)
     simulate_start = time.perf_counter()
-    # Every episode is simulated, the self-colliding ones too (and then discarded): the batch
-    # size is then the shard's alone, so a worker steps batches of at most two sizes (full
-    # shards and the campaign's last, shorter one), each built once.
+    # The self-colliding episodes keep their place in the batch, but are not stepped: the
+    # batch size is then the shard's alone, so a worker steps batches of at most two sizes
+    # (full shards and the campaign's last, shorter one), each built once.
     results = simulate_episodes(
         _mujoco_model(scenario.robot, scenario.timing.dt, scenario.plant.stops),
         controller,
@@ -244,7 +314,10 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         plant=scenario.plant,
         noise_seeds=noise_seeds(scenario, ids),
         start=start_configurations(scenario, len(local)),
+        skip=~collision_free,
+        stopwatch=watch,
     )
+    watch.lap("bookkeeping_s")
     simulate_s = time.perf_counter() - simulate_start
     n = len(local)
     status = np.where(collision_free, results.status, np.int8(Status.self_collision)).astype(np.int8)
@@ -261,11 +334,11 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         controller, dynamics, np.where(collision_free[:, None], results.q_fixed, np.nan), force_world
     )
     norm_sim = np.linalg.norm(dev_sim, axis=1)
-    limits_start = time.perf_counter()
+    watch.lap("predict_linear_s")
     limit_columns = episode_limit_columns(
         scenario, spec.build(), q_star, force_world, q_final, dev_sim, exact, pred_apriori
     )
-    predict_limits_s = time.perf_counter() - limits_start
+    watch.lap("predict_limits_s")
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
     episodes = pa.table(
         {
@@ -303,19 +376,20 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
         timeline,
         results.trace_dev[collision_free],
         results.trace_q[collision_free],
+        watch,
     )
     counts = {s.name: int((status == s).sum()) for s in Status}
+    watch.lap("tables_s")
     return ShardOutput(
         name=task.name,
         episodes=episodes,
         traces=traces,
         status_counts=counts,
         wall_s=time.perf_counter() - start,
-        timings={
-            "simulate_s": simulate_s,
-            "predict_exact_s": predict_exact_s,
-            "predict_limits_s": predict_limits_s,
-        },
+        timings={part: watch.seconds.get(part, 0.0) for part in (*SHARD_PARTS, *LOOP_PARTS)}
+        | {"simulate_s": simulate_s, "cpu_s": time.process_time() - cpu_start},
+        started=started,
+        worker_pid=os.getpid(),
     )
 
 
@@ -415,18 +489,22 @@ def _trace_table(
     timeline: Timeline,
     trace_dev: np.ndarray,
     trace_q: np.ndarray,
+    watch: Stopwatch,
 ) -> pa.Table:
     """Long table of the recorded samples: simulated and online-predicted deviations.
 
     The prediction at a sample is H(q(t)) f(t), with f(t) the force acting then (zero before
-    the step and after the release); ``err`` is ‖ε̂(t)‖ - ‖ε_s(t)‖ [m].
+    the step and after the release); ``err`` is ‖ε̂(t)‖ - ‖ε_s(t)‖ [m]. The prediction's
+    time goes to ``predict_traces_s`` of ``watch``.
     """
     n, n_samples = trace_dev.shape[:2]
     on = timeline.sample_force_on
     pred = np.zeros((n, n_samples, 3))
     q_on = trace_q[:, on].reshape(-1, trace_q.shape[2])
     f_on = np.repeat(force_world, on.sum(), axis=0)
+    watch.lap("tables_s")
     pred[:, on] = predict_deviation(controller, dynamics, q_on, f_on).reshape(n, -1, 3)
+    watch.lap("predict_traces_s")
     return trace_samples(ids, timeline, trace_dev, pred)
 
 

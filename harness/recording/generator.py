@@ -37,8 +37,9 @@ from harness.recording.measurement import ToolKinematics
 from harness.recording.schema import JOINTS, WRENCH
 from harness.recording.writers import TOPICS, RecordingWriter
 from harness.robot.model import load_robot
-from harness.simulation.episodes import Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
+from harness.simulation.lockstep import Timeline
 
 RECORDING_TOML = "RECORDING.toml"
 TRUTH = "truth.parquet"

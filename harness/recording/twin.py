@@ -22,7 +22,8 @@ import numpy as np
 
 from controllers import Controller
 from harness.robot.model import Robot
-from harness.simulation.episodes import Status, Timeline, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM, Plant
 
 HOLD_S = 0.1  # [s] at rest before the force

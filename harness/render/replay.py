@@ -34,7 +34,7 @@ from harness.campaign import store
 from harness.campaign.scenario import Scenario, load_campaign_scenario, read_toml
 from harness.campaign.shard import timeline_of
 from harness.errors import HarnessError
-from harness.simulation.episodes import Timeline
+from harness.simulation.lockstep import Timeline
 
 SINGLE_ARM_KIND = "single_arm"
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent.parent / "scenarios"

@@ -14,7 +14,8 @@ from harness.render import scene_model
 from harness.render.replay import CampaignSource, Replay, peak_sample
 from harness.robot.collision import SelfCollisionChecker
 from harness.robot.model import TCP_SITE, load_robot
-from harness.simulation.episodes import EpisodeResults, Status, simulate_episodes
+from harness.simulation.episodes import simulate_episodes
+from harness.simulation.lockstep import EpisodeResults, Status
 
 _ERRORS = ("err_online", "err_apriori", "err_exact")
 

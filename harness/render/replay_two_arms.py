@@ -18,7 +18,7 @@ from harness.campaign.two_arm_shard import ArmLaws
 from harness.render import scene_model
 from harness.render.replay import CampaignSource, Replay, peak_sample
 from harness.robot.two_arms import HOOK_SITE, TOOL_SITES, TwoArmScene, load_scene, quat_wxyz
-from harness.simulation.episodes import Status
+from harness.simulation.lockstep import Status
 from harness.simulation.two_arms import TwoArmResults, simulate_two_arm_episodes
 
 _ERRORS = ("err_6d", "err_6d_apriori", "err_eq22")

@@ -57,7 +57,7 @@ from harness.robot.rigid_body import RigidBodyModel
 from harness.robot.scene import OBJECT, Scene, end_site
 from harness.simulation.chain_plant import ChainPlant, chain_plant_model
 from harness.simulation.chain_results import ChainResults
-from harness.simulation.episodes import Status, Timeline, run_lockstep, step_batch
+from harness.simulation.lockstep import Status, Timeline, run_lockstep, step_batch
 from harness.simulation.plant import Plant, plant_model
 from harness.simulation.plant_loop import PlantLoop
 from harness.simulation.trajectory import JointMove
@@ -228,7 +228,8 @@ class ChainDriver:
         """What each controller reads at this step: the plant's state, or a single arm's loop's
         view of it (noisy, filtered, delayed, or its own model's dynamics)."""
         if self._loop is not None:
-            view, q, v = self._loop.measure(self._step, self._kin[0], ids)
+            q_now, v_now = np.ascontiguousarray(self._q[0]), np.ascontiguousarray(self._v[0])
+            view, q, v = self._loop.measure(self._step, self._kin[0], q_now, v_now, ids)
             self._views, self._q_ctrl, self._v_ctrl = (view,), (q,), (v,)
         else:
             self._views = self._kin

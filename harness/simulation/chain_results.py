@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.simulation.episodes import EpisodeResults
+from harness.simulation.lockstep import EpisodeResults
 
 
 @dataclass(frozen=True)
