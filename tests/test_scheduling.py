@@ -29,7 +29,7 @@ from tests.conftest import SMALL_SCENARIO, write_scenario
 def _tasks(tmp_path, n_configs=6, shard_configs=2):
     """The small scenario's shard tasks, two controllers, forces held until still."""
     text = SMALL_SCENARIO.replace("n_configs = 3", f"n_configs = {n_configs}")
-    text = text.replace("force = 1.0", "force = 1.0\nforce_max = 3.0")
+    text = text.replace("force_max = 1.0", "force_max = 3.0")
     scenario = load_scenario(write_scenario(tmp_path, text))
     return scenario, shard_tasks(scenario, plan_campaign(scenario, shard_configs))
 
