@@ -19,6 +19,7 @@ from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import ControllerSpec, load_scenario
 from harness.prediction.compliance import FORCE, POSE, WRENCH, numerical_compliance
+from harness.prediction.exact import predict_exact
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE
@@ -144,7 +145,22 @@ def test_declared_compliance_is_the_one_its_law_implies(name, panda, pin_dynamic
         POSE: (controller.pose_compliance(M, J), numerical),
     }
     if all(formula is None for formula, _ in declared.values()):
-        pytest.skip(f"{name} declares no compliance: the harness computes it from its law")
+        # No formula to compare with: the computed compliance is checked against the exact
+        # equilibrium instead, the central difference of its solved rests under ±0.1 N along
+        # each axis (second-order terms cancel; what is left is third order and the solver's
+        # tolerance, far below 1e-6 of the deviation).
+        f = 0.1
+        forces = np.kron(np.eye(3), [[f], [-f]]).reshape(6, 3)
+        rows = np.repeat(np.arange(len(q_star)), 6)
+        exact = predict_exact(
+            controller, pin_dynamics.kinematics, q_star[rows], np.tile(forces, (len(q_star), 1)), dt=None
+        )
+        assert exact.converged.all()
+        dev = exact.dev_world.reshape(len(q_star), 3, 2, 3)  # [config, axis, sign, deviation]
+        H_exact = ((dev[:, :, 0] - dev[:, :, 1]) / (2 * f)).transpose(0, 2, 1)
+        scale = np.abs(H_exact).max(axis=(1, 2), keepdims=True)
+        assert np.abs(numerical[:, :3, :3] - H_exact).max() / scale.min() < 1e-6
+        return
     for load, (formula, computed) in declared.items():
         if formula is None:
             continue
