@@ -53,7 +53,7 @@ WHOLES = ("wall_s", "simulate_s", "cpu_s")  # a shard's timers that are not one 
 
 
 @pytest.fixture
-def benchmark(monkeypatch, capsys):
+def bench_script(monkeypatch, capsys):
     """Run a benchmark script's ``main`` here, from the repository root; its JSON output."""
     monkeypatch.chdir(ROOT)
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
@@ -66,12 +66,12 @@ def benchmark(monkeypatch, capsys):
     return run
 
 
-def test_step_cost_ratios_are_those_of_its_times(benchmark):
+def test_step_cost_ratios_are_those_of_its_times(bench_script):
     """step_cost.py: every controller's controlled cost, the bare and naive ones. Each ratio
     is a controlled time over the bare time measured just before it: with one repetition,
     the bare times these imply are the very ones whose median is reported; the naive Python
     loop (several MuJoCo calls and NumPy per step) costs microseconds on any machine."""
-    figures = benchmark(
+    figures = bench_script(
         "step_cost.py", "--nsim", "4", "--steps", "30", "--repeat", "1", "--naive-episodes", "1"
     )
     controlled = figures["controlled_us_per_env_step"]
@@ -89,14 +89,14 @@ def test_step_cost_ratios_are_those_of_its_times(benchmark):
     ]
 
 
-def test_campaign_cost_floor_comes_from_the_campaigns_own_steps(benchmark, tmp_path):
+def test_campaign_cost_floor_comes_from_the_campaigns_own_steps(bench_script, tmp_path):
     """campaign_cost.py runs run-campaign to completion; its floor is the episodes' steps
     (known here: every episode ok, a fixed force phase) times the bare step it measured, and
     the campaign, interpreter and imports included, costs more than that floor; the memory
     of the whole tree is at least that of its main process, a Python with MuJoCo loaded."""
     out = tmp_path / "out"
     scenario = write_scenario(tmp_path, FIXED_STEP_SCENARIO)
-    figures = benchmark(
+    figures = bench_script(
         "campaign_cost.py", str(scenario), "--out", str(out), "--workers", "1", "--bare-repeat", "1"
     )
     assert figures["returncode"] == 0 and (out / "summary.json").is_file()
@@ -109,14 +109,14 @@ def test_campaign_cost_floor_comes_from_the_campaigns_own_steps(benchmark, tmp_p
     assert figures["peak_rss_mb"] >= figures["peak_main_rss_mb"] > 50 and figures["peak_pss_mb"] > 50
 
 
-def test_campaign_profile_parts_add_up_to_the_campaign(benchmark, tmp_path):
+def test_campaign_profile_parts_add_up_to_the_campaign(bench_script, tmp_path):
     """campaign_profile.py: the parts' seconds add up to workers × wall time (the last part,
     ``other``, is what is left, and close to nothing), every share is a fraction, the
     MuJoCo step and the control laws took time, and the floor is the episodes' steps times
     the bare step."""
     scenario = write_scenario(tmp_path, FIXED_STEP_SCENARIO)
     shards = tmp_path / "shards.json"
-    figures = benchmark(
+    figures = bench_script(
         "campaign_profile.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1",
         "--bare-repeat", "1", "--shards", str(shards),
     )  # fmt: skip
@@ -132,10 +132,10 @@ def test_campaign_profile_parts_add_up_to_the_campaign(benchmark, tmp_path):
     assert parts <= shard["wall_s"]
 
 
-def test_polytope_cost_total_is_the_sum_of_its_parts(benchmark):
+def test_polytope_cost_total_is_the_sum_of_its_parts(bench_script):
     """polytope_cost.py: with one repetition, the total is Pinocchio's, the compliances' and
     the polytopes' times added; every controller's box-over-axis step ratio is there."""
-    figures = benchmark(
+    figures = bench_script(
         "polytope_cost.py", "--configs", "20", "--repeat", "1", "--nsim", "4", "--steps", "10"
     )
     parts = figures["pinocchio_s"] + figures["compliance_s"] + figures["polytopes_s"]
@@ -148,12 +148,12 @@ def test_polytope_cost_total_is_the_sum_of_its_parts(benchmark):
     )
 
 
-def test_predictor_cost_shares_are_fractions_of_consistent_sums(benchmark, tmp_path):
+def test_predictor_cost_shares_are_fractions_of_consistent_sums(bench_script, tmp_path):
     """predictor_cost.py: per controller, the predictor's and the simulation's times lie
     within their shards' (they are parts of them), the totals are the controllers' sums, and
     each share is the quotient of two of them."""
     scenario = write_scenario(tmp_path)
-    figures = benchmark("predictor_cost.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1")
+    figures = bench_script("predictor_cost.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1")
     controllers = figures["controllers"]
     assert set(controllers) == {"cartesian_ct", "jacobian_transpose"}
     for entry in controllers.values():
@@ -167,21 +167,21 @@ def test_predictor_cost_shares_are_fractions_of_consistent_sums(benchmark, tmp_p
         assert figures["all"][key] == pytest.approx(sum(e[key] for e in controllers.values()), abs=2e-3)
 
 
-def test_qp_cost_solvers_agree_on_the_same_qps(benchmark):
+def test_qp_cost_solvers_agree_on_the_same_qps(bench_script):
     """qp_cost.py times cartesian_qp's law and proxsuite on the same QPs; the two solutions
     agree within proxsuite's tolerance along the weakly regularised null space (2 rad/s² on
     the README's 768 QPs; a wrong QP would be off by the task's accelerations, 1e2–1e4)."""
-    figures = benchmark("qp_cost.py", "--nsim", "8", "--prox-nsim", "4", "--repeat", "1")
+    figures = bench_script("qp_cost.py", "--nsim", "8", "--prox-nsim", "4", "--repeat", "1")
     assert set(figures["law_us"]) == {"far", "cartesian_ct_far", "near"}
     for case in ("far", "near"):
         assert set(figures["proxsuite_us"][case]) == {"cold", "warm", "batch"}
     assert 0 <= figures["max_disagreement"] < 10.0
 
 
-def test_plant_cost_reports_each_effect_with_its_settings(benchmark):
+def test_plant_cost_reports_each_effect_with_its_settings(bench_script):
     """plant_cost.py: a ratio per controller and effect, and each effect's plant settings as
     a scenario would resolve them."""
-    figures = benchmark(
+    figures = bench_script(
         "plant_cost.py", "--nsim", "4", "--steps", "24", "--repeat", "1", "--controllers", "joint_ct",
         "--effects", "coulomb,joint_noise,physics_substeps",
     )  # fmt: skip
@@ -191,7 +191,7 @@ def test_plant_cost_reports_each_effect_with_its_settings(benchmark):
     assert figures["effects"]["physics_substeps"]["physics_substeps"] == 2
 
 
-def test_read_datasets_three_libraries_agree_on_a_campaign(benchmark, tmp_path):
+def test_read_datasets_three_libraries_agree_on_a_campaign(bench_script, tmp_path):
     """read_datasets.py: pandas, DuckDB and polars read the same rows and compute the same
     counts and medians from a campaign's Parquet folders (the ``bench`` extra)."""
     pytest.importorskip("duckdb")
@@ -201,6 +201,6 @@ def test_read_datasets_three_libraries_agree_on_a_campaign(benchmark, tmp_path):
 
     out = tmp_path / "out"
     run_campaign(load_scenario(write_scenario(tmp_path, FIXED_STEP_SCENARIO)), out, workers=1)
-    figures = benchmark("read_datasets.py", str(out))
+    figures = bench_script("read_datasets.py", str(out))
     assert figures["agree"] and figures["pandas"]["episodes"] == 2
     assert figures["duckdb"]["by_status"] == {"joint_ct/ok": 2}
