@@ -67,6 +67,7 @@ nav:
       - Sensitivity to each imperfection: sensitivity.md
   - Performance:
       - Measured costs: costs.md
+      - A campaign against the simulator's floor: performance.md
       - Benchmarks: benchmarks.md
   - API reference:
       - Controllers: reference/controllers.md

@@ -42,8 +42,7 @@ from controllers.base import (
     critical_damping,
     critical_damping_full,
 )
-from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
-from harness.simulation.small_linalg import (
+from harness.numerics.small_linalg import (
     cholesky,
     cholesky_solve,
     cholesky_solve_columns,
@@ -51,6 +50,7 @@ from harness.simulation.small_linalg import (
     kernel_cache,
     pose_error,
 )
+from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 
 
 class CartesianComputedTorque(Controller):

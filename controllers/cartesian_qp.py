@@ -35,7 +35,7 @@ Constraints, as linear inequalities on u (so on τ):
   joint past its limit: the plant's stops (``[plant] joint_limits = "stop"``) hold it then;
 - torque limits, the URDF's effort limits (87 N·m on the Panda's joints 1-4, 12 N·m on 5-7).
 
-The QP is solved by :func:`harness.simulation.small_qp.solve_qp` (dual active set, warm
+The QP is solved by :func:`harness.numerics.small_qp.solve_qp` (dual active set, warm
 started from the previous step's active set) inside one compiled loop over the simulations:
 most steps, with no limit near, cost one Cholesky factor. ``benchmarks/qp_cost.py`` compares it
 with proxsuite. A QP without solution (limits that contradict each other) marks the simulation
@@ -53,10 +53,7 @@ import numpy as np
 
 from controllers.base import JOINT, SCALAR, Gain, Reference
 from controllers.cartesian_ct import CartesianComputedTorque
-from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
-from harness.robot.kinematics import pose_error as pose_error_numpy
-from harness.robot.model import JointLimits
-from harness.simulation.small_linalg import (
+from harness.numerics.small_linalg import (
     cholesky,
     cholesky_solve,
     cholesky_solve_columns,
@@ -64,7 +61,10 @@ from harness.simulation.small_linalg import (
     kernel_cache,
     pose_error,
 )
-from harness.simulation.small_qp import QP_OPTIMAL, solve_qp
+from harness.numerics.small_qp import QP_OPTIMAL, solve_qp
+from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
+from harness.robot.kinematics import pose_error as pose_error_numpy
+from harness.robot.model import JointLimits
 
 QP_TOLERANCE = 1e-9  # [rad/s² or N·m] largest constraint violation the solver accepts
 QP_MAX_ITER = 100

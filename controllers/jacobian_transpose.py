@@ -26,8 +26,8 @@ import numpy as np
 
 from controllers.base import JOINT, NO_VECTORS, TASK, TASK_DIM, Controller, Gain, ToolPoseTarget
 from controllers.cartesian_ct import row_parts
+from harness.numerics.small_linalg import cholesky, cholesky_solve, jit, kernel_cache, pose_error
 from harness.robot.kinematics import GRAVITY, MASS_MATRIX, TWIST, BatchKinematics
-from harness.simulation.small_linalg import cholesky, cholesky_solve, jit, kernel_cache, pose_error
 
 
 class JacobianTranspose(Controller):

@@ -19,8 +19,8 @@ from typing import ClassVar
 import numpy as np
 
 from controllers.base import JOINT, NO_VECTORS, Controller, Gain, critical_damping
+from harness.numerics.small_linalg import jit, kernel_cache
 from harness.robot.kinematics import BIAS, MASS_MATRIX, BatchKinematics
-from harness.simulation.small_linalg import jit, kernel_cache
 
 
 class JointComputedTorque(Controller):

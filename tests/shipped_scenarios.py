@@ -159,8 +159,8 @@ def run(path: Path, out_dir: Path, *, report: bool = True, every_sweep_key: bool
     Raises:
         AssertionError: a command exited with another status than 0.
     """
-    from harness.analysis import report as campaign_report
-    from harness.cli import run_campaign_main
+    from harness.cli import report as campaign_report
+    from harness.cli.campaign import run_campaign_main
 
     shrunk = out_dir.with_suffix(".toml")
     shrunk.parent.mkdir(parents=True, exist_ok=True)

@@ -15,9 +15,9 @@ from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.campaign.sweep import run_sweep, sweep_table
-from harness.cli import run_campaign_main
+from harness.cli.campaign import run_campaign_main
+from harness.cli.polytope import main as polytope_main
 from harness.errors import OutputError
-from harness.polytope_cli import main as polytope_main
 from harness.robot.catalog import shipped_files
 from tests.conftest import write_scenario
 

@@ -153,7 +153,9 @@ def test_predictor_cost_shares_are_fractions_of_consistent_sums(bench_script, tm
     within their shards' (they are parts of them), the totals are the controllers' sums, and
     each share is the quotient of two of them."""
     scenario = write_scenario(tmp_path)
-    figures = bench_script("predictor_cost.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1")
+    figures = bench_script(
+        "predictor_cost.py", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1"
+    )
     controllers = figures["controllers"]
     assert set(controllers) == {"cartesian_ct", "jacobian_transpose"}
     for entry in controllers.values():

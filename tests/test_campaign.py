@@ -14,7 +14,7 @@ from harness.analysis import statistics
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
-from harness.cli import run_campaign_main
+from harness.cli.campaign import run_campaign_main
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, read_dataset, write_scenario
 
 

@@ -9,13 +9,12 @@ import json
 import numpy as np
 import pytest
 
-from harness.analysis import fig1, regression, report
-from harness.cli import run_campaign_main
-from harness.command_line import ArgumentParser, parse_numbers
+from harness.cli import fig1, iso_cube, regression, report
+from harness.cli.campaign import run_campaign_main
+from harness.cli.command_line import ArgumentParser, parse_numbers
+from harness.cli.polytope import main as polytope_main
+from harness.cli.polytope import parse_request
 from harness.errors import CommandLineError
-from harness.polytope_cli import main as polytope_main
-from harness.polytope_cli import parse_request
-from harness.robot import iso_cube
 
 # The paper's Fig. 1 second configuration: every joint but the last two negative.
 Q2 = "-2.21,-1.64,-0.35,-1.81,-1.64,1.67,0.95"

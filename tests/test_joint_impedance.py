@@ -26,8 +26,8 @@ from controllers.registry import import_path
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
-from harness.cli import run_campaign_main
-from harness.polytope_cli import main as polytope_main
+from harness.cli.campaign import run_campaign_main
+from harness.cli.polytope import main as polytope_main
 from harness.prediction.compliance import numerical_compliance
 from harness.prediction.exact import predict_exact
 from harness.prediction.gains import gains_for_tolerance, joint_gains

@@ -8,9 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from harness.analysis import fig1
+from harness.analysis.fig1 import fig1_panels
 from harness.campaign.scenario import load_scenario
-from harness.polytope_cli import main
+from harness.cli import fig1
+from harness.cli.polytope import main
 from harness.prediction.polytopes import Box
 from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario
 
@@ -275,7 +276,7 @@ def test_paper_fig1(capsys, tmp_path):
     for row in (1, 2):
         jt = panels[(row, "jacobian_transpose")]
         assert jt["volume"] == pytest.approx(8.0) and jt["max_deviation"] == pytest.approx(np.sqrt(3.0))
-    for panel in fig1.fig1_panels():
+    for panel in fig1_panels():
         H = panel.polytope.H[0]
         assert panel.polytope.volume[0] == pytest.approx(8.0 * abs(np.linalg.det(H)), rel=1e-12)
 

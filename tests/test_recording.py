@@ -10,11 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.analysis import regression, report
 from harness.campaign import store
+from harness.cli import regression, report
+from harness.cli.recording import calibrate_main, validate_main
 from harness.recording import kind
 from harness.recording.calibration import base_plant, calibrate
-from harness.recording.cli import calibrate_main, validate_main
 from harness.recording.config import load_recording_spec
 from harness.recording.generator import RECORDING_TOML
 from tests import recordings

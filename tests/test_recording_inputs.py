@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from harness.cli.recording import validate_main
 from harness.recording import kind
-from harness.recording.cli import validate_main
 from harness.recording.config import Segmentation, load_recording_spec
 from harness.recording.schema import JOINTS, WRENCH
 from harness.recording.segmentation import find_steps

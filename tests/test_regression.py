@@ -14,7 +14,8 @@ from harness.analysis import regression, statistics
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
-from harness.cli import SCENARIOS_DIR
+from harness.cli import regression as regression_cli
+from harness.cli.campaign import SCENARIOS_DIR
 from tests.conftest import write_scenario
 
 
@@ -31,7 +32,7 @@ def campaign(tmp_path_factory) -> Path:
 def baseline(campaign: Path, tmp_path: Path) -> Path:
     """A baseline created from the tiny campaign by ``--update``."""
     path = tmp_path / "baseline" / "tiny.json"
-    assert regression.main([str(campaign), "--baseline", str(path), "--update"]) == 0
+    assert regression_cli.main([str(campaign), "--baseline", str(path), "--update"]) == 0
     return path
 
 
@@ -92,7 +93,7 @@ def test_update_creates_a_baseline_the_campaign_then_passes(campaign, baseline, 
     }
     assert set(doc["figures"]) == expected
     capsys.readouterr()
-    assert regression.main([str(campaign), "--baseline", str(baseline)]) == 0
+    assert regression_cli.main([str(campaign), "--baseline", str(baseline)]) == 0
     out = capsys.readouterr().out
     assert all(_line(out, name).endswith(" ok") for name in expected)
 
@@ -107,7 +108,7 @@ def test_errors_inflated_beyond_tolerance_fail_naming_the_figure(campaign, basel
     shift) and the other axis still ok."""
     shift = 5 * _tolerance(baseline, "cartesian_ct.x.online.median")
     tampered = _inflated(campaign, tmp_path, shift)
-    assert regression.main([str(tampered), "--baseline", str(baseline)]) == 1
+    assert regression_cli.main([str(tampered), "--baseline", str(baseline)]) == 1
     out = capsys.readouterr().out
     assert _line(out, "cartesian_ct.x.online.median").endswith("REGRESSED")
     assert _line(out, "cartesian_ct.x.online.iqr").endswith(" ok")
@@ -118,7 +119,7 @@ def test_errors_inflated_beyond_tolerance_fail_naming_the_figure(campaign, basel
 def test_a_change_within_tolerance_passes(campaign, baseline, tmp_path):
     """A shift of the same errors by a tenth of the tolerance passes."""
     shift = 0.1 * _tolerance(baseline, "cartesian_ct.x.online.median")
-    assert regression.main([str(_inflated(campaign, tmp_path, shift)), "--baseline", str(baseline)]) == 0
+    assert regression_cli.main([str(_inflated(campaign, tmp_path, shift)), "--baseline", str(baseline)]) == 0
 
 
 @pytest.mark.parametrize(
@@ -135,7 +136,7 @@ def test_kept_counts_may_rise_but_not_drop_beyond_tolerance(
         summary["controllers"]["cartesian_ct"]["kept_configs"] += delta
 
     _edit_json(out_dir / store.SUMMARY, shift)
-    assert regression.main([str(out_dir), "--baseline", str(baseline)]) == code
+    assert regression_cli.main([str(out_dir), "--baseline", str(baseline)]) == code
     assert status in _line(capsys.readouterr().out, "cartesian_ct.kept_configs")
 
 
@@ -204,7 +205,7 @@ def test_unusable_input_exits_2_with_one_line_naming_the_file(
     problem, no traceback."""
     out_dir, path, named, problem = situation(campaign, tmp_path, baseline)
     capsys.readouterr()
-    assert regression.main([str(out_dir), "--baseline", str(path)]) == 2
+    assert regression_cli.main([str(out_dir), "--baseline", str(path)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert err.startswith("check-regression: error: ")
@@ -219,7 +220,7 @@ def test_update_keeps_tolerances_and_refreshes_values(campaign, baseline):
         doc["figures"]["cartesian_ct.x.apriori.iqr"] = {"value": 1.0, "tolerance": 0.123}
 
     _edit_json(baseline, edit)
-    assert regression.main([str(campaign), "--baseline", str(baseline), "--update"]) == 0
+    assert regression_cli.main([str(campaign), "--baseline", str(baseline), "--update"]) == 0
     figure = json.loads(baseline.read_text())["figures"]["cartesian_ct.x.apriori.iqr"]
     summary = store.read_json(campaign / store.SUMMARY)
     assert figure["tolerance"] == 0.123
@@ -230,7 +231,7 @@ def test_update_refuses_to_overwrite_another_scenarios_baseline(campaign, baseli
     """``--update`` with a baseline of another scenario exits 2 and leaves the file as it was."""
     _edit_json(baseline, lambda doc: doc.update(scenario="smoke"))
     before = baseline.read_text()
-    assert regression.main([str(campaign), "--baseline", str(baseline), "--update"]) == 2
+    assert regression_cli.main([str(campaign), "--baseline", str(baseline), "--update"]) == 2
     assert "smoke" in capsys.readouterr().err and baseline.read_text() == before
 
 

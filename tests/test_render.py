@@ -26,8 +26,8 @@ from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_campaign_scenario, load_scenario
+from harness.cli.render import main as render_main
 from harness.render import backend, camera, video
-from harness.render.cli import main as render_main
 from harness.render.film import EpisodeFilm, View, frame_samples, magnification, nice
 from harness.render.kinds import replay_episodes
 from harness.render.renderer import Renderer
@@ -248,7 +248,7 @@ def test_a_two_arm_episode_shows_both_arms_and_the_object(renderer_ok, two_arm_c
 def test_deviation_polytope_render_draws_the_polytope_at_the_tool(renderer_ok, tmp_path):
     """``deviation-polytope --render`` writes one picture per controller, with the
     polytope's orange faces around where the tool point projects."""
-    from harness.polytope_cli import main as polytope_main
+    from harness.cli.polytope import main as polytope_main
 
     path = tmp_path / "polytope.png"
     q = "1.91,1.08,-0.13,-1.18,0.03,2.19,1.87"
@@ -337,7 +337,7 @@ def _run(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
     )
 
 
-RENDER = "import sys; from harness.render.cli import main; sys.exit(main(sys.argv[1:]))"
+RENDER = "import sys; from harness.cli.render import main; sys.exit(main(sys.argv[1:]))"
 
 
 def test_without_a_renderer_commands_say_so_in_one_line(arm_campaign, tmp_path):
@@ -364,7 +364,7 @@ def test_without_a_renderer_commands_say_so_in_one_line(arm_campaign, tmp_path):
     )
     assert (done.returncode, done.stderr.count("\n")) == (2, 1) or (done.returncode == 0 and path.exists())
     assert "Traceback" not in done.stderr
-    polytope = "import sys; from harness.polytope_cli import main; sys.exit(main(sys.argv[1:]))"
+    polytope = "import sys; from harness.cli.polytope import main; sys.exit(main(sys.argv[1:]))"
     argv = [
         "--controller",
         "cartesian_ct",
@@ -375,7 +375,7 @@ def test_without_a_renderer_commands_say_so_in_one_line(arm_campaign, tmp_path):
     ]
     done = _run([polytope, *argv, "--render", str(tmp_path / "p.png")], {"MUJOCO_GL": "off"})
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "switched off" in done.stderr
-    page = "import sys; from harness.analysis.report import main; sys.exit(main(sys.argv[1:]))"
+    page = "import sys; from harness.cli.report import main; sys.exit(main(sys.argv[1:]))"
     done = _run([page, str(out), "--scenario", str(scenario)], {"MUJOCO_GL": "off"})
     assert done.returncode == 0, done.stderr
     text = (out / "report" / "index.html").read_text()
@@ -389,7 +389,7 @@ def test_a_campaign_never_touches_opengl(tmp_path):
     argv = [str(scenario), "--out", str(tmp_path / "out"), "--workers", "1"]
     code = f"""
         import sys
-        from harness.cli import run_campaign_main
+        from harness.cli.campaign import run_campaign_main
         assert run_campaign_main({argv!r}) == 0
         loaded = [m for m in sys.modules if m.startswith(("OpenGL", "harness.render", "mujoco.egl"))]
         assert not loaded, loaded

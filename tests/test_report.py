@@ -18,7 +18,8 @@ from harness.analysis.figures import si_length
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
-from harness.cli import PAPER_STATIC
+from harness.cli import report as report_cli
+from harness.paper import PAPER_STATIC
 from tests.conftest import write_scenario
 
 SECTIONS = (
@@ -66,7 +67,7 @@ def page(campaign: Path) -> tuple[Path, str, str]:
     and what ``main`` printed."""
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        assert report.main([str(campaign)]) == 0
+        assert report_cli.main([str(campaign)]) == 0
     index = campaign / report.REPORT_DIR / report.INDEX
     return index, index.read_text(encoding="utf-8"), printed.getvalue()
 
@@ -159,7 +160,7 @@ def test_unusable_campaign_exits_2_naming_the_file(campaign, tmp_path, capsys, a
     elif action == "garble":
         victim = next(path.glob("*.parquet")) if path.is_dir() else path
         victim.write_bytes(b"not a campaign file")
-    assert report.main([str(out)]) == 2
+    assert report_cli.main([str(out)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert err.startswith("campaign-report: error: ") and str(path) in err

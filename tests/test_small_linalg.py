@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.numerics.small_linalg import cholesky, cholesky_solve, cholesky_solve_columns, jit, pose_error
 from harness.robot.kinematics import pose_error as pose_error_numpy
-from harness.simulation.small_linalg import cholesky, cholesky_solve, cholesky_solve_columns, jit, pose_error
 
 
 @jit

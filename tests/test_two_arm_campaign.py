@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.analysis.report import main as report_main
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_campaign_scenario, load_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
-from harness.cli import run_campaign_main
+from harness.cli.campaign import run_campaign_main
+from harness.cli.report import main as report_main
 from harness.errors import ScenarioError
 from tests.conftest import write_scenario
 
@@ -290,7 +290,7 @@ def test_two_arm_cost_benchmark_runs(tmp_path):
 
 def test_the_regression_gate_says_it_covers_single_arm_campaigns(campaign, capsys):
     """check-regression on a two-arm campaign stops with one line saying what it covers."""
-    from harness.analysis.regression import main as regression_main
+    from harness.cli.regression import main as regression_main
 
     _, out = campaign
     assert regression_main([str(out)]) == 2

@@ -1,4 +1,4 @@
-"""``paper-fig1``: the paper's Fig. 1, deviation polytopes of the three controllers at its two
+"""The paper's Fig. 1 (``paper-fig1``), deviation polytopes of the three controllers at its two
 configurations, redrawn from this harness's Panda and predictions.
 
 The paper (section IV-A): a unit cube of input forces, joint gains K_Pq = diag(1, ..., 7) for
@@ -15,15 +15,12 @@ largest deviation) and prints the same figures, or one JSON object with ``--json
 
 from __future__ import annotations
 
-import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from controllers import CONTROLLERS
-from harness.command_line import ArgumentParser
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Box, Zonotopes, zonotopes
 from harness.robot.model import load_robot
@@ -85,54 +82,3 @@ def fig1_panels() -> list[Fig1Panel]:
             assert H is not None  # the paper's three controllers have their formulas
             panels.append(Fig1Panel(row, name, gains["kp"], zonotopes(H, FORCE_BOX)))
     return panels
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``paper-fig1 [--out FILE.png] [--json]``."""
-    from harness.analysis.polytope_figures import Panel, polytope_grid_figure
-
-    parser = ArgumentParser(
-        prog="paper-fig1",
-        description="Redraw the paper's Fig. 1 (deviation polytopes for a unit force cube, two "
-        "configurations, three controllers) and print each panel's volume and largest deviation.",
-    )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="PNG to write (default: %(default)s)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    args = parser.parse_args(argv)
-    panels = fig1_panels()
-    grid = [
-        [
-            Panel(p.polytope, 0, f"{p.controller}, configuration {row + 1}")
-            for p in panels
-            if p.configuration == row
-        ]
-        for row in range(len(CONFIGURATIONS))
-    ]
-    try:
-        polytope_grid_figure(
-            grid,
-            args.out,
-            suptitle="Deviation polytopes for |f_i| ≤ 1 N: "
-            "K_Pq = diag(1..7), K_Px = diag(1, 2, 3), K_Px = I₃",
-        )
-    except OSError as exc:
-        print(f"paper-fig1: error: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    rows = [p.figures() for p in panels]
-    if args.json:
-        print(json.dumps({"figure": str(args.out), "force_box_n": FORCE_BOX.hi.tolist(), "panels": rows}))
-        return 0
-    print("the paper's Fig. 1: deviation polytopes for forces |f_i| <= 1 N at the Panda's tool point")
-    print(f"{'config':<8}{'controller':<20}{'volume [m³]':>14}{'max ‖ε̂‖ [m]':>15}  direction")
-    for p in panels:
-        norm = float(p.polytope.max_deviation()[0][0])
-        direction = ", ".join(f"{v:+.3f}" for v in p.polytope.max_direction()[0])
-        volume = p.polytope.volume[0]
-        print(f"{p.configuration + 1:<8}{p.controller:<20}{volume:>14.4g}{norm:>15.4g}  [{direction}]")
-    print(f"figure: {args.out}")
-    return 0
-
-
-def entry() -> None:
-    """The ``paper-fig1`` console script."""
-    sys.exit(main())

@@ -24,15 +24,13 @@ Exit status: 0 every figure holds, 1 some regressed (listed), 2 unusable input.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from harness.campaign import store
-from harness.command_line import ArgumentParser
-from harness.errors import HarnessError, RegressionInputError
+from harness.errors import RegressionInputError
 
 BASELINE_DIR = Path(__file__).resolve().parents[2] / "results" / "baseline"
 BASELINE_FORMAT = 1
@@ -301,7 +299,14 @@ def updated_baseline(old: dict[str, Any] | None, campaign: Campaign) -> dict[str
     }
 
 
-def _update(campaign: Campaign, path: Path) -> int:
+def update_baseline(campaign: Campaign, path: Path) -> int:
+    """Write the baseline at ``path`` from ``campaign`` (created, or updated keeping its
+    tolerances) and print what changed; returns 0.
+
+    Raises:
+        RegressionInputError: the baseline at ``path`` belongs to another scenario, or cannot
+            be written.
+    """
     old = None
     if path.exists():
         old = read_baseline(path)
@@ -327,7 +332,13 @@ def _update(campaign: Campaign, path: Path) -> int:
     return 0
 
 
-def _check(campaign: Campaign, path: Path) -> int:
+def check_baseline(campaign: Campaign, path: Path) -> int:
+    """Compare ``campaign`` with the baseline at ``path`` and print the table; 0 when every
+    figure holds, 1 when some regressed.
+
+    Raises:
+        RegressionInputError: the baseline is unusable or of another scenario.
+    """
     baseline = read_baseline(path)
     check_same_scenario(baseline, path, campaign)
     checks = compare(baseline["figures"], campaign.figures)
@@ -342,41 +353,3 @@ def _check(campaign: Campaign, path: Path) -> int:
     tail = f"; changed, not regressions: {', '.join(changed)}" if changed else ""
     print(f"ok: {len(checks)} figures within tolerance of {path}{tail}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``check-regression DIR [--baseline FILE] [--update]``.
-
-    Returns:
-        0 every figure holds (or the baseline was written), 1 some regressed, 2 unusable input.
-    """
-    parser = ArgumentParser(
-        prog="check-regression",
-        description="Compare a campaign's static error statistics and kept counts with a committed "
-        "baseline; exit 0 when all hold, 1 when some regressed, 2 on unusable input.",
-    )
-    parser.add_argument("dir", type=Path, help="a finished campaign's output directory")
-    parser.add_argument(
-        "--baseline",
-        type=Path,
-        default=None,
-        help=f"baseline JSON (default: {BASELINE_DIR}/<scenario name>.json)",
-    )
-    parser.add_argument(
-        "--update",
-        action="store_true",
-        help="write the baseline from DIR (create it if absent), keeping the tolerances it has",
-    )
-    args = parser.parse_args(argv)
-    try:
-        campaign = read_campaign(args.dir)
-        path = args.baseline if args.baseline is not None else BASELINE_DIR / f"{campaign.scenario}.json"
-        return _update(campaign, path) if args.update else _check(campaign, path)
-    except HarnessError as exc:
-        print(f"check-regression: error: {exc}", file=sys.stderr)
-        return 2
-
-
-def entry() -> None:
-    """The ``check-regression`` console script."""
-    sys.exit(main())

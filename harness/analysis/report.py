@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import html
 import math
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -38,17 +37,13 @@ import pyarrow as pa
 from harness.analysis import figures, statistics
 from harness.analysis.report_polytopes import polytope_section
 from harness.analysis.report_robots import robots_section
-from harness.analysis.report_sweep import is_sweep, render_sweep_report
 from harness.analysis.report_table1 import table1_section
 from harness.campaign import store
-from harness.cli import PAPER_CONTROLLER, PAPER_STATIC
-from harness.command_line import ArgumentParser
 from harness.errors import HarnessError, OutputError
+from harness.paper import PAPER_CONTROLLER, PAPER_KEPT, PAPER_STATIC
 
 REPORT_DIR = "report"
 INDEX = "index.html"
-# The paper's section IV-B: configurations kept of those sampled, Cartesian computed torque.
-PAPER_KEPT = (767, 1000)
 EXCLUSION_REASONS = ("self_collision", "joint_limit", "unstable", "not_settled")
 
 _MANIFEST_FIELDS = (
@@ -988,56 +983,3 @@ def is_recording_output(out_dir: Path) -> bool:
     except (OSError, ValueError):
         return False
     return isinstance(manifest, dict) and manifest.get("kind") == "recording"
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``campaign-report DIR``: write ``DIR/report/index.html`` and print its path.
-
-    Returns:
-        0 once written, 2 on unusable input (one line on stderr naming the file).
-    """
-    parser = ArgumentParser(
-        prog="campaign-report",
-        description="Write DIR/report/index.html: the campaign's scenario, exclusions, the paper's Fig. 2, "
-        "static statistics beside the paper's and the static error distributions.",
-    )
-    parser.add_argument("dir", type=Path, help="a campaign's output directory (run-campaign --out)")
-    parser.add_argument("--videos", action="store_true", help="also a video of each robot picture's episode")
-    parser.add_argument(
-        "--scenario",
-        type=Path,
-        help="the scenario file the campaign ran, to replay its robots' episodes "
-        "(default: the shipped one with the manifest's digest)",
-    )
-    args = parser.parse_args(argv)
-    try:
-        if is_recording_output(args.dir):
-            from harness.recording import kind
-
-            print(kind.render_report(args.dir, args.dir / REPORT_DIR))
-            return 0
-        if is_two_arm_campaign(args.dir):
-            from harness.analysis.report_two_arms import render_two_arm_report
-
-            index = render_two_arm_report(
-                args.dir, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
-            )
-            print(index)
-            return 0
-        if is_sweep(args.dir):
-            print(render_sweep_report(args.dir))
-            return 0
-        campaign = load_campaign(args.dir)
-        index = render_report(
-            campaign, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
-        )
-    except HarnessError as exc:
-        print(f"campaign-report: error: {exc}", file=sys.stderr)
-        return 2
-    print(index)
-    return 0
-
-
-def entry() -> None:
-    """The ``campaign-report`` console script."""
-    sys.exit(main())

@@ -18,10 +18,10 @@ import numpy as np
 import pandas as pd
 
 from harness.analysis import figures
-from harness.analysis.table1 import PAPER_OVERALL
 from harness.campaign import store
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
 from harness.errors import HarnessError, OutputError
+from harness.paper import PAPER_OVERALL
 
 _COLORS = ("#1f4e9c", "#d9730d", "#2e8b57", "#8e44ad", "#b03a2e")
 

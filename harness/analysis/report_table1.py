@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 
 from harness.analysis import figures
-from harness.analysis.table1 import PAPER_FORCES_N, PAPER_OVERALL, paper_table1
+from harness.analysis.table1 import paper_table1
+from harness.paper import PAPER_FORCES_N, PAPER_OVERALL
 
 _OVERALL_ROWS = (
     ("per-axis error ε̂ − ε, mean ± std", "per_axis_error_mean", "per_axis_error_std"),

@@ -32,9 +32,9 @@ from harness.analysis import two_arm_figures
 from harness.analysis.figures import si_length
 from harness.analysis.report import PAGE_CSS
 from harness.analysis.report_robots import robots_section
-from harness.analysis.two_arm_statistics import PAPER_COMPENSATION, PAPER_EQ22_ERROR
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
+from harness.paper import PAPER_COMPENSATION, PAPER_EQ22_ERROR
 
 _ARM_NAMES = {"panda": "Franka Pandas", "ur5": "UR5s", "xarm7": "xArm7s", "kinova": "Kinova Jaco 2s"}
 

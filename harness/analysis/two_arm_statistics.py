@@ -19,11 +19,8 @@ from harness.analysis.statistics import describe
 from harness.campaign import store
 from harness.campaign.store import column_matrix
 from harness.campaign.two_arm_scenario import NONE, TwoArmScenario
+from harness.paper import PAPER_COMPENSATION, PAPER_EQ22_ERROR
 
-# The paper's section VI-B [m]: eq. 22's error over 3 configurations x 6 repetitions x the gain
-# pairs, and the compensated deviation's difference to the original, mean ± std.
-PAPER_EQ22_ERROR = (0.12e-3, 0.22e-3)
-PAPER_COMPENSATION = (0.34e-3, 0.03e-3)
 ERRORS = ("err_6d", "err_6d_vector", "err_6d_first_order", "err_6d_apriori", "err_eq22", "err_eq22_apriori")
 
 

@@ -14,5 +14,5 @@ summary, report, regression figures), :mod:`~harness.recording.twin` (the simula
 :mod:`~harness.recording.calibration` (the plant's friction fitted),
 :mod:`~harness.recording.generator` (test recordings, written by
 :mod:`~harness.recording.writers`), :mod:`~harness.recording.report` and
-:mod:`~harness.recording.cli`.
+:mod:`~harness.cli.recording`.
 """

@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from harness.campaign.scenario import ControllerSpec, parse_robot_sections, read_toml
+from harness.campaign.scenario import ControllerSpec, load_scenario, parse_robot_sections, read_toml
 from harness.errors import RobotModelError, ScenarioError
 from harness.recording.schema import JOINTS, POSE, WRENCH
 from harness.robot.model import RobotDescription, load_robot
-from harness.simulation.plant import IDEAL_PLANT, Plant
+from harness.simulation.plant import IDEAL_PLANT, Plant, parse_plant
 
 _TOP = (
     "name",
@@ -422,3 +422,20 @@ class _Reader:
         if not isinstance(value, list) or not value:
             raise self.error("steps.magnitudes_n", "must be a non-empty list of forces [N]")
         return self.numbers(value, "steps.magnitudes_n", len(value), "signed forces [N]")
+
+
+def load_plant_file(path: Path, nv: int, robot: str) -> Any:
+    """The ``[plant]`` table of a TOML file: a file of that table alone, or a scenario (whose
+    ``[plant]`` is taken, the scenario checked whole).
+
+    Raises:
+        ScenarioError: the file or its ``[plant]`` is unusable (the key named).
+    """
+    data = read_toml(path)
+    if "plant" not in data:
+        raise ScenarioError(path, "plant", "is required: the [plant] section of the twin")
+    if set(data) == {"plant"}:
+        if not isinstance(data["plant"], dict):
+            raise ScenarioError(path, "plant", "must be a table")
+        return parse_plant(data["plant"], nv, robot, lambda key, problem: ScenarioError(path, key, problem))
+    return load_scenario(path).plant

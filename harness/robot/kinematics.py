@@ -11,7 +11,7 @@ block of every field, with ``O`` at the subtree centre of mass of the arm's own 
 arms' trees are separate, so the mass matrix is block-diagonal and the block is the arm's own;
 the forces that close a chain (equality constraints) are in none of the fields read here.
 The reading runs in one compiled loop over the simulations
-(:mod:`harness.simulation.small_linalg`), over all of them or over the ones still running.
+(:mod:`harness.numerics.small_linalg`), over all of them or over the ones still running.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.simulation.small_linalg import jit, kernel_cache
+from harness.numerics.small_linalg import jit, kernel_cache
 
 # What a controller may ask the reader for, beyond the tool pose and Jacobian.
 JDOT_QDOT = "jdot_qdot"

@@ -37,8 +37,8 @@ import mujoco
 import numpy as np
 
 from harness.errors import RobotModelError
+from harness.numerics.small_linalg import jit, kernel_cache
 from harness.robot.kinematics import BIAS, GRAVITY, JDOT_QDOT, MASS_MATRIX, NEEDS, TWIST, BatchKinematics
-from harness.simulation.small_linalg import jit, kernel_cache
 
 
 def _quat_matrix(quat: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.simulation.small_linalg import cholesky, cholesky_solve, jit, kernel_cache
+from harness.numerics.small_linalg import cholesky, cholesky_solve, jit, kernel_cache
 
 # Gaz et al. 2019, per joint: φ1 [N·m], φ2 [s/rad], φ3 [rad/s].
 GAZ2019_PHI = np.array(

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.simulation.small_linalg import jit
+from harness.numerics.small_linalg import jit
 
 # Phases of an episode, and the statuses the loop sets (harness.simulation.lockstep's).
 HOLD, FORCE, RELEASE, DONE = 0, 1, 2, 3

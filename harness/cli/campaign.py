@@ -1,4 +1,6 @@
-"""Command-line entry points: ``run-campaign``."""
+"""``run-campaign [SCENARIO] [--out DIR] ...``: run a campaign (or a sweep) and print its table.
+
+``python -m harness.cli`` runs it too."""
 
 from __future__ import annotations
 
@@ -8,18 +10,15 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from harness.command_line import ArgumentParser
+from harness.cli.command_line import ArgumentParser
 from harness.errors import CampaignInterruptedError, HarnessError
+from harness.paper import PAPER_CONTROLLER, PAPER_STATIC
 
 if TYPE_CHECKING:
     from harness.campaign.runner import Progress
 
-SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "paper-random.toml"
-
-# The paper's section IV-B, Cartesian computed torque, 767 of 1000 configurations [µm].
-PAPER_STATIC = {"x": (0.16, 4.61), "y": (0.20, 5.67), "z": (0.10, 3.59)}
-PAPER_CONTROLLER = "cartesian_ct"
 
 
 def _name_width(names: Any) -> int:
@@ -267,7 +266,3 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
 
 def run_campaign_entry() -> None:
     sys.exit(run_campaign_main())
-
-
-if __name__ == "__main__":
-    run_campaign_entry()

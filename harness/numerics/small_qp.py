@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.simulation.small_linalg import cholesky, cholesky_solve, inline
+from harness.numerics.small_linalg import cholesky, cholesky_solve, inline
 
 # Statuses of :func:`solve_qp`.
 QP_OPTIMAL = 0

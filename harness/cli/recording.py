@@ -15,30 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from harness.errors import HarnessError, ScenarioError
+from harness.recording.config import load_plant_file
 
 
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
-
-
-def load_plant_file(path: Path, nv: int, robot: str) -> Any:
-    """The ``[plant]`` table of a TOML file: a file of that table alone, or a scenario (whose
-    ``[plant]`` is taken, the scenario checked whole).
-
-    Raises:
-        ScenarioError: the file or its ``[plant]`` is unusable (the key named).
-    """
-    from harness.campaign.scenario import load_scenario, read_toml
-    from harness.simulation.plant import parse_plant
-
-    data = read_toml(path)
-    if "plant" not in data:
-        raise ScenarioError(path, "plant", "is required: the [plant] section of the twin")
-    if set(data) == {"plant"}:
-        if not isinstance(data["plant"], dict):
-            raise ScenarioError(path, "plant", "must be a table")
-        return parse_plant(data["plant"], nv, robot, lambda key, problem: ScenarioError(path, key, problem))
-    return load_scenario(path).plant
 
 
 def validate_main(argv: list[str] | None = None) -> int:
