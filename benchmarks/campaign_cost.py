@@ -9,12 +9,14 @@ whole process tree), ``peak_pss_mb`` (the largest sum of proportional set sizes 
 library pages counted once, the fair total), ``peak_rss_mb`` (the same with resident set
 sizes, which count the libraries every worker maps again), ``peak_main_rss_mb`` (the
 ``run-campaign`` process alone) and ``peak_worker_rss_mb`` (the largest of any other),
-``simulated_steps``, ``bare_us_per_step``, ``floor_s`` (steps × bare step / workers) and
+``simulated_steps``, ``bare_us_per_step`` (measured in a batch of ``bare_nsim``, a shard's
+episodes), ``floor_s`` (steps × bare step / workers) and
 ``wall_over_floor``; ``bare_cpu_us_per_step`` and ``cpu_over_floor`` (the tree's processor
 time over steps × the bare step's processor time), the same ratio in processor time, which
 other work on a shared machine leaves nearly alone; ``scenario``, ``workers``.
 
     python3 benchmarks/campaign_cost.py [SCENARIO] [--out DIR] [--workers N] [--executor dask]
+                                       [--shard-configs N]
 """
 
 from __future__ import annotations
@@ -31,8 +33,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from floor import bare_step_times, floor_s, simulated_steps
+from floor import bare_step_times, floor_s, shard_nsim, simulated_steps
 
+from harness.campaign.runner import default_shard_configs
 from harness.campaign.scenario import Scenario, load_campaign_scenario
 
 _PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -82,14 +85,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="output directory (default: a temporary one)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--executor", default="local", choices=("local", "dask"))
+    parser.add_argument(
+        "--shard-configs", type=int, default=None, help="passed to run-campaign (default: its own)"
+    )
     parser.add_argument("--bare-repeat", type=int, default=5, help="bare-step measurements, before and after")
     args = parser.parse_args(argv)
     scenario = load_campaign_scenario(args.scenario)
     out = args.out or tempfile.mkdtemp(prefix="campaign-cost-")
     command = [sys.executable, "-m", "harness.cli", args.scenario, "--out", out]
     command += ["--workers", str(args.workers), "--executor", args.executor, "--overwrite"]
-    # The floor is a single-arm campaign's (a two-arm one is measured without it).
-    bare = bare_step_times(scenario, repeat=args.bare_repeat) if isinstance(scenario, Scenario) else []
+    if args.shard_configs is not None:
+        command += ["--shard-configs", str(args.shard_configs)]
+    # The floor is a single-arm campaign's (a two-arm one is measured without it), its bare step
+    # measured at the campaign's shard size.
+    single_arm = isinstance(scenario, Scenario)
+    nsim = (
+        shard_nsim(scenario, args.shard_configs or default_shard_configs(scenario, args.workers))
+        if single_arm
+        else 0
+    )
+    bare = bare_step_times(scenario, nsim, repeat=args.bare_repeat) if single_arm else []
     children_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -117,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         "out": out,
     }
     if process.returncode == 0 and isinstance(scenario, Scenario):
-        bare += bare_step_times(scenario, repeat=args.bare_repeat)
+        bare += bare_step_times(scenario, nsim, repeat=args.bare_repeat)
         bare_s = statistics.median(wall for wall, _ in bare)
         bare_cpu_s = statistics.median(cpu for _, cpu in bare)
         steps = simulated_steps(scenario, Path(out))
@@ -125,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         result |= {
             "simulated_steps": steps,
             "bare_us_per_step": bare_s * 1e6,
+            "bare_nsim": nsim,
             "floor_s": floor,
             "wall_over_floor": wall / floor,
             "bare_cpu_us_per_step": bare_cpu_s * 1e6,

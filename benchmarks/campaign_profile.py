@@ -52,7 +52,7 @@ import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from floor import bare_step_times, floor_s, simulated_steps  # noqa: E402
+from floor import bare_step_times, floor_s, shard_nsim, simulated_steps  # noqa: E402
 
 from harness.campaign import store  # noqa: E402
 from harness.campaign.runner import (  # noqa: E402
@@ -158,16 +158,17 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out if args.out is not None else Path(tmp) / "out"
-        bare = bare_step_times(scenario, repeat=args.bare_repeat)
+        shard_configs = default_shard_configs(scenario, args.workers)  # as run-campaign's
+        nsim = shard_nsim(scenario, shard_configs)
+        bare = bare_step_times(scenario, nsim, repeat=args.bare_repeat)
         # The campaign's wall time: its start-up (to the imports) and its run, not the bare steps.
         start_s = IMPORTED - STARTED
         run_start, run_start_epoch = time.perf_counter(), time.time()
-        shard_configs = default_shard_configs(scenario, args.workers)  # as run-campaign's
         run_campaign(
             scenario, out, workers=args.workers, shard_configs=shard_configs, overwrite=True, progress=collect
         )
         wall_s = start_s + time.perf_counter() - run_start
-        bare += bare_step_times(scenario, repeat=args.bare_repeat)
+        bare += bare_step_times(scenario, nsim, repeat=args.bare_repeat)
         timings = store.read_json(out / store.MANIFEST)["timings"]
         steps = simulated_steps(scenario, out)
     bare_s = statistics.median(wall for wall, _ in bare)

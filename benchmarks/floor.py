@@ -4,9 +4,9 @@ The floor is what the campaign would cost if the simulator did nothing but step:
 its episodes of (move + hold + ``force_s`` + release) / dt, read from its own ``episodes``
 dataset (episodes without a ``force_s``, self-colliding or failed before their release, count
 for nothing), times the bare ``mujoco.batch`` step of its robot (zero torques, one thread, a
-batch of a shard's size, only ``qpos`` bound), divided by the workers. Shared by
-``campaign_cost.py`` and ``campaign_profile.py``, which measure the bare step in the same run
-as the campaign, before and after it.
+batch of a shard's episodes, :func:`shard_nsim`, only ``qpos`` bound), divided by the
+workers. Shared by ``campaign_cost.py`` and ``campaign_profile.py``, which measure the bare
+step in the same run as the campaign, before and after it.
 
 On a machine shared with other work, wall times say how much of the processors the campaign
 got as much as what it costs; the same ratio in processor time (the campaign's processes'
@@ -28,11 +28,16 @@ from harness.campaign.scenario import Scenario
 from harness.robot.model import load_robot
 
 BARE_STEPS = 300  # steps per measurement of the bare step
-BARE_NSIM = 768  # simulations of the bare batch: a shard of the default campaign
+
+
+def shard_nsim(scenario: Scenario, shard_configs: int) -> int:
+    """The episodes of one of the campaign's shards: the batch size its bare step is measured
+    at (a batch step costs more per episode in a larger batch, benchmarks/batch_size.py)."""
+    return shard_configs * len(scenario.forces.steps())
 
 
 def bare_step_times(
-    scenario: Scenario, nsim: int = BARE_NSIM, steps: int = BARE_STEPS, repeat: int = 5
+    scenario: Scenario, nsim: int, steps: int = BARE_STEPS, repeat: int = 5
 ) -> list[tuple[float, float]]:
     """MuJoCo's bare step of the scenario's robot, ``repeat`` measurements of (wall time,
     processor time) per simulation and step [s]: a persistent one-thread batch of random

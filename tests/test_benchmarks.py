@@ -18,6 +18,8 @@ from typing import Any
 
 import pytest
 
+from harness.campaign.runner import default_shard_configs
+from harness.campaign.scenario import load_scenario
 from tests.conftest import write_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -101,6 +103,9 @@ def test_campaign_cost_floor_comes_from_the_campaigns_own_steps(bench_script, tm
     )
     assert figures["returncode"] == 0 and (out / "summary.json").is_file()
     assert figures["simulated_steps"] == FIXED_STEPS
+    # The bare step is measured in a batch of one of the campaign's shards.
+    shard = load_scenario(scenario)
+    assert figures["bare_nsim"] == default_shard_configs(shard, 1) * len(shard.forces.steps())
     assert figures["floor_s"] == pytest.approx(FIXED_STEPS * figures["bare_us_per_step"] * 1e-6, rel=1e-9)
     assert figures["wall_over_floor"] == pytest.approx(figures["wall_s"] / figures["floor_s"], rel=1e-9)
     cpu_floor = FIXED_STEPS * figures["bare_cpu_us_per_step"] * 1e-6

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from harness.campaign.executors import Schedule
-from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_shard_configs, plan_campaign, shard_tasks
+from harness.campaign.runner import DEFAULT_SHARD_EPISODES, default_shard_configs, plan_campaign, shard_tasks
 from harness.campaign.scenario import load_scenario
 from harness.campaign.shard import (
     AnyTask,
@@ -92,12 +92,13 @@ def test_the_schedule_runs_the_longest_shard_first(tmp_path):
 
 
 def test_a_small_campaign_gets_at_least_four_shards_per_worker(tmp_path):
-    """The default shard size keeps DEFAULT_SHARD_CONFIGS for a large campaign and cuts a
-    small one into equal pieces, at least four shards per worker in all."""
+    """The default shard size holds about DEFAULT_SHARD_EPISODES episodes for a large campaign
+    and cuts a small one into equal pieces, at least four shards per worker in all."""
     scenario, _ = _tasks(tmp_path, n_configs=64)
     for workers in (1, 2, 3, 8):
         size = default_shard_configs(scenario, workers)
         shards = len(scenario.controllers) * math.ceil(scenario.n_configs / size)
         assert shards >= 4 * workers or size == 1
         assert np.ptp(np.diff([*range(0, scenario.n_configs, size), scenario.n_configs])) <= size
-    assert default_shard_configs(load_scenario("scenarios/paper-random.toml"), 2) == DEFAULT_SHARD_CONFIGS
+    default = load_scenario("scenarios/paper-random.toml")
+    assert default_shard_configs(default, 2) == DEFAULT_SHARD_EPISODES // len(default.forces.steps()) == 42

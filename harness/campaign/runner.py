@@ -37,6 +37,9 @@ from harness.robot.model import load_robot
 from harness.stopwatch import Stopwatch
 
 DEFAULT_SHARD_CONFIGS = 128
+# Episodes per shard that a new campaign aims at: MuJoCo's batch step costs more per episode in
+# larger batches when two workers share a processor's caches (benchmarks/README.md, "shard size").
+DEFAULT_SHARD_EPISODES = 256
 MIN_SHARDS_PER_WORKER = 4  # of a small campaign, so that no worker idles long at its end
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
 
@@ -75,13 +78,15 @@ def plan_campaign(scenario: Scenario, shard_configs: int = DEFAULT_SHARD_CONFIGS
 
 
 def default_shard_configs(scenario: Scenario, workers: int) -> int:
-    """Configurations per shard for a new campaign on ``workers`` workers:
-    :data:`DEFAULT_SHARD_CONFIGS`, or fewer for a small campaign, so that it has at least
+    """Configurations per shard for a new campaign on ``workers`` workers: about
+    :data:`DEFAULT_SHARD_EPISODES` episodes (42 configurations of the default campaign's six
+    force steps), or fewer for a small campaign, so that it has at least
     :data:`MIN_SHARDS_PER_WORKER` shards per worker, each controller's configurations cut into
     pieces of equal size. With fewer shards than that, one worker would run the last shard
     alone while the others wait (a shard's episodes do not depend on its size)."""
+    largest = max(1, DEFAULT_SHARD_EPISODES // max(1, len(scenario.forces.steps())))
     pieces = math.ceil(MIN_SHARDS_PER_WORKER * max(1, workers) / max(1, len(scenario.controllers)))
-    return max(1, min(DEFAULT_SHARD_CONFIGS, math.ceil(scenario.n_configs / pieces)))
+    return max(1, min(largest, math.ceil(scenario.n_configs / pieces)))
 
 
 def shard_tasks(scenario: Scenario, plan: CampaignPlan) -> list[ShardTask]:

@@ -149,7 +149,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
     from harness.campaign.executors import EXECUTORS
     from harness.campaign.runner import (
-        DEFAULT_SHARD_CONFIGS,
+        DEFAULT_SHARD_EPISODES,
         MIN_SHARDS_PER_WORKER,
         default_shard_configs,
         default_workers,
@@ -189,9 +189,10 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         "--shard-configs",
         type=int,
         default=None,
-        help=f"configurations per shard (default: {DEFAULT_SHARD_CONFIGS}, fewer for a campaign too small to "
-        f"give every worker {MIN_SHARDS_PER_WORKER} shards; {TWO_ARM_SHARD_CONFIGS} for a two-arm campaign, "
-        "whose configurations have an episode per gain variant)",
+        help=f"configurations per shard (default: about {DEFAULT_SHARD_EPISODES} episodes' worth, fewer "
+        f"for a campaign too small to give every worker {MIN_SHARDS_PER_WORKER} shards; "
+        f"{TWO_ARM_SHARD_CONFIGS} for a two-arm campaign, whose configurations have an episode per gain "
+        "variant)",
     )
     parser.add_argument(
         "--overwrite", action="store_true", help="delete what the output directory holds, start afresh"
