@@ -33,7 +33,8 @@ from pathlib import Path
 
 from floor import bare_step_times, floor_s, simulated_steps
 
-from harness.campaign.scenario import Scenario, load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
+from harness.campaign.scenario import Scenario
 
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 

@@ -38,7 +38,7 @@ import mujoco.batch
 import numpy as np
 
 from controllers import CartesianComputedTorque
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.robot.model import load_robot
 from harness.robot.two_arms import load_scene

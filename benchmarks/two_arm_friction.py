@@ -28,7 +28,7 @@ import time
 import numpy as np
 from chain_experiment import Experiment, exact_check, run, summary
 
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.shard import timeline_of
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.robot.chain_configurations import ChainConfiguration

@@ -10,8 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.analysis import statistics
-from harness.campaign import store
+from harness.campaign import statistics, store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.cli.campaign import run_campaign_main

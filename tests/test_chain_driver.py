@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque, JointComputedTorque
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.chain import (
     ChainPredictor,

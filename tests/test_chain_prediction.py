@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction import multi_arm

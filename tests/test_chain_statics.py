@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.chain import ChainPredictor
 from harness.prediction.chain_episodes import predict_chain_episodes

@@ -7,11 +7,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.analysis.table1 import TABLE1_COLUMNS, paper_table1
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE, point_scenario, run_sweep
+from harness.campaign.table1 import TABLE1_COLUMNS, paper_table1
 from harness.cli import report
 from harness.cli.campaign import run_campaign_main
 from harness.errors import OutputError, ScenarioError

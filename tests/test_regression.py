@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from harness.analysis import regression, statistics
-from harness.campaign import store
+from harness.analysis import regression
+from harness.campaign import statistics, store
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.cli import regression as regression_cli

@@ -14,7 +14,7 @@ import mujoco.batch
 import numpy as np
 import pytest
 
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.robot.chain_configurations import (
     ChainChecker,

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from harness.campaign import store
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from tests import shipped_scenarios

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from harness.analysis.statistics import against_reduction
+from harness.campaign.statistics import against_reduction
 
 
 def _episodes(n: int) -> pd.DataFrame:

@@ -16,7 +16,7 @@ import pinocchio
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.scenario import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.multi_arm import (
     closed_loop_poles,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -132,8 +133,17 @@ class Campaign:
         return self.manifest["scenario_digest"]
 
 
-def read_campaign(out_dir: Path) -> Campaign:
+# The figures of a summary read from a path: :func:`summary_figures`, or a kind's own.
+Figures = Callable[[dict[str, Any], Path], dict[str, float | None]]
+
+
+def read_campaign(out_dir: Path, kind_figures: Mapping[str, Figures] | None = None) -> Campaign:
     """The manifest and the figures of a finished campaign.
+
+    Args:
+        out_dir: the campaign's output directory.
+        kind_figures: the figures of an output whose manifest has a ``kind`` (validate-recording's
+            has ``"recording"``), by kind; any other output's are :func:`summary_figures`.
 
     Raises:
         RegressionInputError: DIR, its manifest or its summary is missing, unreadable,
@@ -153,11 +163,9 @@ def read_campaign(out_dir: Path) -> Campaign:
             f"{manifest_path}: a two-arm campaign; the regression gate covers single-arm campaigns only"
         )
     summary = _read_json(summary_path, "the campaign's summary")
-    if manifest.get("kind") == "recording":  # validate-recording's output: the kind's figures
-        from harness.recording.kind import regression_figures
-
-        return Campaign(out_dir, manifest, regression_figures(summary, summary_path))
-    return Campaign(out_dir, manifest, summary_figures(summary, summary_path))
+    kind = manifest.get("kind")
+    figures = (kind_figures or {}).get(kind, summary_figures) if isinstance(kind, str) else summary_figures
+    return Campaign(out_dir, manifest, figures(summary, summary_path))
 
 
 def summary_figures(summary: dict[str, Any], path: Path) -> dict[str, float | None]:

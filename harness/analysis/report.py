@@ -7,7 +7,7 @@ with:
 - the configurations sampled, kept and excluded by reason (from ``configs.parquet``);
 - the paper's Fig. 2 per controller and axis, both force signs pooled as in the paper: the
   error profile ‖ε̂(t)‖ - ‖ε_s(t)‖ recomputed from ``traces/`` over the kept episodes with
-  :func:`harness.analysis.statistics.error_profile`, the function that wrote ``profile.parquet`` per sign;
+  :func:`harness.campaign.statistics.error_profile`, the function that wrote ``profile.parquet`` per sign;
 - the static-phase statistics (from ``summary.json``) beside the paper's section IV-B figures;
 - the distribution of the static errors and the static error against the deviation's size
   (from ``episodes/``);
@@ -22,7 +22,6 @@ Lengths are stored in metres and shown with an SI prefix.
 
 from __future__ import annotations
 
-import html
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -34,11 +33,12 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness.analysis import figures, statistics
+from harness.analysis import figures
+from harness.analysis.html_page import PAGE_CSS, escape, html_table
 from harness.analysis.report_polytopes import polytope_section
 from harness.analysis.report_robots import robots_section
 from harness.analysis.report_table1 import table1_section
-from harness.campaign import store
+from harness.campaign import statistics, store
 from harness.errors import HarnessError, OutputError
 from harness.paper import PAPER_CONTROLLER, PAPER_KEPT, PAPER_STATIC
 
@@ -107,7 +107,7 @@ class Campaign:
             ``axis`` (``vertex`` or ``interior``), ``dev_sim`` [m], else None.
         confusion: the a-priori flags against the simulated statuses, by flag
             (``pred_joint_limit``, ``pred_stable``), see
-            :func:`harness.analysis.statistics.confusion`; empty for a campaign without the
+            :func:`harness.campaign.statistics.confusion`; empty for a campaign without the
             exact prediction.
         table1: ``table1.parquet`` for a campaign with explicit configurations, else None.
     """
@@ -266,45 +266,10 @@ def load_campaign(out_dir: Path) -> Campaign:
     )
 
 
-def _e(value: object) -> str:
-    return html.escape(str(value))
-
-
-def _table(
-    header: list[str] | None,
-    rows: list[list[str]],
-    numeric_from: int = 1,
-    groups: list[tuple[str, int]] | None = None,
-) -> str:
-    """An HTML table whose cells are HTML already.
-
-    Args:
-        header: the column titles, or None for a table without a header.
-        rows: the cells of each row.
-        numeric_from: columns from this one on are numbers, aligned right.
-        groups: (title, columns spanned) of a header row above ``header``.
-    """
-
-    def cells(tag: str, values: list[str]) -> str:
-        return "".join(
-            f'<{tag} class="num">{v}</{tag}>' if i >= numeric_from else f"<{tag}>{v}</{tag}>"
-            for i, v in enumerate(values)
-        )
-
-    head = ""
-    if groups:
-        head += "<tr>" + "".join(f'<th colspan="{n}" class="group">{t}</th>' for t, n in groups) + "</tr>"
-    if header is not None:
-        head += f"<tr>{cells('th', header)}</tr>"
-    body = "\n".join(f"<tr>{cells('td', row)}</tr>" for row in rows)
-    thead = f"<thead>{head}</thead>\n" if head else ""
-    return f'<div class="wide"><table>\n{thead}<tbody>\n{body}\n</tbody>\n</table></div>'
-
-
 def _gains(values: object) -> str:
     """Gains as runs of equal values: ``2000 ×3, 200 ×3``."""
     if not isinstance(values, list):
-        return _e(values)
+        return escape(values)
     runs: list[list[Any]] = []
     for v in values:
         if runs and runs[-1][0] == v:
@@ -319,14 +284,14 @@ def _robot_text(manifest: dict[str, Any]) -> str:
     robot = manifest.get("robot")
     if robot is None:
         return "panda (example-robot-data), tool point <code>panda_hand_tcp</code>"
-    name = robot["model"] or _e(robot.get("urdf"))
-    text = f"{_e(name)}, tool point <code>{_e(robot['tcp_frame'])}</code>"
+    name = robot["model"] or escape(robot.get("urdf"))
+    text = f"{escape(name)}, tool point <code>{escape(robot['tcp_frame'])}</code>"
     if "joints" in robot:
         text += f", {len(robot['joints'])} joints"
     if robot.get("locked_joints"):
-        text += ", locked: " + ", ".join(f"{_e(k)} = {v:g}" for k, v in robot["locked_joints"].items())
+        text += ", locked: " + ", ".join(f"{escape(k)} = {v:g}" for k, v in robot["locked_joints"].items())
     if any(robot.get("base_pose", [])):
-        text += f", base pose {_e(robot['base_pose'])}"
+        text += f", base pose {escape(robot['base_pose'])}"
     return text
 
 
@@ -335,7 +300,7 @@ def _scenario_section(campaign: Campaign) -> str:
     timing, forces, criteria = s["timing"], s["forces"], s["criteria"]
     wall = m["wall_time_s"]
     rows = [
-        ["scenario", f"<b>{_e(s['name'])}</b>, digest <code>{_e(m['scenario_digest'][:16])}…</code>"],
+        ["scenario", f"<b>{escape(s['name'])}</b>, digest <code>{escape(m['scenario_digest'][:16])}…</code>"],
         [
             "configurations",
             f"{len(s['sampling']['configurations'])} given, each run {s['sampling']['repetitions']} times"
@@ -343,7 +308,7 @@ def _scenario_section(campaign: Campaign) -> str:
             else f"{s['sampling']['n_configs']} random, uniform within the joint limits",
         ],
         ["robot", _robot_text(m)],
-        ["seed", _e(m["seed"])],
+        ["seed", escape(m["seed"])],
         [
             "forces",
             ", ".join(f"{f:+g} N".replace("-", "−") for f in forces["magnitudes_n"])
@@ -367,27 +332,30 @@ def _scenario_section(campaign: Campaign) -> str:
         ],
         [
             "exclusion criteria",
-            ", ".join(f"{_e(k)} {v:g} {_CRITERIA_UNITS.get(k, '')}" for k, v in criteria.items()),
+            ", ".join(f"{escape(k)} {v:g} {_CRITERIA_UNITS.get(k, '')}" for k, v in criteria.items()),
         ],
     ]
     if "trajectory" in s:
         move = s["trajectory"]
         rows.append(
-            ["move", f"from {_e(move['start'])} to each configuration, minimum jerk, {move['duration']:g} s"]
+            [
+                "move",
+                f"from {escape(move['start'])} to each configuration, minimum jerk, {move['duration']:g} s",
+            ]
         )
     if "plant" in s:
-        rows.append(["plant", "; ".join(f"{_e(k)} {_gains(v)}" for k, v in s["plant"].items())])
+        rows.append(["plant", "; ".join(f"{escape(k)} {_gains(v)}" for k, v in s["plant"].items())])
     for controller, gains in s["controllers"].items():
-        text = "; ".join(f"{_e(k)} {_gains(v)}" for k, v in gains.items())
-        rows.append([f"controller <code>{_e(controller)}</code>", text])
-    versions = ", ".join(f"{_e(k)} {_e(v)}" for k, v in m["versions"].items())
+        text = "; ".join(f"{escape(k)} {_gains(v)}" for k, v in gains.items())
+        rows.append([f"controller <code>{escape(controller)}</code>", text])
+    versions = ", ".join(f"{escape(k)} {escape(v)}" for k, v in m["versions"].items())
     rows += [
         ["versions", versions],
-        ["git commit", f"<code>{_e(m.get('git_commit'))}</code>"],
+        ["git commit", f"<code>{escape(m.get('git_commit'))}</code>"],
         [
             "run",
-            f"started {_e(m.get('started', '?'))}, {_e(m.get('workers', '?'))} workers, "
-            f"{_e(m.get('shard_configs', '?'))} configurations per shard, wall time "
+            f"started {escape(m.get('started', '?'))}, {escape(m.get('workers', '?'))} workers, "
+            f"{escape(m.get('shard_configs', '?'))} configurations per shard, wall time "
             + (f"{wall:.0f} s" if isinstance(wall, int | float) else "unknown"),
         ],
     ]
@@ -400,7 +368,7 @@ def _scenario_section(campaign: Campaign) -> str:
     return (
         '<section id="scenario"><h2>Scenario</h2>'
         + warning
-        + _table(None, rows, numeric_from=2)
+        + html_table(None, rows, numeric_from=2)
         + f'<p class="note">Gains in SI units ({_gain_units(s["controllers"])}); see '
         "<code>scenarios/README.md</code>.</p></section>"
     )
@@ -419,7 +387,7 @@ def _gain_units(records: dict[str, dict[str, Any]]) -> str:
             continue
         units = ", ".join(f"{g.name} [{g.unit}]" for g in cls.gains)
         source = "by formula" if cls.has_compliance_formula() else "computed from its control law"
-        parts.append(f"<code>{_e(name)}</code>: {_e(units)}, compliance {source}")
+        parts.append(f"<code>{escape(name)}</code>: {escape(units)}, compliance {source}")
     return "; ".join(parts) or "as declared by each controller"
 
 
@@ -436,7 +404,7 @@ def _configurations_section(campaign: Campaign) -> str:
         kept = int(counts.get("ok", 0))
         rows.append(
             [
-                f"<code>{_e(controller)}</code>",
+                f"<code>{escape(controller)}</code>",
                 str(n_configs),
                 *(str(int(counts.get(r, 0))) for r in reasons),
                 f"<b>{kept}</b> ({100 * kept / n_configs:.1f} %)",
@@ -445,7 +413,7 @@ def _configurations_section(campaign: Campaign) -> str:
     kept_paper, sampled_paper = PAPER_KEPT
     rows.append(
         [
-            f"<i>paper, {_e(PAPER_CONTROLLER)}</i>",
+            f"<i>paper, {escape(PAPER_CONTROLLER)}</i>",
             str(sampled_paper),
             *("" for _ in reasons),
             f"<b>{kept_paper}</b> ({100 * kept_paper / sampled_paper:.1f} %)",
@@ -453,7 +421,7 @@ def _configurations_section(campaign: Campaign) -> str:
     )
     return (
         '<section id="configurations"><h2>Configurations sampled, kept and excluded</h2>'
-        + _table(["controller", "sampled", *(_e(r) for r in reasons), "kept"], rows)
+        + html_table(["controller", "sampled", *(escape(r) for r in reasons), "kept"], rows)
         + '<p class="note">A configuration is kept for a controller when every one of its '
         f"{campaign.forces_per_config} force episodes ended "
         "<code>ok</code>; an excluded one is counted under the first reason its episodes met. "
@@ -481,8 +449,8 @@ def _exclusion_section(campaign: Campaign, report_dir: Path) -> str:
                 continue
             rows.append(
                 [
-                    f"<code>{_e(controller)}</code>",
-                    _e(reason),
+                    f"<code>{escape(controller)}</code>",
+                    escape(reason),
                     str(len(chosen)),
                     *(f"{chosen[column].median():.3g}" for column, _, _ in figures.CONDITIONING),
                 ]
@@ -505,7 +473,7 @@ def _exclusion_section(campaign: Campaign, report_dir: Path) -> str:
         "(zero at any singularity, the wrist’s included; rows in m/rad and rad/rad), the condition number "
         "of the apparent mass Λ = (J M⁻¹ Jᵀ)⁻¹ in SI units, and the distance of the nearest joint to its "
         "limit. Excluded configurations that gather at small σ_min and large cond(Λ) fail near "
-        "singularities.</figcaption></figure>" + _table(header, rows, numeric_from=2) + "</section>"
+        "singularities.</figcaption></figure>" + html_table(header, rows, numeric_from=2) + "</section>"
     )
 
 
@@ -546,13 +514,13 @@ def _profile_section(campaign: Campaign, report_dir: Path) -> str:
         name = f"fig2-{controller}.png"
         figures.profile_figure(rows, controller, campaign.axes, force_s, forces_n, report_dir / name)
         captions = [
-            f"<li>force along {_e(axis)}: {_profile_caption(rows[rows['axis'] == axis], force_s)}</li>"
+            f"<li>force along {escape(axis)}: {_profile_caption(rows[rows['axis'] == axis], force_s)}</li>"
             for axis in campaign.axes
             if not rows[rows["axis"] == axis].empty
         ] or ["<li>no kept episode</li>"]
         parts.append(
-            f'<figure><img src="{_e(name)}" alt="error profile of {_e(controller)}">'
-            f"<figcaption><code>{_e(controller)}</code>:<ul>{''.join(captions)}</ul></figcaption></figure>"
+            f'<figure><img src="{escape(name)}" alt="error profile of {escape(controller)}">'
+            f"<figcaption><code>{escape(controller)}</code>:<ul>{''.join(captions)}</ul></figcaption></figure>"
         )
     parts.append("</section>")
     return "\n".join(parts)
@@ -573,7 +541,11 @@ def _static_section(campaign: Campaign) -> str:
         if entry is None:
             continue
         for i, (axis, stats) in enumerate(entry["axes"].items()):
-            cells = [f"<code>{_e(controller)}</code>" if i == 0 else "", _e(axis), str(entry["kept_configs"])]
+            cells = [
+                f"<code>{escape(controller)}</code>" if i == 0 else "",
+                escape(axis),
+                str(entry["kept_configs"]),
+            ]
             cells.append(str(stats["online"]["n"]))
             for kind in ("online", "apriori"):
                 cells += [length(stats[kind][key]) for key in ("median", "iqr", "p05", "p95")]
@@ -613,9 +585,9 @@ def _static_section(campaign: Campaign) -> str:
         "<b>exact a priori</b> (fk(q̂) − fk(q*), q̂ the controlled robot's static equilibrium solved "
         "before the force is applied, see below), the median simulated deviation "
         "‖ε_s‖, and the paper’s section IV-B figures for "
-        f"<code>{_e(PAPER_CONTROLLER)}</code> ({PAPER_KEPT[0]} of {PAPER_KEPT[1]} configurations, "
+        f"<code>{escape(PAPER_CONTROLLER)}</code> ({PAPER_KEPT[0]} of {PAPER_KEPT[1]} configurations, "
         "simulated with Pinocchio and Gazebo).</p>"
-        + _table(header, rows, numeric_from=2, groups=groups)
+        + html_table(header, rows, numeric_from=2, groups=groups)
         + "</section>"
     )
 
@@ -672,14 +644,14 @@ def _confusion_table(campaign: Campaign, flag: str) -> str:
             counts = part.loc[value] if value in part.index else pd.Series(0, index=table.columns)
             rows.append(
                 [
-                    f"<code>{_e(controller)}</code>" if j == 0 else "",
+                    f"<code>{escape(controller)}</code>" if j == 0 else "",
                     text,
                     *(str(int(counts[c])) for c in statuses),
                 ]
             )
-    header = ["controller", "predicted", *(f"<code>{_e(c)}</code>" for c in statuses)]
+    header = ["controller", "predicted", *(f"<code>{escape(c)}</code>" for c in statuses)]
     groups = [("", 2), ("simulated status (episodes)", len(statuses))]
-    return f"<h3>{title}</h3>" + _table(header, rows, numeric_from=2, groups=groups)
+    return f"<h3>{title}</h3>" + html_table(header, rows, numeric_from=2, groups=groups)
 
 
 def _exact_section(campaign: Campaign) -> str:
@@ -691,7 +663,7 @@ def _exact_section(campaign: Campaign) -> str:
         agreement, rotation = stats["q_agreement_rad"], stats["rotation_error_rad"]
         rows.append(
             [
-                f"<code>{_e(controller)}</code>",
+                f"<code>{escape(controller)}</code>",
                 str(stats["predicted"]),
                 str(stats["predict_failed"]),
                 "—" if stats["iterations"] is None else f"{stats['iterations']:g}",
@@ -721,7 +693,7 @@ def _exact_section(campaign: Campaign) -> str:
         "at q̂, sampled at the control step, is asymptotically stable. An equilibrium it could not find is "
         "<code>predict_failed</code>. Agreements are medians over the episodes that ended "
         "<code>ok</code>, of the largest joint difference and of the rotation vectors' difference.</p>"
-        + _table(header, rows, numeric_from=1)
+        + html_table(header, rows, numeric_from=1)
         + tables
         + '<p class="note">Self-colliding episodes are left out. The simulated '
         "<code>joint_limit</code> says a joint left its range at some time of the episode, transients "
@@ -756,7 +728,7 @@ def _limits_section(campaign: Campaign) -> str:
         fraction, predicted = limits["active_fraction"], limits["lock_set_predicted"]
         rows.append(
             [
-                f"<code>{_e(controller)}</code>",
+                f"<code>{escape(controller)}</code>",
                 str(entry["kept_configs"]),
                 str(limits["episodes"]),
                 str(limits["with_active_limit"]),
@@ -767,11 +739,11 @@ def _limits_section(campaign: Campaign) -> str:
             ]
         )
     same = "".join(
-        f"<p>On the {pair['episodes']} episodes that both <code>{_e(name)}</code> and "
-        f"<code>{_e(pair['reference'])}</code> keep with no joint at a limit, their a-priori errors "
+        f"<p>On the {pair['episodes']} episodes that both <code>{escape(name)}</code> and "
+        f"<code>{escape(pair['reference'])}</code> keep with no joint at a limit, their a-priori errors "
         f"differ by {figures.si_length(pair['median_abs'])} in the median and "
         f"{figures.si_length(pair['p99_abs'])} at the 99th percentile: without an active constraint "
-        f"<code>{_e(name)}</code>'s law is <code>{_e(pair['reference'])}</code>'s, but for what its "
+        f"<code>{escape(name)}</code>'s law is <code>{escape(pair['reference'])}</code>'s, but for what its "
         f"solver adds (a QP's regularisation bias). In {pair['other_rest']} of them the two came to rest "
         f"more than {statistics.OTHER_REST_RAD * 1e3:g} mrad apart, at different equilibria (largest "
         f"difference {figures.si_length(pair['max_abs'])}).</p>"
@@ -801,7 +773,7 @@ def _limits_section(campaign: Campaign) -> str:
         "(eq. 8/13/18 where nothing locks). Errors are ‖ε̂‖ − ‖ε_s‖ over the "
         'kept episodes; "lock set predicted": the a-priori prediction locked exactly the joints the '
         "simulation ended at their limits.</p>"
-        + _table(header, rows, numeric_from=1, groups=groups)
+        + html_table(header, rows, numeric_from=1, groups=groups)
         + same
         + "</section>"
     )
@@ -827,7 +799,7 @@ def _linearity_section(campaign: Campaign, report_dir: Path) -> str:
             limit_text = f"{limit:g} N" + (" (every force tested)" if crossing is None else "")
         rows.append(
             [
-                f"<code>{_e(controller)}</code>",
+                f"<code>{escape(controller)}</code>",
                 limit_text,
                 "—" if crossing is None else f"{crossing:.3g} N",
                 *("—" if p is None else f"{100 * p:.3g} %" for p in entry["p95"]),
@@ -845,37 +817,11 @@ def _linearity_section(campaign: Campaign, report_dir: Path) -> str:
         "configuration, axis and sign one sample; rests outside the joint range or unstable left out). "
         "A first-order formula's relative error grows like |f| (slope 1); eq. 18 is exact at any force "
         f"(round-off only). The dotted line is {tolerance * 100:g} %.</figcaption></figure>"
-        + _table(header, rows, numeric_from=1, groups=groups)
+        + html_table(header, rows, numeric_from=1, groups=groups)
         + f'<p class="note">"Within {tolerance * 100:g} % up to": the largest force tested up to which '
         f"the {quantile}th percentile stays within {tolerance * 100:g} %; the crossing interpolates "
         "log-log between the tested forces around it.</p></section>"
     )
-
-
-# The reports' style sheet; the two-arm report adds to it.
-PAGE_CSS = """
-body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1b1b;
-       max-width: 1420px; margin: 1.5em auto; padding: 0 1.5em; line-height: 1.45; }
-h1 { font-size: 1.6em; margin-bottom: 0.1em; }
-h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
-.sub { color: #555; margin-top: 0; }
-nav a { margin-right: 1.2em; }
-.wide { overflow-x: auto; }
-table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
-th, td { padding: 0.28em 0.6em; border-bottom: 1px solid #e3e3e3; text-align: left; vertical-align: top; }
-th { background: #f3f5f8; font-weight: 600; }
-td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
-tbody tr:hover { background: #fafbfd; }
-figure { margin: 1.2em 0; }
-figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
-figcaption { color: #333; font-size: 0.93em; }
-figcaption ul { margin: 0.2em 0; }
-.note { color: #555; font-size: 0.9em; }
-.warn { background: #fff4d6; padding: 0.5em 0.8em; border-left: 4px solid #e0a800; }
-code { font-family: ui-monospace, "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 0.9em;
-       white-space: nowrap; }
-th.group { text-align: center; background: #e8edf4; border-left: 2px solid #fff; }
-"""
 
 
 def _any_entry(campaign: Campaign) -> dict[str, Any]:
@@ -918,7 +864,7 @@ def render_report(
     if campaign.polytopes is not None:
         sections.append(polytope_section(campaign, report_dir))
     if campaign.table1 is not None:
-        sections.append(table1_section(campaign, report_dir, _table))
+        sections.append(table1_section(campaign, report_dir, html_table))
     nav = " ".join(
         f'<a href="#{anchor}">{title}</a>'
         for anchor, title in (
@@ -944,14 +890,15 @@ def render_report(
 <html lang="en">
 <head>
 <meta charset="utf-8">
-<title>Campaign {_e(name)}: static deviation predictions</title>
+<title>Campaign {escape(name)}: static deviation predictions</title>
 <style>{PAGE_CSS}</style>
 </head>
 <body>
-<h1>Campaign <code>{_e(name)}</code>: predicted against simulated static deviations</h1>
-<p class="sub">{_e(campaign.robot_title)} in MuJoCo, predictions ε̂ = H(q) f with Pinocchio, after Fortineau,
-Padois and Daney (hal-04410256). Data in <code>{_e(campaign.out_dir.resolve())}</code>; report written
-{_e(time.strftime("%Y-%m-%d %H:%M"))}. Errors are ‖ε̂‖ − ‖ε_s‖, predicted minus simulated norm.</p>
+<h1>Campaign <code>{escape(name)}</code>: predicted against simulated static deviations</h1>
+<p class="sub">{escape(campaign.robot_title)} in MuJoCo, predictions ε̂ = H(q) f with Pinocchio, after
+Fortineau, Padois and Daney (hal-04410256). Data in <code>{escape(campaign.out_dir.resolve())}</code>;
+report written {escape(time.strftime("%Y-%m-%d %H:%M"))}. Errors are ‖ε̂‖ − ‖ε_s‖, predicted minus
+simulated norm.</p>
 <nav>{nav}</nav>
 {"".join(sections)}
 </body>

@@ -1,7 +1,7 @@
 """The report's section on deviation polytopes, for campaigns whose forces include a box.
 
 From ``polytopes.parquet`` and the ``polytopes`` section of ``summary.json``
-(:mod:`harness.analysis.containment`): the containment statistics per controller, a priori
+(:mod:`harness.campaign.containment`): the containment statistics per controller, a priori
 and online; the distribution of the signed distances in mm on a log scale; and one predicted
 polytope with the simulated deviations in it.
 """
@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from harness.analysis import figures
+from harness.analysis.html_page import escape, html_table
 from harness.analysis.polytope_figures import Panel, polytope_grid_figure, signed_distance_figure
 from harness.campaign import store
 from harness.prediction.polytopes import Box, zonotopes
@@ -67,8 +68,6 @@ def _predicted_panels(campaign: Any, config_id: int) -> list[Panel]:
 
 def polytope_section(campaign: Any, report_dir: Path) -> str:
     """The HTML section, its two figures written into ``report_dir``."""
-    from harness.analysis.report import _e, _table
-
     section = campaign.summary["polytopes"]
     tol = float(section["inside_tol"])
     stats = section["controllers"]
@@ -80,7 +79,7 @@ def polytope_section(campaign: Any, report_dir: Path) -> str:
         a, o = entry["signed_distance_apriori"], entry["signed_distance_online"]
         rows.append(
             [
-                f"<code>{_e(controller)}</code>",
+                f"<code>{escape(controller)}</code>",
                 str(entry["kept_configs"]),
                 str(entry["deviations"]),
                 _percent(entry["inside_apriori"]),
@@ -160,7 +159,7 @@ def polytope_section(campaign: Any, report_dir: Path) -> str:
         "<b>online</b> (H at the configuration that episode settled in). A deviation is inside when its "
         f"signed distance (negative inside) is at most {figures.si_length(tol)}. The vertex error is the "
         "distance between the deviation under a vertex force and its predicted vertex.</p>"
-        + _table(header, rows, numeric_from=1, groups=groups)
+        + html_table(header, rows, numeric_from=1, groups=groups)
         + "<p>Reading it: online, eq. 13 and eq. 18 are exact statements about the static equilibrium, so "
         "the vertex forces land on the online polytope's vertices (nanometres: settling and round-off) and "
         "nothing lies outside. Eq. 8 (<code>joint_ct</code>) linearises the forward kinematics, so even "

@@ -22,9 +22,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from harness.analysis import statistics
 from harness.analysis.figures import si_length
-from harness.campaign import store
+from harness.campaign import statistics, store
 
 PANEL = (352, 264)  # [px] each picture of a strip
 VIDEO_FPS = 25.0

@@ -9,7 +9,6 @@ points with explicit configurations, their Table I overall figures beside the pa
 
 from __future__ import annotations
 
-import html
 import time
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from harness.analysis import figures
+from harness.analysis.html_page import escape, html_table
 from harness.campaign import store
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
 from harness.errors import HarnessError, OutputError
@@ -33,10 +33,6 @@ class SweepReportError(HarnessError):
 def is_sweep(out_dir: Path) -> bool:
     """Whether ``out_dir`` holds a sweep rather than a campaign."""
     return (out_dir / SWEEP_MANIFEST).exists() and not (out_dir / store.MANIFEST).exists()
-
-
-def _e(value: object) -> str:
-    return html.escape(str(value))
 
 
 def sweep_figure(table: pd.DataFrame, entry: str, path: Path) -> None:
@@ -62,12 +58,6 @@ def sweep_figure(table: pd.DataFrame, entry: str, path: Path) -> None:
         figures._save(fig, path)
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    head = "".join(f"<th>{h}</th>" for h in header)
-    body = "\n".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
-    return f'<div class="wide"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
-
-
 def _table1_rows(out_dir: Path, manifest: dict[str, Any]) -> list[list[str]]:
     rows = []
     for point in manifest["points"]:
@@ -78,8 +68,8 @@ def _table1_rows(out_dir: Path, manifest: dict[str, Any]) -> list[list[str]]:
         for controller, f in summary.get("table1", {}).get("controllers", {}).items():
             rows.append(
                 [
-                    f"<code>{_e(point['name'])}</code>",
-                    f"<code>{_e(controller)}</code>",
+                    f"<code>{escape(point['name'])}</code>",
+                    f"<code>{escape(controller)}</code>",
                     _pm(f["per_axis_error_mean"], f["per_axis_error_std"]),
                     _pm(f["norm_error_mean"], f["norm_error_std"]),
                     _pm(f["expected_norm_mean"], f["expected_norm_std"]),
@@ -130,12 +120,12 @@ def render_sweep_report(out_dir: Path) -> Path:
         name = f"sweep-{i}.png"
         sweep_figure(table, entry, report_dir / name)
         sections.append(
-            f'<h3><code>{_e(entry)}</code></h3><figure><img src="{name}" alt="{_e(entry)}"></figure>'
+            f'<h3><code>{escape(entry)}</code></h3><figure><img src="{name}" alt="{escape(entry)}"></figure>'
         )
     rows = [
         [
-            f"<code>{_e(r.point)}</code>",
-            f"<code>{_e(r.controller)}</code>",
+            f"<code>{escape(r.point)}</code>",
+            f"<code>{escape(r.controller)}</code>",
             str(r.kept_configs),
             str(r.n),
             figures.si_length(r.median),
@@ -146,7 +136,7 @@ def render_sweep_report(out_dir: Path) -> Path:
         ]
         for r in table.sort_values(["order"]).itertuples()
     ]
-    points_table = _table(
+    points_table = html_table(
         [
             "point",
             "controller",
@@ -159,28 +149,32 @@ def render_sweep_report(out_dir: Path) -> Path:
             "median ‖ε_s‖",
         ],
         rows,
+        numeric_from=2,
     )
     table1 = _table1_rows(out_dir, manifest)
     table1_html = (
         "<h2>Table I overall figures per point</h2>"
-        + _table(
-            ["point", "controller", "per-axis error", "norm error", "expected ‖ε̂‖", "overestimated"], table1
+        + html_table(
+            ["point", "controller", "per-axis error", "norm error", "expected ‖ε̂‖", "overestimated"],
+            table1,
+            numeric_from=2,
         )
         if table1
         else ""
     )
     base = scenario.get("plant", {})
     page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>Sweep {_e(scenario["name"])}</title>
+<html lang="en"><head><meta charset="utf-8"><title>Sweep {escape(scenario["name"])}</title>
 <style>body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
 table {{ border-collapse: collapse; font-size: 0.9em; }}
 td, th {{ padding: 0.25em 0.6em; border-bottom: 1px solid #ddd; }}
 img {{ max-width: 100%; }} code {{ font-size: 0.9em; }}</style></head><body>
-<h1>Sweep <code>{_e(scenario["name"])}</code>: how much each imperfection moves the prediction</h1>
-<p>{len(manifest["points"])} points, each a campaign in <code>{_e(out_dir.resolve())}/&lt;point&gt;/</code>
+<h1>Sweep <code>{escape(scenario["name"])}</code>: how much each imperfection moves the prediction</h1>
+<p>{len(manifest["points"])} points, each a campaign in
+<code>{escape(out_dir.resolve())}/&lt;point&gt;/</code>
 (<code>campaign-report</code> on a point's folder gives its full report); the base plant
-<code>{_e(base or "ideal")}</code>; digest <code>{_e(manifest["scenario_digest"][:16])}…</code>;
-report written {_e(time.strftime("%Y-%m-%d %H:%M"))}. The static error is ‖ε̂‖ − ‖ε_s‖ with H at the
+<code>{escape(base or "ideal")}</code>; digest <code>{escape(manifest["scenario_digest"][:16])}…</code>;
+report written {escape(time.strftime("%Y-%m-%d %H:%M"))}. The static error is ‖ε̂‖ − ‖ε_s‖ with H at the
 configuration the robot settled in (the paper's online prediction), over each point's kept episodes,
 all axes and signs pooled: the median (line), the interquartile range (band) and the 95th percentile
 (dotted), on a symmetric log axis (linear within ±1 nm).</p>

@@ -1,7 +1,7 @@
 """The report's Table I section, for campaigns with explicit configurations and repetitions.
 
 From ``table1.parquet`` and the ``table1`` section of ``summary.json``
-(:mod:`harness.analysis.table1`): the Table I analogue in the paper's layout, the paper's own
+(:mod:`harness.campaign.table1`): the Table I analogue in the paper's layout, the paper's own
 table beside it, their overall figures side by side, and a figure of the norm error of every
 cell against its predicted deviation, simulated and real.
 """
@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from harness.analysis import figures
-from harness.analysis.table1 import paper_table1
+from harness.campaign.table1 import paper_table1
 from harness.paper import PAPER_FORCES_N, PAPER_OVERALL
 
 _OVERALL_ROWS = (

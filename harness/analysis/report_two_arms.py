@@ -19,7 +19,6 @@ It writes ``DIR/report/index.html`` and its PNG figures, a page that opens offli
 
 from __future__ import annotations
 
-import html
 import time
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,7 @@ import pyarrow as pa
 
 from harness.analysis import two_arm_figures
 from harness.analysis.figures import si_length
-from harness.analysis.report import PAGE_CSS
+from harness.analysis.html_page import PAGE_CSS, escape, html_table
 from harness.analysis.report_robots import robots_section
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
@@ -109,22 +108,6 @@ def _largest(c: dict[str, Any]) -> float:
     return float(np.nanmax(values)) if values else float("nan")
 
 
-def _e(value: object) -> str:
-    return html.escape(str(value))
-
-
-def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> str:
-    def cells(tag: str, values: list[str]) -> str:
-        return "".join(
-            f'<{tag} class="num">{v}</{tag}>' if i >= numeric_from else f"<{tag}>{v}</{tag}>"
-            for i, v in enumerate(values)
-        )
-
-    body = "\n".join(f"<tr>{cells('td', row)}</tr>" for row in rows)
-    head = f"<thead><tr>{cells('th', header)}</tr></thead>"
-    return f'<div class="wide"><table>{head}<tbody>{body}</tbody></table></div>'
-
-
 def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame, pd.DataFrame]:
     manifest = store.read_json_object(out_dir / store.MANIFEST, TwoArmReportError, "a campaign file")
     summary = store.read_json_object(out_dir / store.SUMMARY, TwoArmReportError, "a campaign file")
@@ -182,15 +165,15 @@ def render_two_arm_report(
     ]
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
-<title>Two-arm campaign {_e(scenario["name"])}</title>
+<title>Two-arm campaign {escape(scenario["name"])}</title>
 <style>{_CSS}</style></head>
 <body>
-<h1>Two-arm campaign <code>{_e(scenario["name"])}</code>: two arms carrying one load</h1>
-<p class="sub">Two {_e(_ARM_NAMES.get(scenario["robot"]["model"], scenario["robot"]["model"] or "arms"))}
+<h1>Two-arm campaign <code>{escape(scenario["name"])}</code>: two arms carrying one load</h1>
+<p class="sub">Two {escape(_ARM_NAMES.get(scenario["robot"]["model"], scenario["robot"]["model"] or "arms"))}
 holding a rigid interface, a load at its hook,
-each arm its own <code>{_e(scenario["controller"]["name"])}</code>; MuJoCo against Pinocchio's predictions
+each arm its own <code>{escape(scenario["controller"]["name"])}</code>; MuJoCo against Pinocchio's predictions
 after Fortineau, Padois and Daney (hal-04410256), sections III-B/C and VI-B. Data in
-<code>{_e(out_dir.resolve())}</code>; report written {_e(time.strftime("%Y-%m-%d %H:%M"))}. Errors are
+<code>{escape(out_dir.resolve())}</code>; report written {escape(time.strftime("%Y-%m-%d %H:%M"))}. Errors are
 ‖ε̂‖ − ‖ε_s‖, predicted minus simulated norm.</p>
 <nav><a href="#scenario">Scenario</a> <a href="#errors">Errors</a> <a href="#fig5">Fig. 5</a>
 <a href="#compensation">Compensation</a> <a href="#shares">Load split</a> <a href="#welds">Welds</a>
@@ -211,23 +194,26 @@ def _scenario_section(manifest: dict[str, Any], configs: pd.DataFrame) -> str:
     arms, interface, weld = s["two_arms"], s["two_arms"]["interface"], s["two_arms"]["weld"]
     timing = s["timing"]
     rows = [
-        ["scenario", f"<b>{_e(s['name'])}</b>, digest <code>{_e(manifest['scenario_digest'][:16])}…</code>"],
+        [
+            "scenario",
+            f"<b>{escape(s['name'])}</b>, digest <code>{escape(manifest['scenario_digest'][:16])}…</code>",
+        ],
         [
             "bases",
-            f"arm 1 {_e(arms['base_pose_1'])}, arm 2 {_e(arms['base_pose_2'])} (x, y, z m; roll, pitch, yaw "
-            "rad)",
+            f"arm 1 {escape(arms['base_pose_1'])}, arm 2 {escape(arms['base_pose_2'])} "
+            "(x, y, z m; roll, pitch, yaw rad)",
         ],
         [
             "interface",
-            f"{interface['mass_kg']:g} kg box {_e(interface['size_m'])} m; tool frames at "
-            f"{_e(interface['tcp_1'])} "
-            f"and {_e(interface['tcp_2'])}; hook at {_e(interface['hook_m'])} m",
+            f"{interface['mass_kg']:g} kg box {escape(interface['size_m'])} m; tool frames at "
+            f"{escape(interface['tcp_1'])} "
+            f"and {escape(interface['tcp_2'])}; hook at {escape(interface['hook_m'])} m",
         ],
-        ["welds", f"solref {_e(weld['solref'])}, solimp {_e(weld['solimp'])}"],
-        ["load", f"{_e(s['load'])} (N, N·m at the hook, world axes)"],
-        ["controller", _e(s["controller"])],
-        ["gain pairs", _e(s["gains"]["pairs"])],
-        ["compensation", _e(s.get("compensation", "none"))],
+        ["welds", f"solref {escape(weld['solref'])}, solimp {escape(weld['solimp'])}"],
+        ["load", f"{escape(s['load'])} (N, N·m at the hook, world axes)"],
+        ["controller", escape(s["controller"])],
+        ["gain pairs", escape(s["gains"]["pairs"])],
+        ["compensation", escape(s.get("compensation", "none"))],
         [
             "timeline",
             f"dt {timing['dt'] * 1e3:g} ms; hold {timing['hold']:g} s, load {timing['force']:g} s"
@@ -238,18 +224,18 @@ def _scenario_section(manifest: dict[str, Any], configs: pd.DataFrame) -> str:
             )
             + f", release {timing['release']:g} s",
         ],
-        ["criteria", _e(s["criteria"])],
-        ["versions", _e(manifest.get("versions"))],
-        ["git commit", f"<code>{_e(manifest.get('git_commit'))}</code>"],
+        ["criteria", escape(s["criteria"])],
+        ["versions", escape(manifest.get("versions"))],
+        ["git commit", f"<code>{escape(manifest.get('git_commit'))}</code>"],
         ["wall time", f"{manifest.get('wall_time_s') or 0:.0f} s"],
     ]
     config_rows = [
         [
-            _e(r["name"]),
-            _e(r["kind"]),
-            _e(np.round(np.asarray(r["interface_pose"]), 3).tolist()),
-            _e(np.round(np.asarray(r["q_star_1"]), 3).tolist()),
-            _e(np.round(np.asarray(r["q_star_2"]), 3).tolist()),
+            escape(r["name"]),
+            escape(r["kind"]),
+            escape(np.round(np.asarray(r["interface_pose"]), 3).tolist()),
+            escape(np.round(np.asarray(r["q_star_1"]), 3).tolist()),
+            escape(np.round(np.asarray(r["q_star_2"]), 3).tolist()),
         ]
         for _, r in configs.head(20).iterrows()
     ]
@@ -258,9 +244,11 @@ def _scenario_section(manifest: dict[str, Any], configs: pd.DataFrame) -> str:
     )
     return (
         '<section id="scenario"><h2>Scenario</h2>'
-        + _table(["", ""], rows, numeric_from=2)
+        + html_table(["", ""], rows, numeric_from=2)
         + "<h3>Configurations</h3>"
-        + _table(["name", "kind", "interface pose", "q*₁ [rad]", "q*₂ [rad]"], config_rows, numeric_from=5)
+        + html_table(
+            ["name", "kind", "interface pose", "q*₁ [rad]", "q*₂ [rad]"], config_rows, numeric_from=5
+        )
         + more
         + "</section>"
     )
@@ -284,9 +272,9 @@ def _errors_section(
         load_z = float(np.asarray(r["wrench"])[2])
         rows.append(
             [
-                _e(r["config_name"]),
-                _e(r["variant"]),
-                _e(r["status"]),
+                escape(r["config_name"]),
+                escape(r["variant"]),
+                escape(r["status"]),
                 _length(float(np.linalg.norm(np.asarray(r["dev_sim"])))) if good else "",
                 cell("err_6d"),
                 cell("err_6d_vector"),
@@ -313,7 +301,7 @@ def _errors_section(
         "against the mean of the two tool points' deviations (the paper's comparison). The vector column is "
         "‖ε̂ − ε_s‖ of the 6-D online prediction. The load share is arm 1's vertical share of the load, "
         "simulated (from its joint torques) / predicted.</p>"
-        + _table(
+        + html_table(
             [
                 "configuration",
                 "gains",
@@ -373,7 +361,7 @@ def _fig5_section(
         pred = np.linalg.norm(last[[f"dev_pred_{a}" for a in "xyz"]].to_numpy(dtype=float), axis=1)
         plateau.append(
             [
-                _e(v),
+                escape(v),
                 _length(float(np.mean(sim))) if len(sim) else "",
                 _length(float(np.mean(pred - sim))) if len(sim) else "",
             ]
@@ -381,7 +369,8 @@ def _fig5_section(
     return (
         '<section id="fig5"><h2>Deviation over time (the paper’s Fig. 5)</h2>'
         f'<figure><img src="{name}" alt="deviation norm over time"><figcaption>The hook’s deviation norm in '
-        f"configuration <b>{_e(config)}</b>, simulated (solid blue) and predicted online (dashed orange, the "
+        f"configuration <b>{escape(config)}</b>, simulated (solid blue) and predicted online "
+        "(dashed orange, the "
         "6-D prediction at the configuration of each sample with the load acting then, zero before and "
         "after), "
         "for the reference pair, the pair after arm 1’s loss and each compensation; the dashed purple line "
@@ -391,7 +380,7 @@ def _fig5_section(
         "arms take time to move. The deviation is measured from the state just before the load: what moves "
         "before the onset is the interface’s own weight settling onto the arms during the hold."
         "</figcaption></figure>"
-        + _table(["gains", "‖ε_s‖ over the plateau", "predicted − simulated over the plateau"], plateau)
+        + html_table(["gains", "‖ε_s‖ over the plateau", "predicted − simulated over the plateau"], plateau)
         + "<p class='note'>Plateau: the last quarter of the load step, as the paper averages its plateau.</p>"
         "</section>"
     )
@@ -409,9 +398,9 @@ def _compensation_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> st
             eig = np.linalg.eigvals(K2).real if np.isfinite(K2).all() else np.full(6, np.nan)
             rows.append(
                 [
-                    _e(label),
-                    _e(config),
-                    _e(mine.loc[config, "compensation_at"]) if "compensation_at" in mine else "",
+                    escape(label),
+                    escape(config),
+                    escape(mine.loc[config, "compensation_at"]) if "compensation_at" in mine else "",
                     _length(figures["deviation_norm_m"]),
                     _length(figures["reference_norm_m"]),
                     f"{100 * figures['relative_change']:.3g} %",
@@ -422,7 +411,7 @@ def _compensation_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> st
             )
     summary_rows = [
         [
-            _e(label),
+            escape(label),
             str(c["configs"]),
             f"{100 * c['relative_change']['median']:.3g} % (largest {100 * _largest(c):.3g} %)",
             _pm(c["norm_difference_m"]),
@@ -432,8 +421,9 @@ def _compensation_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> st
     ]
     return (
         '<section id="compensation"><h2>Compensation (eq. 23–24)</h2>'
-        f"<p>Arm 1 drops from the reference pair <b>{_e(compensation['reference'])}</b> to "
-        f"<b>{_e(compensation['uncompensated'])}</b>; arm 2's K_Px follows eq. 23, ΔK₂ = −Λ₂⁻¹ Λ₁ ΔK₁ (eq. "
+        f"<p>Arm 1 drops from the reference pair <b>{escape(compensation['reference'])}</b> to "
+        f"<b>{escape(compensation['uncompensated'])}</b>; arm 2's K_Px follows eq. 23, "
+        "ΔK₂ = −Λ₂⁻¹ Λ₁ ΔK₁ (eq. "
         "24 as "
         "printed drops the minus sign), a full matrix: <b>paper</b> on the position blocks at the tool "
         "points, "
@@ -445,7 +435,7 @@ def _compensation_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> st
         "closed chain linearised at q* (the largest real part, negative: stable); arm 2's K_Px eigenvalues "
         "are all real and positive, and its damping 2 K_Px^½ makes each of its own modes critically "
         "damped.</p>"
-        + _table(
+        + html_table(
             [
                 "variant",
                 "configs",
@@ -455,7 +445,7 @@ def _compensation_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> st
             ],
             summary_rows,
         )
-        + _table(
+        + html_table(
             [
                 "variant",
                 "configuration",
@@ -484,10 +474,10 @@ def _share_section(episodes: pd.DataFrame) -> str:
         )
         rows.append(
             [
-                _e(r["config_name"]),
-                _e(r["variant"]),
-                _e(np.round(sim, 4).tolist()),
-                _e(np.round(pred, 4).tolist()),
+                escape(r["config_name"]),
+                escape(r["variant"]),
+                escape(np.round(sim, 4).tolist()),
+                escape(np.round(pred, 4).tolist()),
                 f"{np.linalg.norm(sim - pred):.3g}",
             ]
         )
@@ -497,7 +487,7 @@ def _share_section(episodes: pd.DataFrame) -> str:
         "before "
         "and under the load (w = −(J Jᵀ)⁻¹ J (τ − g) with Pinocchio's J and g), and predicted online, "
         "K_1 (Σ K_i)⁻¹ w at the hook. Arm 2 carries the rest.</p>"
-        + _table(
+        + html_table(
             ["configuration", "gains", "simulated [N]", "predicted [N]", "difference [N]"],
             rows,
             numeric_from=2,
@@ -511,8 +501,8 @@ def _weld_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> str:
     deviation = _norm(ok, "dev_pred_6d")
     rows = [
         [
-            _e(r["config_name"]),
-            _e(r["variant"]),
+            escape(r["config_name"]),
+            escape(r["variant"]),
             _length(r["weld_residual_hold_m"]),
             _length(r["weld_residual_m"]),
             f"{r['weld_residual_rad']:.3g}",
@@ -531,7 +521,7 @@ def _weld_section(episodes: pd.DataFrame, summary: dict[str, Any]) -> str:
         "residual's change plus its rotation times the lever from the hook to the weld. It must stay below "
         f"1 % of the predicted deviation: at most {100 * w['hook_shift_over_deviation']['p95']:.2g} % (p95) "
         "here.</p>"
-        + _table(
+        + html_table(
             [
                 "configuration",
                 "gains",

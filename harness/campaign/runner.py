@@ -24,8 +24,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.analysis import containment, statistics, table1
-from harness.campaign import store
+from harness.campaign import containment, statistics, store, table1, two_arm_campaign
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
@@ -195,8 +194,6 @@ def run_campaign(
     manifest = open_output(scenario, out_dir, shard_configs, overwrite, log)
     tasks: list[AnyTask]
     if isinstance(scenario, TwoArmScenario):
-        from harness.campaign import two_arm_campaign
-
         tasks = list(two_arm_campaign.shard_tasks(scenario, manifest["shard_configs"]))
     else:
         plan = plan_campaign(scenario, manifest["shard_configs"])

@@ -26,22 +26,19 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from controllers import Controller
 from controllers.base import JOINT, SCALAR, TASK
 from controllers.registry import builtin_names, load_class, registered, resolve
+from harness.campaign.sweep_scenario import Sweep, parse_sweep
 from harness.errors import ControllerClassError, RobotModelError, ScenarioError
 from harness.prediction.polytopes import Box
 from harness.robot import catalog
 from harness.robot.model import DEFAULT_ROBOT, JointLimits, RobotDescription, load_robot
 from harness.simulation.plant import IDEAL_PLANT, PLANT_KEYS, Plant, parse_plant
-
-if TYPE_CHECKING:  # the sweep and two-arm modules import this one
-    from harness.campaign.sweep import Sweep
-    from harness.campaign.two_arm_scenario import TwoArmScenario
 
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
@@ -380,26 +377,19 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(
             path, TWO_ARMS, "is a two-arm scenario: run it with run-campaign; this command takes one arm"
         )
-    return _Parser(path).scenario(data)
+    return parse_scenario(path, data)
 
 
 # The table that makes a scenario a two-arm one (see harness.campaign.two_arm_scenario).
 TWO_ARMS = "two_arms"
 
 
-def load_campaign_scenario(path: str | Path) -> Scenario | TwoArmScenario:
-    """Read and validate a scenario file of either kind: one arm, or two arms holding a load
-    (a ``[two_arms]`` table).
+def parse_scenario(path: Path, data: dict[str, Any]) -> Scenario:
+    """Validate a single-arm scenario's TOML document, read from ``path``.
 
     Raises:
-        ScenarioError: as :func:`load_scenario`, for either kind.
+        ScenarioError: a key is unknown, mistyped or out of range.
     """
-    path = Path(path)
-    data = read_toml(path)
-    if TWO_ARMS in data:
-        from harness.campaign.two_arm_scenario import parse_two_arm_scenario
-
-        return parse_two_arm_scenario(path, data)
     return _Parser(path).scenario(data)
 
 
@@ -516,8 +506,6 @@ class _Parser:
         plant = parse_plant(plant_table, arm.nv, robot.name, self.error)
         sweep = None
         if "sweep" in data:
-            from harness.campaign.sweep import parse_sweep
-
             sweep = parse_sweep(data["sweep"], plant_table, arm.nv, robot.name, self.error)
         controllers = self.controllers(data, robot.name, arm.nv, arm.joint_limits(), timing.dt)
         if trajectory is not None and any(not c.controller_class().tracks for c in controllers):

@@ -4,7 +4,7 @@ The configurations are solved when the scenario is read (named ones, and the ran
 from the seed), so planning is only cutting them into shards. Once every shard is written,
 :func:`finalize` writes, as a single-arm campaign does, ``configs.parquet`` (one row per
 configuration), ``profile.parquet`` (the error profile over time, per gain variant) and
-``summary.json`` (:func:`harness.analysis.two_arm_statistics.summarize`).
+``summary.json`` (:func:`harness.campaign.two_arm_statistics.summarize`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.analysis import statistics, two_arm_statistics
-from harness.campaign import store
+from harness.campaign import statistics, store, two_arm_statistics
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction.dynamics import PinocchioDynamics, conditioning

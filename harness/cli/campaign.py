@@ -148,6 +148,7 @@ def _progress(start: float):
 def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
     from harness.campaign.executors import EXECUTORS
+    from harness.campaign.loading import load_campaign_scenario
     from harness.campaign.runner import (
         DEFAULT_SHARD_CONFIGS,
         MIN_SHARDS_PER_WORKER,
@@ -155,7 +156,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         default_workers,
         run_campaign,
     )
-    from harness.campaign.scenario import Scenario, load_campaign_scenario
+    from harness.campaign.scenario import Scenario
     from harness.campaign.two_arm_campaign import TWO_ARM_SHARD_CONFIGS
     from harness.campaign.two_arm_scenario import TwoArmScenario
 

@@ -28,9 +28,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness.analysis import statistics, table1
 from harness.analysis.regression import summary_figures
-from harness.campaign import store
+from harness.campaign import statistics, store, table1
 from harness.campaign.runner import prepare_output
 from harness.campaign.scenario import AXES, Scenario, Timing
 from harness.campaign.shard import (
@@ -46,8 +45,9 @@ from harness.recording.alignment import AlignedRecording, align, read_streams
 from harness.recording.config import RecordingSpec
 from harness.recording.grouping import configurations, nominal_forces, world_axes
 from harness.recording.measurement import OK, STATUSES, Measurements, measure_steps
+from harness.recording.report import render_recording_report, sections
 from harness.recording.schema import WRENCH
-from harness.recording.segmentation import Step, departure, find_steps
+from harness.recording.segmentation import SEGMENTATION, Step, departure, find_steps
 from harness.recording.twin import TwinResults, TwinSteps, simulate_twin
 from harness.robot.model import Robot, load_robot
 from harness.simulation.plant import Plant
@@ -294,7 +294,6 @@ def finalize(recording: RecordingPlan, out_dir: Path) -> dict[str, Any]:
     return summary
 
 
-SEGMENTATION = "segmentation.parquet"
 _PLOT_POINTS = 20_000
 
 
@@ -448,15 +447,11 @@ def console_table(summary: dict[str, Any]) -> str:
 
 def report_sections(out_dir: Path, report_dir: Path) -> list[str]:
     """The report's sections (HTML) of a recording's output directory."""
-    from harness.recording.report import sections
-
     return sections(out_dir, report_dir)
 
 
 def render_report(out_dir: Path, report_dir: Path) -> Path:
     """``campaign-report`` on a recording: the page of :mod:`harness.recording.report`."""
-    from harness.recording.report import render_recording_report
-
     return render_recording_report(out_dir, report_dir)
 
 

@@ -10,7 +10,6 @@ paper's Table I section when the steps group into its cells.
 
 from __future__ import annotations
 
-import html
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -21,10 +20,11 @@ import pandas as pd
 
 from harness.analysis import figures
 from harness.analysis.figures import si_length
-from harness.analysis.report import PAGE_CSS
+from harness.analysis.html_page import PAGE_CSS, escape, html_table
 from harness.analysis.report_table1 import table1_section
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
+from harness.recording.segmentation import SEGMENTATION
 
 STATUS_COLORS = {"ok": "#2e8b57", "too_short": "#d9730d", "not_settled": "#c0392b", "saturated": "#8e44ad"}
 
@@ -33,24 +33,8 @@ class RecordingReportError(HarnessError):
     """A recording's output directory the report cannot use; the message names the file."""
 
 
-def _e(value: object) -> str:
-    return html.escape(str(value))
-
-
 def _length(value: float) -> str:
     return "—" if not np.isfinite(value) else si_length(float(value), 3)
-
-
-def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> str:
-    def cells(tag: str, values: list[str]) -> str:
-        return "".join(
-            f'<{tag} class="num">{v}</{tag}>' if i >= numeric_from else f"<{tag}>{v}</{tag}>"
-            for i, v in enumerate(values)
-        )
-
-    body = "\n".join(f"<tr>{cells('td', row)}</tr>" for row in rows)
-    head = f"<thead><tr>{cells('th', header)}</tr></thead>"
-    return f'<div class="wide"><table>\n{head}\n<tbody>\n{body}\n</tbody>\n</table></div>'
 
 
 def _value(value: Any) -> str:
@@ -65,12 +49,12 @@ def _value(value: Any) -> str:
         return ", ".join(f"{_value(v)}" + (f" ×{n}" if n > 1 else "") for v, n in runs)
     if isinstance(value, float):
         return f"{value:.4g}"
-    return _e(value)
+    return escape(value)
 
 
 def _settings(table: dict[str, Any]) -> str:
     """``key = value; ...`` of a settings table."""
-    return "; ".join(f"{_e(k)} = {_value(v)}" for k, v in table.items() if v is not None)
+    return "; ".join(f"{escape(k)} = {_value(v)}" for k, v in table.items() if v is not None)
 
 
 def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame]:
@@ -95,32 +79,32 @@ def _recording_section(manifest: dict[str, Any], summary: dict[str, Any]) -> str
     rec = manifest.get("recording", {})
     steps = summary["steps"]
     rows = [
-        ["recording", f"<code>{_e(rec.get('toml'))}</code>"],
+        ["recording", f"<code>{escape(rec.get('toml'))}</code>"],
         [
             "files",
             "<br>".join(
-                f"<code>{_e(f)}</code> sha256 {_e(d[:12])}…" for f, d in rec.get("files", {}).items()
+                f"<code>{escape(f)}</code> sha256 {escape(d[:12])}…" for f, d in rec.get("files", {}).items()
             ),
         ],
         [
             "streams",
-            ", ".join(f"{_e(k)} {v:.4g} Hz" for k, v in rec.get("rates_hz", {}).items())
+            ", ".join(f"{escape(k)} {v:.4g} Hz" for k, v in rec.get("rates_hz", {}).items())
             + f"; span {rec.get('span_s', [0, 0])[1] - rec.get('span_s', [0, 0])[0]:.1f} s",
         ],
         [
             "robot",
-            f"{_e(s['robot'].get('model') or s['robot'].get('urdf'))}, "
-            f"tool point <code>{_e(s['robot']['tcp_frame'])}</code>",
+            f"{escape(s['robot'].get('model') or s['robot'].get('urdf'))}, "
+            f"tool point <code>{escape(s['robot']['tcp_frame'])}</code>",
         ],
         [
             "controller",
-            "; ".join(f"<code>{_e(c)}</code>: {_settings(g)}" for c, g in s["controllers"].items()),
+            "; ".join(f"<code>{escape(c)}</code>: {_settings(g)}" for c, g in s["controllers"].items()),
         ],
         ["sensor frame", _settings(s["wrench_frame"])],
         ["segmentation", _settings(s["segmentation"])],
         [
             "steps found",
-            f"{steps['found']}: " + ", ".join(f"{_e(k)} {v}" for k, v in steps["by_status"].items()),
+            f"{steps['found']}: " + ", ".join(f"{escape(k)} {v}" for k, v in steps["by_status"].items()),
         ],
     ]
     if "dev_se_median_m" in steps:
@@ -136,14 +120,12 @@ def _recording_section(manifest: dict[str, Any], summary: dict[str, Any]) -> str
         rows.append(["twin's plant", _settings(s["replay_plant"]) or "ideal"])
     return (
         '<section id="recording"><h2>The recording</h2>'
-        + _table(["", ""], rows, numeric_from=9)
+        + html_table(["", ""], rows, numeric_from=9)
         + "</section>"
     )
 
 
 def _segmentation_section(out_dir: Path, episodes: pd.DataFrame, report_dir: Path) -> str:
-    from harness.recording.kind import SEGMENTATION
-
     path = out_dir / SEGMENTATION
     if not path.exists():
         return ""
@@ -200,7 +182,7 @@ def _steps_section(episodes: pd.DataFrame) -> str:
             str(row.episode_id),
             f"{row.t_onset:.2f}",
             str(row.config_id + 1),
-            _e(row.axis),
+            escape(row.axis),
             f"{row.nominal_n:+g}",
             ", ".join(f"{v:.2f}" for v in row.force),
             _length(dev),
@@ -209,17 +191,17 @@ def _steps_section(episodes: pd.DataFrame) -> str:
             _length(float(np.linalg.norm(row.dev_pred_apriori))),
             _length(float(np.linalg.norm(row.dev_pred_exact))),
             _length(row.err_online),
-            _e(row.status),
+            escape(row.status),
         ]
         if twin:
-            cells += [_length(float(np.linalg.norm(row.dev_twin))), _e(row.twin_status)]
+            cells += [_length(float(np.linalg.norm(row.dev_twin))), escape(row.twin_status)]
         rows.append(cells)
     return (
         '<section id="steps"><h2>Every step</h2><p class="note">‖ε‖: the measured deviation, plateau mean '
         "minus rest mean of the tool point (forward kinematics of the measured joints, or the external "
         "pose); "
         "noise: its standard error from the windows' samples; err = ‖ε̂‖ − ‖ε‖.</p>"
-        + _table(header, rows)
+        + html_table(header, rows)
         + "</section>"
     )
 
@@ -228,7 +210,7 @@ def _statistics_section(summary: dict[str, Any]) -> str:
     rows = []
     for controller, entry in summary["controllers"].items():
         for axis, stats in entry["axes"].items():
-            row = [f"<code>{_e(controller)}</code>", _e(axis), str(stats["online"]["n"])]
+            row = [f"<code>{escape(controller)}</code>", escape(axis), str(stats["online"]["n"])]
             for kind in ("online", "apriori", "exact"):
                 if kind in stats:
                     row += [_length(stats[kind]["median"]), _length(stats[kind]["iqr"])]
@@ -250,7 +232,7 @@ def _statistics_section(summary: dict[str, Any]) -> str:
     ]
     return (
         '<section id="static"><h2>Static errors over the ok steps</h2>'
-        + _table(header, rows, numeric_from=2)
+        + html_table(header, rows, numeric_from=2)
         + "</section>"
     )
 
@@ -319,7 +301,7 @@ def sections(out_dir: Path, report_dir: Path) -> list[str]:
         )
         parts.append(
             table1_section(
-                view, report_dir, lambda h, r, numeric_from=1, groups=None: _table(h, r, numeric_from)
+                view, report_dir, lambda h, r, numeric_from=1, groups=None: html_table(h, r, numeric_from)
             )
         )
     return [p for p in parts if p]
@@ -336,17 +318,15 @@ def render_recording_report(out_dir: Path, report_dir: Path) -> Path:
         report_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot write the report to {report_dir}: {exc.strerror or exc}") from None
-    from harness.recording.kind import report_sections
-
-    body = "".join(report_sections(out_dir, report_dir))
+    body = "".join(sections(out_dir, report_dir))
     name = store.read_json(out_dir / store.MANIFEST)["scenario"]["name"]
     page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>Recording {_e(name)}</title>
+<html lang="en"><head><meta charset="utf-8"><title>Recording {escape(name)}</title>
 <style>{PAGE_CSS}</style></head>
-<body><h1>Recording <code>{_e(name)}</code>: measured against predicted static deviations</h1>
+<body><h1>Recording <code>{escape(name)}</code>: measured against predicted static deviations</h1>
 <p class="sub">Force steps found in a robot's recording, measured the paper's way, predicted with
 Pinocchio after Fortineau, Padois and Daney (hal-04410256). Data in
-<code>{_e(out_dir.resolve())}</code>; report written {_e(time.strftime("%Y-%m-%d %H:%M"))}.</p>
+<code>{escape(out_dir.resolve())}</code>; report written {escape(time.strftime("%Y-%m-%d %H:%M"))}.</p>
 {body}
 </body></html>
 """

@@ -29,6 +29,9 @@ import numpy as np
 from harness.errors import RecordingError
 from harness.recording.config import Segmentation
 
+# The dataset of the signals around every step found, for the report (results/README.md).
+SEGMENTATION = "segmentation.parquet"
+
 
 @dataclass(frozen=True)
 class Step:

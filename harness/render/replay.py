@@ -31,8 +31,10 @@ import pandas as pd
 import pyarrow.dataset as ds
 
 from harness.campaign import store
-from harness.campaign.scenario import Scenario, load_campaign_scenario, read_toml
+from harness.campaign.loading import load_campaign_scenario
+from harness.campaign.scenario import Scenario, read_toml
 from harness.campaign.shard import timeline_of
+from harness.campaign.sweep import point_scenario
 from harness.errors import HarnessError
 from harness.simulation.lockstep import Timeline
 
@@ -189,8 +191,6 @@ def _matching(path: Path, name: str, digest: str) -> Any | None:
     if scenario.digest() == digest:
         return scenario
     if isinstance(scenario, Scenario) and scenario.sweep is not None:
-        from harness.campaign.sweep import point_scenario
-
         for point in scenario.sweep.points:
             candidate = point_scenario(scenario, point)
             if candidate.digest() == digest:

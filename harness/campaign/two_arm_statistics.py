@@ -3,7 +3,7 @@
 Errors are the paper's ‖ε̂‖ − ‖ε_s‖, predicted minus simulated norm [m]: the 6-D predictions
 against the hook's deviation, eq. 22 against the mean of the two tool points' (as the paper
 compares it). Every statistic pools the episodes that ended ``ok``; each is given as quantiles
-(:func:`harness.analysis.statistics.describe`) and as mean ± standard deviation, the paper's
+(:func:`harness.campaign.statistics.describe`) and as mean ± standard deviation, the paper's
 form (0.12 ± 0.22 mm for eq. 22 over its configurations and gain pairs; a compensated deviation
 within 0.34 ± 0.03 mm of the original).
 """
@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.analysis.statistics import describe
 from harness.campaign import store
+from harness.campaign.statistics import describe
 from harness.campaign.store import column_matrix
 from harness.campaign.two_arm_scenario import NONE, TwoArmScenario
 from harness.paper import PAPER_COMPENSATION, PAPER_EQ22_ERROR
@@ -36,7 +36,7 @@ def described(values: np.ndarray) -> dict[str, float | int]:
 
 def variants_as_controllers(episodes: pd.DataFrame) -> pd.DataFrame:
     """The episodes seen as a single-arm campaign's, each gain variant a "controller" with one
-    force "axis", so that :func:`harness.analysis.statistics.error_profile` groups them."""
+    force "axis", so that :func:`harness.campaign.statistics.error_profile` groups them."""
     return pd.DataFrame(
         {
             "episode_id": episodes["episode_id"],

@@ -30,8 +30,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness.analysis import statistics
-from harness.campaign import store
+from harness.campaign import statistics, store
 from harness.campaign.scenario import INTERIOR, VERTEX, Scenario
 from harness.prediction.compliance import compliance
 from harness.prediction.dynamics import PinocchioDynamics

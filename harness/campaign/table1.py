@@ -22,8 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.analysis import statistics
-from harness.campaign import store
+from harness.campaign import statistics, store
 from harness.paper import PAPER_FORCES_N, PAPER_OVERALL, PAPER_TABLE1_MM
 
 TABLE1 = store.TABLE1
