@@ -111,6 +111,12 @@ class CartesianComputedTorque(Controller):
             kd = critical_damping_full(self.kp) if self.kd is None else self.kd
             self._gain_rows = (np.broadcast_to(self.kp, (n, 6, 6)), np.broadcast_to(kd, (n, 6, 6)))
 
+    @property
+    def target(self) -> ToolPoseTarget:
+        """The tool poses it holds without a reference, one per simulation [m; rotation in the
+        world frame]: those at q* from :meth:`reset` on."""
+        return self._target
+
     def torque(
         self, kin: BatchKinematics, qpos: np.ndarray, qvel: np.ndarray, ids: np.ndarray | None = None
     ) -> np.ndarray:

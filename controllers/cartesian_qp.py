@@ -330,7 +330,7 @@ def qp_problem(
     limits, dt, T = controller.limits, controller.dt, controller.limit_damper
     n, nv = qpos.shape
     J, M = kin.J_world_tcp, kin.M
-    target = controller._target
+    target = controller.target
     e = pose_error_numpy(target.p_world, target.R_world, kin.p_world_tcp, kin.R_world_tcp)
     b = controller.kp * e - controller.kd * kin.twist - kin.Jdot_qdot
     posture = controller.has_null_space

@@ -1,4 +1,5 @@
-"""The code's structure: no import cycle between the modules of ``harness`` and ``controllers``.
+"""The code's structure: no import cycle between the modules of ``harness`` and ``controllers``,
+and no module using another's private names.
 
 The layers themselves (which package may import which) are ``lint-imports``' contract in
 ``pyproject.toml``, run by ``.ci/run``; a cycle inside one layer is beyond it, so it is checked
@@ -6,6 +7,9 @@ here on grimp's import graph (the one import-linter builds on).
 """
 
 from __future__ import annotations
+
+import ast
+from pathlib import Path
 
 import grimp
 
@@ -75,3 +79,86 @@ def test_no_import_cycle() -> None:
     graph = grimp.build_graph("harness", "controllers", cache_dir=None)
     assert len(graph.modules) > 100  # the whole project was read
     assert import_cycles(graph) == []
+
+
+# The packages whose modules are scanned, and whose names count as the project's.
+PACKAGES = ("harness", "controllers")
+
+
+def _private(name: str) -> bool:
+    """``_name`` but not ``__name__``."""
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _ours(module: str) -> bool:
+    return module.split(".")[0] in PACKAGES
+
+
+def private_uses(source: str, filename: str = "<module>") -> list[str]:
+    """Where a module's source uses a private name of another of the project's modules:
+    ``from m import _name``, ``import m._sub``, ``m._name`` or ``Imported._name`` for a name
+    ``m`` or ``Imported`` bound by an import of the project."""
+    tree = ast.parse(source, filename)
+    uses: list[str] = []
+    imported: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if not _ours(alias.name):
+                    continue
+                if any(_private(part) for part in alias.name.split(".")):
+                    uses.append(f"{filename}:{node.lineno}: import {alias.name}")
+                imported.add(alias.asname or alias.name.split(".")[0])
+        elif isinstance(node, ast.ImportFrom):
+            module = node.module or ""
+            if node.level == 0 and not _ours(module):
+                continue
+            if any(_private(part) for part in module.split(".")):
+                uses.append(f"{filename}:{node.lineno}: from {module} import ...")
+            for alias in node.names:
+                if _private(alias.name):
+                    uses.append(f"{filename}:{node.lineno}: from {module} import {alias.name}")
+                imported.add(alias.asname or alias.name)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            root: ast.expr = node.value
+            while isinstance(root, ast.Attribute):
+                root = root.value
+            if isinstance(root, ast.Name) and root.id in imported:
+                uses.append(f"{filename}:{node.lineno}: {ast.unparse(node)}")
+    return uses
+
+
+def test_the_scan_finds_private_names() -> None:
+    """Each form of a private name taken from another module is found; a module's own private
+    names, dunders and other libraries' names are not."""
+    source = """
+import numpy as np
+from harness.analysis import figures
+from harness.analysis.report import _e, table
+import harness.campaign._private
+from controllers import Controller
+def _own(): pass
+_own(); figures.__name__; np._NoValue; table.header
+figures._styled(); Controller._hidden; harness.campaign.store._atomic_target
+"""
+    assert sorted(use.split(": ", 1)[1] for use in private_uses(source)) == [
+        "Controller._hidden",
+        "figures._styled",
+        "from harness.analysis.report import _e",
+        "harness.campaign.store._atomic_target",
+        "import harness.campaign._private",
+    ]
+
+
+def test_no_private_name_across_modules() -> None:
+    """No module of ``harness`` or ``controllers`` uses another module's private (``_name``)
+    names: what one module needs of another is that module's public interface."""
+    root = Path(__file__).resolve().parent.parent
+    uses = [
+        use
+        for package in PACKAGES
+        for path in sorted((root / package).rglob("*.py"))
+        for use in private_uses(path.read_text(), str(path.relative_to(root)))
+    ]
+    assert uses == []

@@ -100,18 +100,20 @@ def si_length(value_m: float, digits: int = 3, trailing_zeros: bool = False) -> 
 
 
 @contextmanager
-def _styled() -> Iterator[None]:
+def styled() -> Iterator[None]:
+    """Draw the figures inside it in the reports' style."""
     with plt.style.context(STYLE):
         yield
 
 
-def _save(fig: Figure, path: Path) -> None:
+def save_figure(fig: Figure, path: Path) -> None:
+    """Write ``fig`` to ``path`` (its folder made if missing) and close it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
 
 
-def _log_length_axis(axis, lo_m: float, hi_m: float) -> None:
+def log_length_axis(axis, lo_m: float, hi_m: float) -> None:
     """A log axis of lengths [m] labelled with SI prefixes: every decade, or every third
     (1 pm, 1 nm, 1 µm...) when the range spans more than four."""
     decades = math.log10(hi_m / lo_m)
@@ -213,7 +215,7 @@ def profile_figure(
         path: where to write the PNG.
     """
     magnitudes = ", ".join(f"{f:+g}".replace("-", "−") for f in forces_n)
-    with _styled():
+    with styled():
         fig, panels = plt.subplots(1, len(axes), figsize=(4.7 * len(axes), 4.3), squeeze=False)
         for ax, axis in zip(panels[0], axes, strict=True):
             frame = profile[profile["axis"] == axis].sort_values("t")
@@ -237,7 +239,7 @@ def profile_figure(
         fig.suptitle(f"{controller}: error profile ‖ε̂(t)‖ − ‖ε_s(t)‖, online prediction", y=1.0)
         fig.legend(handles=handles, loc="upper center", ncol=5, bbox_to_anchor=(0.5, 0.955), frameon=False)
         fig.tight_layout(rect=(0, 0, 1, 0.9))
-        _save(fig, path)
+        save_figure(fig, path)
 
 
 def _positive_range(values: list[np.ndarray]) -> tuple[float, float]:
@@ -258,7 +260,7 @@ def static_distribution_figure(static: pd.DataFrame, controllers: list[str], pat
     magnitudes = [np.abs(static[c].to_numpy()) for c in ("err_online", "err_apriori")]
     lo, hi = _positive_range(magnitudes)
     bins = np.geomspace(lo / 1.2, hi * 1.2, 61)
-    with _styled():
+    with styled():
         fig, panels = plt.subplots(1, len(controllers), figsize=(4.7 * len(controllers), 3.8), squeeze=False)
         for ax, controller in zip(panels[0], controllers, strict=True):
             rows = static[static["controller"] == controller]
@@ -286,14 +288,14 @@ def static_distribution_figure(static: pd.DataFrame, controllers: list[str], pat
                     ax.axvline(median, color=color, ls=ls, lw=0.9, alpha=0.7)
             ax.set_xscale("log")
             ax.set_xlim(bins[0], bins[-1])
-            _log_length_axis(ax.xaxis, bins[0], bins[-1])
+            log_length_axis(ax.xaxis, bins[0], bins[-1])
             ax.set_xlabel("|‖ε̂‖ − ‖ε_s‖| at the end of the force phase (log scale)")
             ax.set_ylabel("episodes per bin")
             ax.set_title(f"{controller} (n = {len(rows)})")
             ax.legend(loc="upper left", frameon=False)
             ax.set_ylim(0, ax.get_ylim()[1] * 1.3)
         fig.tight_layout()
-        _save(fig, path)
+        save_figure(fig, path)
 
 
 def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path: Path) -> None:
@@ -314,7 +316,7 @@ def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path
     magnitudes = [np.abs(static[c].to_numpy()) for c in ("err_online", "err_apriori")]
     lo, hi = _positive_range([*magnitudes, 0.1 * static["deviation"].to_numpy()])
     ylim = (lo / 3, hi * 3)
-    with _styled():
+    with styled():
         fig, panels = plt.subplots(
             1, len(controllers), figsize=(4.7 * len(controllers), 4.0), squeeze=False, sharey=True
         )
@@ -356,7 +358,7 @@ def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path
             ax.set_yscale("log")
             ax.set_ylim(*ylim)
             ax.set_xlim(edges[0], edges[-1])
-            _log_length_axis(ax.yaxis, *ylim)
+            log_length_axis(ax.yaxis, *ylim)
             ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v * 1e3:g}"))
             ax.xaxis.set_minor_formatter(
                 FuncFormatter(lambda v, _: f"{v * 1e3:g}" if _leading(v) in (2, 5) else "")
@@ -372,7 +374,7 @@ def error_vs_deviation_figure(static: pd.DataFrame, controllers: list[str], path
         ]
         fig.legend(handles=handles, loc="upper center", ncol=2, bbox_to_anchor=(0.5, 1.0), frameon=False)
         fig.tight_layout(rect=(0, 0, 1, 0.93))
-        _save(fig, path)
+        save_figure(fig, path)
 
 
 def _leading(value: float) -> int:
@@ -412,7 +414,7 @@ def exclusion_figure(configs: pd.DataFrame, controllers: list[str], path: Path) 
         path: where to write the PNG.
     """
     simulated = configs[configs["exclusion"].isna()]
-    with _styled():
+    with styled():
         fig, panels = plt.subplots(
             len(controllers), len(CONDITIONING), figsize=(4.6 * len(CONDITIONING), 2.9 * len(controllers)),
             squeeze=False, sharex="col",
@@ -452,7 +454,7 @@ def exclusion_figure(configs: pd.DataFrame, controllers: list[str], path: Path) 
             handles, list(STATUS_COLORS), loc="upper center", ncol=4, bbox_to_anchor=(0.5, 1.0), frameon=False
         )
         fig.tight_layout(rect=(0, 0, 1, 0.96))
-        _save(fig, path)
+        save_figure(fig, path)
 
 
 # One colour per controller in the linearity figure, in the scenario's order.
@@ -470,7 +472,7 @@ def linearity_figure(linearity: dict[str, Any], controllers: list[str], path: Pa
         path: where to write the PNG.
     """
     tolerance = float(linearity["tolerance"])
-    with _styled():
+    with styled():
         fig, ax = plt.subplots(figsize=(7.2, 4.6))
         values = [tolerance]
         forces_all: list[float] = []
@@ -521,4 +523,4 @@ def linearity_figure(linearity: dict[str, Any], controllers: list[str], path: Pa
         ax.set_title("the paper's linear a-priori prediction against the exact equilibrium")
         ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
         fig.tight_layout()
-        _save(fig, path)
+        save_figure(fig, path)

@@ -109,7 +109,7 @@ def polytope_grid_figure(
 ) -> None:
     """A grid of 3-D polytope panels (rows × columns), written to ``path`` (PNG)."""
     rows, cols = len(panels), max(len(r) for r in panels)
-    with figures._styled():
+    with figures.styled():
         fig = plt.figure(figsize=(panel_size * cols, panel_size * rows + (0.4 if suptitle else 0)))
         for r, row in enumerate(panels):
             for c, panel in enumerate(row):
@@ -118,7 +118,7 @@ def polytope_grid_figure(
         if suptitle:
             fig.suptitle(suptitle)
         fig.tight_layout()
-        figures._save(fig, path)
+        figures.save_figure(fig, path)
 
 
 def signed_distance_figure(distances: dict[str, dict[str, np.ndarray]], tol_m: float, path: Path) -> None:
@@ -130,7 +130,7 @@ def signed_distance_figure(distances: dict[str, dict[str, np.ndarray]], tol_m: f
         path: the PNG to write.
     """
     controllers = list(distances)
-    with figures._styled():
+    with figures.styled():
         fig, axes = plt.subplots(1, max(1, len(controllers)), figsize=(4.6 * max(1, len(controllers)), 3.6))
         axes = np.atleast_1d(axes)
         every = np.concatenate([np.abs(v) for d in distances.values() for v in d.values()] or [np.ones(1)])
@@ -166,4 +166,4 @@ def signed_distance_figure(distances: dict[str, dict[str, np.ndarray]], tol_m: f
             ax.set_title(controller)
             ax.legend(fontsize=8, frameon=False)
         fig.tight_layout()
-        figures._save(fig, path)
+        figures.save_figure(fig, path)

@@ -40,7 +40,7 @@ def sweep_figure(table: pd.DataFrame, entry: str, path: Path) -> None:
     rows = table[table["entry"] == entry].sort_values("order")
     labels = list(dict.fromkeys(rows["label"]))
     x = {label: i for i, label in enumerate(labels)}
-    with figures._styled():
+    with figures.styled():
         fig, ax = figures.plt.subplots(figsize=(6.8, 4.2))
         for k, (controller, group) in enumerate(rows.groupby("controller", sort=False)):
             color = _COLORS[k % len(_COLORS)]
@@ -55,7 +55,7 @@ def sweep_figure(table: pd.DataFrame, entry: str, path: Path) -> None:
         ax.set_ylabel("static error ‖ε̂‖ − ‖ε_s‖")
         ax.set_title(f"Sweep of {entry}")
         ax.legend(frameon=False, fontsize=8, ncol=2)
-        figures._save(fig, path)
+        figures.save_figure(fig, path)
 
 
 def _table1_rows(out_dir: Path, manifest: dict[str, Any]) -> list[list[str]]:

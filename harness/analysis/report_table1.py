@@ -72,7 +72,7 @@ def _overall_table(ours: dict[str, Any], table: Any) -> str:
 
 def _error_figure(cells: pd.DataFrame, path: Path) -> None:
     paper = paper_table1()
-    with figures._styled():
+    with figures.styled():
         fig, ax = figures.plt.subplots(figsize=(6.4, 4.2))
         ax.scatter(
             paper["pred_norm"] * 1e3,
@@ -93,7 +93,7 @@ def _error_figure(cells: pd.DataFrame, path: Path) -> None:
         ax.set_ylabel("norm error ‖ε̂‖ − ‖ε‖ (mm)")
         ax.set_title("Table I cells: error against predicted deviation")
         ax.legend(frameon=False)
-        figures._save(fig, path)
+        figures.save_figure(fig, path)
 
 
 def table1_section(campaign: Any, report_dir: Path, table: Any) -> str:

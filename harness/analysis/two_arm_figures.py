@@ -20,10 +20,10 @@ from harness.analysis.figures import (
     MEDIAN_COLOR,
     ONSET_COLOR,
     RELEASE_COLOR,
-    _log_length_axis,
-    _save,
-    _styled,
     length_unit,
+    log_length_axis,
+    save_figure,
+    styled,
 )
 
 SIMULATED_COLOR = "#1f77b4"  # the paper's Fig. 5: measured in blue...
@@ -52,7 +52,7 @@ def fig5_figure(traces: dict[str, pd.DataFrame], force_s: float, title: str, pat
         default=1e-3,
     )
     scale, unit = length_unit(peak)
-    with _styled():
+    with styled():
         fig, axes = plt.subplots(
             rows, columns, figsize=(4.6 * columns, 3.2 * rows), squeeze=False, sharey=True
         )
@@ -74,7 +74,7 @@ def fig5_figure(traces: dict[str, pd.DataFrame], force_s: float, title: str, pat
         axes.flat[0].legend(loc="upper right")
         fig.suptitle(title)
         fig.tight_layout()
-        _save(fig, path)
+        save_figure(fig, path)
 
 
 def error_figure(episodes: pd.DataFrame, variants: list[str], path: Path) -> None:
@@ -94,7 +94,7 @@ def error_figure(episodes: pd.DataFrame, variants: list[str], path: Path) -> Non
     values = [np.abs(episodes[c].to_numpy(dtype=float)) for c, *_ in kinds]
     finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in values]) if values else np.zeros(0)
     lo, hi = (finite.min() / 2, finite.max() * 2) if len(finite) else (1e-9, 1e-3)
-    with _styled():
+    with styled():
         fig, ax = plt.subplots(figsize=(9.0, 0.45 * len(variants) + 1.6))
         for k, (column, name, color, marker) in enumerate(kinds):
             for i, variant in enumerate(variants):
@@ -111,9 +111,9 @@ def error_figure(episodes: pd.DataFrame, variants: list[str], path: Path) -> Non
                 )
         ax.set_xscale("log")
         ax.set_xlim(lo, hi)
-        _log_length_axis(ax.xaxis, lo, hi)
+        log_length_axis(ax.xaxis, lo, hi)
         ax.set_yticks(range(len(variants)), list(reversed(variants)))
         ax.set_xlabel("|‖ε̂‖ − ‖ε_s‖| at the static state")
         ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4, frameon=False)
         fig.tight_layout()
-        _save(fig, path)
+        save_figure(fig, path)

@@ -42,7 +42,7 @@ from harness.simulation.plant import IDEAL_PLANT, PLANT_KEYS, Plant, parse_plant
 
 AXES = ("x", "y", "z")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 # A controller's name in the data (file names, columns): a registered name, any other name with
 # its ``class``, or an import path itself.
 _CONTROLLER_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.:-]*$")
@@ -390,7 +390,7 @@ def parse_scenario(path: Path, data: dict[str, Any]) -> Scenario:
     Raises:
         ScenarioError: a key is unknown, mistyped or out of range.
     """
-    return _Parser(path).scenario(data)
+    return ScenarioParser(path).scenario(data)
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -411,7 +411,7 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(path, None, f"is not valid TOML ({exc})") from None
 
 
-class _Parser:
+class ScenarioParser:
     """Turns a scenario's TOML tables into dataclasses, naming the key of every problem."""
 
     def __init__(self, path: Path) -> None:
@@ -473,7 +473,7 @@ class _Parser:
             ),
         )
         name = data.get("name")
-        if not isinstance(name, str) or not _NAME.match(name):
+        if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
         description = data.get("description", "")
         if not isinstance(description, str):
@@ -874,7 +874,7 @@ def parse_robot_sections(path: Path, data: dict[str, Any], dt: float) -> RobotSe
     Raises:
         ScenarioError: a key is unknown, mistyped or out of range, naming the file and the key.
     """
-    parser = _Parser(path)
+    parser = ScenarioParser(path)
     robot = parser.robot(parser.table(data, "robot", _ROBOT_KEYS))
     try:
         arm = load_robot(robot)

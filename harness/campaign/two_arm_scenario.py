@@ -27,7 +27,7 @@ from controllers import CONTROLLERS, CartesianComputedTorque
 from controllers.base import TASK
 from controllers.registry import builtin_names
 from harness.campaign import store
-from harness.campaign.scenario import _NAME, TWO_ARMS, Criteria, Timing, _Parser
+from harness.campaign.scenario import NAME_PATTERN, TWO_ARMS, Criteria, ScenarioParser, Timing
 from harness.errors import RobotModelError, ScenarioError
 from harness.robot.closed_chain import (
     ClosedChainChecker,
@@ -263,7 +263,7 @@ def parse_two_arm_scenario(path: Path, data: dict[str, Any]) -> TwoArmScenario:
     return _TwoArmParser(path).scenario(data)
 
 
-class _TwoArmParser(_Parser):
+class _TwoArmParser(ScenarioParser):
     """The single-arm parser's checks, and the two-arm tables."""
 
     def numbers(
@@ -291,7 +291,7 @@ class _TwoArmParser(_Parser):
     def scenario(self, data: dict[str, Any]) -> TwoArmScenario:  # type: ignore[override]
         self.only(data, "", _TOP_KEYS)
         name = data.get("name")
-        if not isinstance(name, str) or not _NAME.match(name):
+        if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
         description = data.get("description", "")
         if not isinstance(description, str):
