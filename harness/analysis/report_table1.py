@@ -1,7 +1,7 @@
 """The report's Table I section, for campaigns with explicit configurations and repetitions.
 
 From ``table1.parquet`` and the ``table1`` section of ``summary.json``
-(:mod:`harness.analysis.table1`): the Table I analogue in the paper's layout, the paper's own
+(:mod:`harness.campaign.table1`): the Table I analogue in the paper's layout, the paper's own
 table beside it, their overall figures side by side, and a figure of the norm error of every
 cell against its predicted deviation, simulated and real.
 """
@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from harness.analysis import figures
-from harness.analysis.table1 import paper_table1
+from harness.campaign.table1 import paper_table1
 from harness.paper import PAPER_FORCES_N, PAPER_OVERALL
 
 _OVERALL_ROWS = (
@@ -72,7 +72,7 @@ def _overall_table(ours: dict[str, Any], table: Any) -> str:
 
 def _error_figure(cells: pd.DataFrame, path: Path) -> None:
     paper = paper_table1()
-    with figures._styled():
+    with figures.styled():
         fig, ax = figures.plt.subplots(figsize=(6.4, 4.2))
         ax.scatter(
             paper["pred_norm"] * 1e3,
@@ -93,7 +93,7 @@ def _error_figure(cells: pd.DataFrame, path: Path) -> None:
         ax.set_ylabel("norm error ‖ε̂‖ − ‖ε‖ (mm)")
         ax.set_title("Table I cells: error against predicted deviation")
         ax.legend(frameon=False)
-        figures._save(fig, path)
+        figures.save_figure(fig, path)
 
 
 def table1_section(campaign: Any, report_dir: Path, table: Any) -> str:
