@@ -26,6 +26,7 @@ import pyarrow as pa
 
 from harness.analysis import containment, statistics, table1
 from harness.campaign import store
+from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
@@ -109,7 +110,7 @@ def prepare_output(out_dir: Path) -> None:
 
 
 def open_output(
-    scenario: Scenario | TwoArmScenario,
+    scenario: Scenario | TwoArmScenario | ArmsScenario,
     out_dir: Path,
     shard_configs: int,
     overwrite: bool,
@@ -155,7 +156,7 @@ def open_output(
 
 
 def run_campaign(
-    scenario: Scenario | TwoArmScenario,
+    scenario: Scenario | TwoArmScenario | ArmsScenario,
     out_dir: Path,
     *,
     executor: str = "local",
@@ -198,6 +199,10 @@ def run_campaign(
         from harness.campaign import two_arm_campaign
 
         tasks = list(two_arm_campaign.shard_tasks(scenario, manifest["shard_configs"]))
+    elif isinstance(scenario, ArmsScenario):
+        from harness.campaign import arms_campaign
+
+        tasks = list(arms_campaign.shard_tasks(scenario, manifest["shard_configs"]))
     else:
         plan = plan_campaign(scenario, manifest["shard_configs"])
         tasks = list(shard_tasks(scenario, plan))
@@ -242,6 +247,8 @@ def run_campaign(
     watch.lap("run_s")
     if isinstance(scenario, TwoArmScenario):
         summary = two_arm_campaign.finalize(scenario, out_dir)
+    elif isinstance(scenario, ArmsScenario):
+        summary = arms_campaign.finalize(scenario, out_dir)
     else:
         summary = finalize(scenario, plan, out_dir)
     watch.lap("finalize_s")
@@ -352,7 +359,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     return summary
 
 
-def _new_manifest(scenario: Scenario | TwoArmScenario, shard_configs: int) -> dict[str, Any]:
+def _new_manifest(scenario: Scenario | TwoArmScenario | ArmsScenario, shard_configs: int) -> dict[str, Any]:
     versions: dict[str, str | None] = {}
     for name in _VERSIONED:
         try:

@@ -40,6 +40,7 @@ from harness.robot.model import DEFAULT_ROBOT, JointLimits, RobotDescription, lo
 from harness.simulation.plant import IDEAL_PLANT, PLANT_KEYS, Plant, parse_plant
 
 if TYPE_CHECKING:  # the sweep and two-arm modules import this one
+    from harness.campaign.arms_scenario import ArmsScenario
     from harness.campaign.sweep import Sweep
     from harness.campaign.two_arm_scenario import TwoArmScenario
 
@@ -376,10 +377,13 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     data = read_toml(path)
-    if TWO_ARMS in data:
-        raise ScenarioError(
-            path, TWO_ARMS, "is a two-arm scenario: run it with run-campaign; this command takes one arm"
-        )
+    for key in (TWO_ARMS, "arms"):
+        if key in data:
+            raise ScenarioError(
+                path,
+                key,
+                "is a scenario of several arms: run it with run-campaign; this command takes one arm",
+            )
     return _Parser(path).scenario(data)
 
 
@@ -387,7 +391,7 @@ def load_scenario(path: str | Path) -> Scenario:
 TWO_ARMS = "two_arms"
 
 
-def load_campaign_scenario(path: str | Path) -> Scenario | TwoArmScenario:
+def load_campaign_scenario(path: str | Path) -> Scenario | TwoArmScenario | ArmsScenario:
     """Read and validate a scenario file of either kind: one arm, or two arms holding a load
     (a ``[two_arms]`` table).
 
@@ -400,6 +404,10 @@ def load_campaign_scenario(path: str | Path) -> Scenario | TwoArmScenario:
         from harness.campaign.two_arm_scenario import parse_two_arm_scenario
 
         return parse_two_arm_scenario(path, data)
+    if "arms" in data:
+        from harness.campaign.arms_scenario import parse_arms_scenario
+
+        return parse_arms_scenario(path, data)
     return _Parser(path).scenario(data)
 
 
