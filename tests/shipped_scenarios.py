@@ -3,8 +3,8 @@
 :func:`shrink` rewrites a scenario file of ``scenarios/`` into a small one of the same shape:
 two configurations, the shortest timeline that still has every phase (the move when there is
 one, the hold, the force step with its settling check when the file has one, the release), few
-force steps, one point of a sweep (or the first value of each swept key), and for two arms two
-configurations and two gain pairs (the compensation's reference among them). Robot, plant,
+force steps, one point of a sweep (or the first value of each swept key), and for two or N arms
+two configurations and two gain pairs or tuples (the compensation's reference among them). Robot, plant,
 controllers and gains are kept. The shrunk scenario is not a measurement; it exercises the
 file's whole pipeline, and its datasets are deterministic, so that two versions of the harness
 can be compared on them.
@@ -65,8 +65,10 @@ def shrink(path: Path, *, every_sweep_key: bool = False) -> str:
     """The TOML text of ``path`` shrunk (see the module's docstring): a sweep keeps its first
     point, or with ``every_sweep_key`` the first value of each of its keys."""
     data = tomllib.loads(Path(path).read_text())
-    two_arms = "two_arms" in data
-    if two_arms:
+    two_arms = "two_arms" in data or "arms" in data
+    if "arms" in data:
+        _shrink_arms(data)
+    elif two_arms:
         _shrink_two_arms(data)
     else:
         _shrink_one_arm(data, every_sweep_key)
@@ -112,6 +114,22 @@ def _shrink_two_arms(data: dict[str, Any]) -> None:
     kept = [reference] if reference in pairs else []
     kept += [p for p in pairs if p not in kept][: 2 - len(kept)]
     data["gains"]["pairs"] = kept
+
+
+def _shrink_arms(data: dict[str, Any]) -> None:
+    """An N-arm scenario: two configurations, two gain tuples (the compensation's reference
+    among them), every compensation variant and plant kept."""
+    named = data.get("configurations", [])
+    if named:
+        data["configurations"] = named[:N_CONFIGS]
+        data.pop("random", None)
+    else:
+        data["random"]["n_configs"] = N_CONFIGS
+    tuples = data["gains"]["tuples"]
+    reference = data.get("compensation", {}).get("reference")
+    kept = [reference] if reference in tuples else []
+    kept += [t for t in tuples if t not in kept][: 2 - len(kept)]
+    data["gains"]["tuples"] = kept
 
 
 def _shrink_timeline(data: dict[str, Any], two_arms: bool) -> None:

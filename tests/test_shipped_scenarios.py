@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from harness.campaign import store
+from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.scenario import load_campaign_scenario
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
 from harness.campaign.two_arm_scenario import TwoArmScenario
@@ -39,7 +40,7 @@ def test_shipped_scenario_runs_shrunk_and_writes_what_it_promises(path: Path, tm
     """The shrunk scenario parses as its kind, runs to completion (exit 0) with episodes
     simulated and kept (the statistics of kept episodes are computed), writes every output its
     file promises (each sweep point its own, the sweep its table; a two-arm campaign its
-    kind's), and its report builds."""
+    kind's; an N-arm one its variants on each of its plants), and its report builds."""
     out = tmp_path / path.stem
     shrunk = load_campaign_scenario(_write(tmp_path, path))
     original = load_campaign_scenario(path)
@@ -59,7 +60,13 @@ def test_shipped_scenario_runs_shrunk_and_writes_what_it_promises(path: Path, tm
         simulated = episodes[episodes["status"] != "self_collision"]
         assert len(simulated) > 0, f"{path.name}: every configuration of the shrunk run self-collides"
         assert (episodes["status"] == "ok").any(), f"{path.name}: the shrunk run keeps no episode"
-        if isinstance(original, TwoArmScenario):
+        if isinstance(original, ArmsScenario):
+            manifest = store.read_json(folder / store.MANIFEST)
+            assert manifest["scenario"]["kind"] == store.ARMS_KIND
+            assert isinstance(shrunk, ArmsScenario)
+            assert set(episodes["variant"]) == {v.label for v in shrunk.variants()}
+            assert set(episodes["plant"]) == set(shrunk.plants)
+        elif isinstance(original, TwoArmScenario):
             manifest = store.read_json(folder / store.MANIFEST)
             assert manifest["scenario"]["kind"] == store.TWO_ARM_KIND
             assert isinstance(shrunk, TwoArmScenario)
