@@ -154,6 +154,8 @@ def read_campaign(out_dir: Path) -> Campaign:
         raise RegressionInputError(
             f"{manifest_path}: a two-arm campaign; the regression gate covers single-arm campaigns only"
         )
+    if scenario.get("kind") == store.ARMS_KIND:
+        raise RegressionInputError(f"{manifest_path}: no baseline figures for kind arms")
     summary = _read_json(summary_path, "the campaign's summary")
     if manifest.get("kind") == "recording":  # validate-recording's output: the kind's figures
         from harness.recording.kind import regression_figures
