@@ -136,3 +136,26 @@ def test_friction_changes_what_the_joint_torques_say_of_the_load_share_but_not_t
         np.testing.assert_allclose(weld.sum(axis=0), np.asarray(row["wrench"])[:3], atol=2e-3)
         gaps[plant] = np.abs(torques - weld).max()
     assert gaps["ideal"] < 1e-3 < 1e-2 < gaps["scenario"], gaps
+
+
+def test_arms_with_different_controllers_are_predicted_each_by_its_own_compliance(tmp_path: Path):
+    """Two Pandas, arm 1 under the Cartesian computed torque and arm 2 under the Jacobian
+    transpose (kp in N/m), two gain tuples in one campaign (a batch per tuple): the online 6-D
+    prediction, each arm's stiffness from its own law, is within 2 µm of the simulated hook
+    (deviations of millimetres), and arm 1's predicted share of the load is the weld's to 5 mN."""
+    data = copy.deepcopy(FRICTION)
+    data["configurations"] = data["configurations"][:1]
+    data["gains"]["tuples"] = [[500, 2000], [500, 1000]]
+    for key in ("compensation", "plant", "beside_ideal"):
+        data.pop(key)
+    data["arms"][1]["controller"] = {"name": "jacobian_transpose"}
+    data["timing"] = dict(SHORT)
+    scenario = load_campaign_scenario(_write(tmp_path, data))
+    run_campaign(scenario, tmp_path / "out")
+    episodes = store.read_episodes_table(tmp_path / "out")
+    assert list(episodes["controller"].unique()) == ["cartesian_ct/jacobian_transpose"]
+    assert (episodes["status"] == "ok").all() and episodes["max_pole_real"].isna().all()
+    deviation = np.linalg.norm(np.stack(episodes["dev_sim"].to_numpy()), axis=1)
+    assert (deviation > 1e-3).all() and (episodes["err_6d_vector"] < 2e-6).all()
+    weld = np.stack(episodes["load_share_weld_1"].to_numpy())
+    np.testing.assert_allclose(np.stack(episodes["load_share_pred_1"].to_numpy()), weld, atol=5e-3)
