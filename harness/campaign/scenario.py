@@ -377,12 +377,12 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     data = read_toml(path)
-    for key in (TWO_ARMS, "arms"):
+    for key, kind in ((TWO_ARMS, "a two-arm"), ("arms", "an N-arm")):
         if key in data:
             raise ScenarioError(
                 path,
                 key,
-                "is a scenario of several arms: run it with run-campaign; this command takes one arm",
+                f"is {kind} scenario: run it with run-campaign; this command takes one arm",
             )
     return _Parser(path).scenario(data)
 
