@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.analysis.two_arm_statistics import PAPER_EQ22_ERROR, described
+from harness.analysis.two_arm_statistics import described
 from harness.campaign import store
 from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.store import column_matrix
 from harness.campaign.two_arm_scenario import NONE
+from harness.paper import PAPER_EQ22_ERROR
 
 ERRORS = ("err_6d", "err_6d_vector", "err_6d_first_order", "err_6d_apriori", "err_eq22", "err_eq22_apriori")
 # The targets: name -> (limit, what it measures).

@@ -147,6 +147,8 @@ def _progress(start: float):
 
 def run_campaign_main(argv: list[str] | None = None) -> int:
     """``run-campaign [SCENARIO] [--out DIR] [--workers N] [--executor local|dask] ...``."""
+    from harness.campaign.arms_campaign import ARMS_SHARD_CONFIGS
+    from harness.campaign.arms_scenario import ArmsScenario
     from harness.campaign.executors import EXECUTORS
     from harness.campaign.runner import (
         DEFAULT_SHARD_CONFIGS,
@@ -217,6 +219,12 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
                 f"two-arm campaign {scenario.name}: {scenario.n_configs} configurations, "
                 f"{len(scenario.variants())} gain variants -> {out_dir} ({executor} executor)"
             )
+        elif isinstance(scenario, ArmsScenario):
+            log(
+                f"{scenario.n_arms}-arm campaign {scenario.name}: {scenario.n_configs} configurations, "
+                f"{len(scenario.variants())} gain variants on {len(scenario.plants)} plants -> {out_dir} "
+                f"({executor} executor)"
+            )
         else:
             log(
                 f"campaign {scenario.name}: {scenario.n_configs} configurations, "
@@ -231,6 +239,8 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             or (
                 TWO_ARM_SHARD_CONFIGS
                 if isinstance(scenario, TwoArmScenario)
+                else ARMS_SHARD_CONFIGS
+                if isinstance(scenario, ArmsScenario)
                 else default_shard_configs(scenario, args.workers)
             ),
             overwrite=args.overwrite,
@@ -258,6 +268,10 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
         from harness.analysis.report_two_arms import summary_table as two_arm_table
 
         print(two_arm_table(summary))
+    elif summary.get("kind") == store.ARMS_KIND:
+        from harness.analysis.report_arms import summary_table as arms_table
+
+        print(arms_table(summary))
     else:
         print(summary_table(summary))
     print(f"wall time {time.perf_counter() - start:.1f} s; results in {out_dir}")

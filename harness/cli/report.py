@@ -13,6 +13,7 @@ from harness.analysis.report import (
     load_campaign,
     render_report,
 )
+from harness.analysis.report_arms import is_arms_campaign, render_arms_report
 from harness.analysis.report_sweep import is_sweep, render_sweep_report
 from harness.cli.command_line import ArgumentParser
 from harness.errors import HarnessError
@@ -43,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
             from harness.recording import kind
 
             print(kind.render_report(args.dir, args.dir / REPORT_DIR))
+            return 0
+        if is_arms_campaign(args.dir):
+            print(render_arms_report(args.dir, args.dir / REPORT_DIR))
             return 0
         if is_two_arm_campaign(args.dir):
             from harness.analysis.report_two_arms import render_two_arm_report
