@@ -16,6 +16,8 @@ from harness.campaign import store
 from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_campaign_scenario
+from harness.cli.regression import main as check_regression_main
+from harness.cli.report import main as campaign_report_main
 from harness.errors import ScenarioError
 from tests.shipped_scenarios import SCENARIOS, dumps
 
@@ -75,13 +77,16 @@ def test_a_bad_key_is_refused_in_one_line_naming_it(tmp_path: Path, change, key:
     assert "\n" not in message and str(path) in message and key in message, message
 
 
-def test_three_arms_share_one_load_and_the_adjoint_compensation_restores_the_deviation(tmp_path: Path):
+def test_three_arms_share_one_load_and_the_adjoint_compensation_restores_the_deviation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
     """Three Pandas 120° apart in the symmetric configuration: at equal gains each arm carries a
     third of the load (the welds' forces, the joint torques and the prediction agree) and the
     three shares add up to it; the online 6-D prediction (eq. 21 with r = 3) is within 1 µm of
     the simulated hook; arm 1's drop to 250 made up by arms 2 and 3 in the adjoint form brings
     the deviation back within 1 %; the welds' give moves the hook by < 1 % of its deviation. A
-    rerun on the same folder keeps every shard."""
+    rerun on the same folder keeps every shard; ``campaign-report`` writes its page and
+    ``check-regression`` says in one line that it has no figures for the kind (exit 2)."""
     scenario = load_campaign_scenario(_write(tmp_path, _short_three_arms()))
     assert isinstance(scenario, ArmsScenario) and scenario.n_arms == 3
     out = tmp_path / "out"
@@ -104,6 +109,9 @@ def test_three_arms_share_one_load_and_the_adjoint_compensation_restores_the_dev
     page = render_arms_report(out, out / "report").read_text()
     assert "pass" in page and "FAIL" not in page
     assert "online_6d_median" in summary_table(summary)
+    assert campaign_report_main([str(out)]) == 0
+    assert check_regression_main([str(out)]) == 2
+    assert "no baseline figures for kind arms" in capsys.readouterr().err
     messages: list[str] = []
     run_campaign(scenario, out, log=messages.append)
     assert any("1 of 1 shards already done" in m for m in messages), messages
