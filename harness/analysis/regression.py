@@ -162,6 +162,8 @@ def read_campaign(out_dir: Path, kind_figures: Mapping[str, Figures] | None = No
         raise RegressionInputError(
             f"{manifest_path}: a two-arm campaign; the regression gate covers single-arm campaigns only"
         )
+    if scenario.get("kind") == store.ARMS_KIND:
+        raise RegressionInputError(f"{manifest_path}: no baseline figures for kind arms")
     summary = _read_json(summary_path, "the campaign's summary")
     kind = manifest.get("kind")
     figures = (kind_figures or {}).get(kind, summary_figures) if isinstance(kind, str) else summary_figures

@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.campaign import containment, statistics, store, table1, two_arm_campaign
+from harness.campaign import arms_campaign, containment, statistics, store, table1, two_arm_campaign
+from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
@@ -113,7 +114,7 @@ def prepare_output(out_dir: Path) -> None:
 
 
 def open_output(
-    scenario: Scenario | TwoArmScenario,
+    scenario: Scenario | TwoArmScenario | ArmsScenario,
     out_dir: Path,
     shard_configs: int,
     overwrite: bool,
@@ -159,7 +160,7 @@ def open_output(
 
 
 def run_campaign(
-    scenario: Scenario | TwoArmScenario,
+    scenario: Scenario | TwoArmScenario | ArmsScenario,
     out_dir: Path,
     *,
     executor: str = "local",
@@ -200,6 +201,8 @@ def run_campaign(
     tasks: list[AnyTask]
     if isinstance(scenario, TwoArmScenario):
         tasks = list(two_arm_campaign.shard_tasks(scenario, manifest["shard_configs"]))
+    elif isinstance(scenario, ArmsScenario):
+        tasks = list(arms_campaign.shard_tasks(scenario, manifest["shard_configs"]))
     else:
         plan = plan_campaign(scenario, manifest["shard_configs"])
         tasks = list(shard_tasks(scenario, plan))
@@ -244,6 +247,8 @@ def run_campaign(
     watch.lap("run_s")
     if isinstance(scenario, TwoArmScenario):
         summary = two_arm_campaign.finalize(scenario, out_dir)
+    elif isinstance(scenario, ArmsScenario):
+        summary = arms_campaign.finalize(scenario, out_dir)
     else:
         summary = finalize(scenario, plan, out_dir)
     watch.lap("finalize_s")
@@ -354,7 +359,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     return summary
 
 
-def _new_manifest(scenario: Scenario | TwoArmScenario, shard_configs: int) -> dict[str, Any]:
+def _new_manifest(scenario: Scenario | TwoArmScenario | ArmsScenario, shard_configs: int) -> dict[str, Any]:
     versions: dict[str, str | None] = {}
     for name in _VERSIONED:
         try:

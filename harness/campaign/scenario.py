@@ -373,10 +373,13 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     data = read_toml(path)
-    if TWO_ARMS in data:
-        raise ScenarioError(
-            path, TWO_ARMS, "is a two-arm scenario: run it with run-campaign; this command takes one arm"
-        )
+    for key, kind in ((TWO_ARMS, "a two-arm"), ("arms", "an N-arm")):
+        if key in data:
+            raise ScenarioError(
+                path,
+                key,
+                f"is {kind} scenario: run it with run-campaign; this command takes one arm",
+            )
     return parse_scenario(path, data)
 
 

@@ -260,10 +260,10 @@ def parse_two_arm_scenario(path: Path, data: dict[str, Any]) -> TwoArmScenario:
         ScenarioError: a key is unknown, mistyped or out of range, or a configuration cannot be
             held (unreachable, too near a joint limit, colliding).
     """
-    return _TwoArmParser(path).scenario(data)
+    return TwoArmParser(path).scenario(data)
 
 
-class _TwoArmParser(ScenarioParser):
+class TwoArmParser(ScenarioParser):
     """The single-arm parser's checks, and the two-arm tables."""
 
     def numbers(
