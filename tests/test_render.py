@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -81,10 +82,11 @@ def renderer_ok() -> None:
 
 @pytest.fixture(scope="module")
 def arm_campaign(tmp_path_factory) -> tuple[Path, Path]:
-    """The tiny one-arm scenario run once: (campaign directory, scenario file)."""
+    """The tiny one-arm scenario run once, its file recorded as run-campaign records it:
+    (campaign directory, scenario file)."""
     root = tmp_path_factory.mktemp("render")
     scenario = write_scenario(root)
-    run_campaign(load_scenario(scenario), root / "out", workers=1)
+    run_campaign(load_scenario(scenario), root / "out", workers=1, scenario_file=scenario)
     return root / "out", scenario
 
 
@@ -139,8 +141,28 @@ def test_a_scenario_of_another_campaign_is_refused(arm_campaign, tmp_path):
     other = write_scenario(tmp_path, (Path(__file__).parent.parent / "scenarios" / "smoke.toml").read_text())
     with pytest.raises(RenderInputError, match="is not the scenario"):
         open_campaign(out, other)
-    with pytest.raises(RenderInputError, match="pass --scenario FILE"):
-        open_campaign(out)
+
+
+def test_the_recorded_scenario_file_is_found_and_checked(arm_campaign, tmp_path):
+    """The manifest records the file the scenario was read from: a campaign of a user's own
+    file, outside scenarios/, replays without --scenario. A recorded file changed since (another
+    digest) is not used, and the message names it; a manifest without a file says so."""
+    out, scenario = arm_campaign
+    manifest = store.read_json(out / store.MANIFEST)
+    assert manifest["scenario_file"] == str(scenario.resolve())
+    assert open_campaign(out).scenario_path == scenario.resolve()
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    changed = tmp_path / "changed.toml"
+    changed.write_text(scenario.read_text().replace("seed = 7", "seed = 8"))
+    store.write_json(manifest | {"scenario_file": str(changed)}, copy / store.MANIFEST)
+    with pytest.raises(
+        RenderInputError, match=r"changed\.toml is gone or was changed since"
+    ):
+        open_campaign(copy)
+    store.write_json(manifest | {"scenario_file": None}, copy / store.MANIFEST)
+    with pytest.raises(RenderInputError, match=r"the manifest names no file.*pass --scenario FILE"):
+        open_campaign(copy)
 
 
 def test_a_deflected_arm_shows_in_the_pixels(renderer_ok, arm_replays):

@@ -119,6 +119,7 @@ def open_output(
     shard_configs: int,
     overwrite: bool,
     log: Callable[[str], None],
+    scenario_file: Path | None = None,
 ) -> dict[str, Any]:
     """Check that ``out_dir`` may receive this campaign; return the manifest to run under.
 
@@ -147,6 +148,8 @@ def open_output(
         if recorded_shard_configs != shard_configs:
             log(f"resuming with the recorded shard size of {recorded_shard_configs} configurations")
         old["shard_configs"] = recorded_shard_configs
+        if scenario_file is not None:
+            old["scenario_file"] = str(scenario_file.resolve())
         return old
     if any(
         (out_dir / folder).exists() and any((out_dir / folder).iterdir())
@@ -156,7 +159,7 @@ def open_output(
             f"{out_dir} holds campaign files but no {store.MANIFEST}: choose another --out, or pass "
             "--overwrite to delete them"
         )
-    return _new_manifest(scenario, shard_configs)
+    return _new_manifest(scenario, shard_configs, scenario_file)
 
 
 def run_campaign(
@@ -170,6 +173,7 @@ def run_campaign(
     overwrite: bool = False,
     progress: Callable[[Progress], None] | None = None,
     log: Callable[[str], None] = lambda message: None,
+    scenario_file: Path | None = None,
 ) -> dict[str, Any]:
     """Run every shard not yet done, then write configs, profile, summary and manifest.
 
@@ -183,6 +187,8 @@ def run_campaign(
         overwrite: delete what ``out_dir`` holds and start afresh.
         progress: called after each shard with its :class:`Progress`.
         log: called with a line for each notable event (resume, damaged shard).
+        scenario_file: the file the scenario was read from, recorded in the manifest
+            (``scenario_file``, absolute) for the renderer's replays.
 
     Returns:
         The summary (as written to ``summary.json``). The manifest records the wall time and,
@@ -197,7 +203,7 @@ def run_campaign(
     """
     start = time.perf_counter()
     watch = Stopwatch()
-    manifest = open_output(scenario, out_dir, shard_configs, overwrite, log)
+    manifest = open_output(scenario, out_dir, shard_configs, overwrite, log, scenario_file)
     tasks: list[AnyTask]
     if isinstance(scenario, TwoArmScenario):
         tasks = list(two_arm_campaign.shard_tasks(scenario, manifest["shard_configs"]))
@@ -359,7 +365,9 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     return summary
 
 
-def _new_manifest(scenario: Scenario | TwoArmScenario | ArmsScenario, shard_configs: int) -> dict[str, Any]:
+def _new_manifest(
+    scenario: Scenario | TwoArmScenario | ArmsScenario, shard_configs: int, scenario_file: Path | None
+) -> dict[str, Any]:
     versions: dict[str, str | None] = {}
     for name in _VERSIONED:
         try:
@@ -369,6 +377,7 @@ def _new_manifest(scenario: Scenario | TwoArmScenario | ArmsScenario, shard_conf
     return {
         "scenario": scenario.resolved(),
         "scenario_digest": scenario.digest(),
+        "scenario_file": None if scenario_file is None else str(scenario_file.resolve()),
         "robot": scenario.robot.resolved() | {"joints": list(load_robot(scenario.robot).joint_names)},
         "seed": scenario.seed,
         "versions": versions,

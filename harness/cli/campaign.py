@@ -248,6 +248,7 @@ def run_campaign_main(argv: list[str] | None = None) -> int:
             overwrite=args.overwrite,
             progress=_progress(start),
             log=log,
+            scenario_file=Path(args.scenario),
         )
         if isinstance(scenario, Scenario) and scenario.sweep is not None:
             from harness.campaign.sweep import run_sweep

@@ -92,7 +92,10 @@ def main(argv: list[str] | None = None) -> int:
         "--magnify", type=_magnify, help="magnify the deviation by this factor (default: automatic)"
     )
     parser.add_argument(
-        "--scenario", type=Path, help="the scenario file the campaign ran (default: found by digest)"
+        "--scenario",
+        type=Path,
+        help="the scenario file the campaign ran (default: the manifest's scenario_file, else a shipped "
+        "one; checked by digest)",
     )
     args = parser.parse_args(argv)
     try:

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         "--scenario",
         type=Path,
         help="the scenario file the campaign ran, to replay its robots' episodes "
-        "(default: the shipped one with the manifest's digest)",
+        "(default: the manifest's scenario_file, else a shipped one; checked by digest)",
     )
     args = parser.parse_args(argv)
     try:

@@ -8,10 +8,11 @@ every step of the episode's fixed timeline. MuJoCo's batch results are bit-ident
 simulation's, so the replayed static deviation equals the campaign's; each replay carries both
 (:attr:`Replay.dev_stored`, :attr:`Replay.dev_replayed`), and what shows it says so.
 
-**The scenario.** ``manifest.json`` records the resolved scenario and its digest, not the file.
-The replay takes the file given (``--scenario``), else the shipped ``scenarios/<name>.toml``,
-else any shipped scenario (a sweep's points included) whose digest is the manifest's: a file
-whose digest differs is refused, so a replay never runs another campaign's settings.
+**The scenario.** ``manifest.json`` records the resolved scenario, its digest and the file it was
+read from (``scenario_file``). The replay takes the file given (``--scenario``), else the
+recorded file, else the shipped ``scenarios/<name>.toml``, else any shipped scenario (a sweep's
+points included) whose digest is the manifest's: a file whose digest differs is refused, so a
+replay never runs another campaign's settings.
 
 **Kinds.** How an episode is replayed depends on the campaign's kind, through one table
 (:data:`harness.render.kinds.REPLAYS`).
@@ -222,13 +223,18 @@ def open_campaign(out_dir: Path, scenario_path: Path | None = None) -> CampaignS
                 f"{scenario.digest()[:12]}, the campaign's {digest[:12]})"
             )
         return CampaignSource(out_dir, manifest, scenario, scenario_path)
-    for path in _scenario_candidates(name):
+    recorded = manifest.get("scenario_file")
+    candidates = _scenario_candidates(name)
+    if isinstance(recorded, str) and Path(recorded).is_file():
+        candidates.insert(0, Path(recorded))
+    for path in candidates:
         found = _matching(path, name, digest)
         if found is not None:
             return CampaignSource(out_dir, manifest, found, path)
+    where = f"its file {recorded} is gone or was changed since" if recorded else "the manifest names no file"
     raise RenderInputError(
-        f"no scenario file found for {out_dir} ('{name}', digest {digest[:12]}): the manifest records "
-        "the resolved settings, not the file; pass --scenario FILE, the scenario it ran"
+        f"no scenario file found for {out_dir} ('{name}', digest {digest[:12]}): {where}, and no shipped "
+        "scenario matches; pass --scenario FILE, the scenario it ran"
     )
 
 
