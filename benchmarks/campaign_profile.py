@@ -55,13 +55,13 @@ from pathlib import Path  # noqa: E402
 from floor import bare_step_times, floor_s, simulated_steps  # noqa: E402
 
 from harness.campaign import store  # noqa: E402
+from harness.campaign.loading import load_scenario  # noqa: E402
 from harness.campaign.runner import (  # noqa: E402
     Progress,
     default_shard_configs,
     default_workers,
     run_campaign,
 )
-from harness.campaign.scenario import load_scenario  # noqa: E402
 from harness.campaign.shard import ShardOutput  # noqa: E402
 
 IMPORTED = time.time()

@@ -24,7 +24,7 @@ import time
 import mujoco
 import numpy as np
 
-from harness.campaign.scenario import load_scenario
+from harness.campaign.loading import load_scenario
 from harness.robot.model import load_robot
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM

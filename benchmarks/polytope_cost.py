@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from controllers import CONTROLLERS
-from harness.campaign.scenario import load_scenario
+from harness.campaign.loading import load_scenario
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Box, zonotopes
 from harness.robot.model import load_robot

@@ -40,7 +40,8 @@ import numpy as np
 
 from controllers import CartesianComputedTorque
 from controllers.registry import resolve
-from harness.campaign.scenario import ControllerSpec, Scenario, load_scenario
+from harness.campaign.loading import load_scenario
+from harness.campaign.scenario import ControllerSpec, Scenario
 from harness.robot.kinematics import pose_error
 from harness.robot.model import TCP_SITE, load_robot
 from harness.simulation.episodes import simulate_episodes

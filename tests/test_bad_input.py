@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.campaign.sweep import run_sweep, sweep_table
 from harness.cli.campaign import run_campaign_main
 from harness.cli.polytope import main as polytope_main

@@ -12,8 +12,8 @@ import pytest
 
 from harness.analysis.report import load_campaign, render_report
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import plan_campaign, run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.errors import ScenarioError
 from harness.prediction.polytopes import Box
 from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario

@@ -16,8 +16,9 @@ import pytest
 
 from controllers.registry import registered
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import ControllerSpec, load_scenario
+from harness.campaign.scenario import ControllerSpec
 from harness.prediction.compliance import FORCE, POSE, WRENCH, numerical_compliance
 from harness.prediction.exact import predict_exact
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import FORCE_MAX_DEFAULT, load_scenario
+from harness.campaign.scenario import FORCE_MAX_DEFAULT
 from harness.campaign.shard import timeline_of
 from tests.conftest import write_scenario
 

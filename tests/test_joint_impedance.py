@@ -24,8 +24,8 @@ from scipy.optimize import root
 from controllers import Controller
 from controllers.registry import import_path
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.cli.campaign import run_campaign_main
 from harness.cli.polytope import main as polytope_main
 from harness.prediction.compliance import numerical_compliance

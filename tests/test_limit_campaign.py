@@ -9,8 +9,8 @@ import pytest
 
 from harness.analysis.report import load_campaign, render_report
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.cli.campaign import run_campaign_main
 from harness.errors import ScenarioError
 from tests.conftest import write_scenario

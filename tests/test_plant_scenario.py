@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE, point_scenario, run_sweep
 from harness.campaign.table1 import TABLE1_COLUMNS, paper_table1
 from harness.cli import report

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from harness.analysis.fig1 import fig1_panels
-from harness.campaign.scenario import load_scenario
+from harness.campaign.loading import load_scenario
 from harness.cli import fig1
 from harness.cli.polytope import main
 from harness.prediction.polytopes import Box

@@ -12,8 +12,8 @@ import pytest
 
 from harness.analysis import regression
 from harness.campaign import statistics, store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.cli import regression as regression_cli
 from harness.cli.campaign import SCENARIOS_DIR
 from tests.conftest import write_scenario

@@ -24,9 +24,8 @@ from PIL import Image
 
 from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
-from harness.campaign.loading import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario, load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.cli.render import main as render_main
 from harness.render import backend, camera, video
 from harness.render.film import EpisodeFilm, View, frame_samples, magnification, nice

@@ -22,8 +22,8 @@ import psutil
 import pytest
 
 from harness.campaign import store
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import Progress, run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.errors import HarnessError, OutputError
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
 

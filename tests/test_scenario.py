@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from harness.campaign.scenario import load_scenario
+from harness.campaign.loading import load_scenario
 from harness.errors import ScenarioError
 from tests.conftest import SMALL_SCENARIO, write_scenario
 

@@ -11,8 +11,8 @@ import math
 import numpy as np
 
 from harness.campaign.executors import Schedule
+from harness.campaign.loading import load_scenario
 from harness.campaign.runner import DEFAULT_SHARD_CONFIGS, default_shard_configs, plan_campaign, shard_tasks
-from harness.campaign.scenario import load_scenario
 from harness.campaign.shard import (
     AnyTask,
     ShardOutput,

@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario, load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.cli.campaign import run_campaign_main

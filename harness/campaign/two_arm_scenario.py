@@ -27,7 +27,8 @@ from controllers import CONTROLLERS, CartesianComputedTorque
 from controllers.base import TASK
 from controllers.registry import builtin_names
 from harness.campaign import store
-from harness.campaign.scenario import NAME_PATTERN, TWO_ARMS, Criteria, ScenarioParser, Timing
+from harness.campaign.scenario import NAME_PATTERN, TWO_ARMS, Criteria, Timing
+from harness.campaign.scenario_parser import ScenarioParser
 from harness.errors import RobotModelError, ScenarioError
 from harness.robot.closed_chain import (
     ClosedChainChecker,

@@ -62,7 +62,7 @@ def _positive_box(text: str, option: str, unit: str) -> Box:
 
 def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     """Read and check the command line (exits 2 on a usage error)."""
-    from harness.campaign.scenario import load_scenario
+    from harness.campaign.loading import load_scenario
     from harness.cli.campaign import DEFAULT_SCENARIO
 
     parser = ArgumentParser(

@@ -30,7 +30,8 @@ import numpy as np
 import pyarrow as pa
 
 from harness.campaign import store
-from harness.campaign.scenario import Scenario, load_scenario
+from harness.campaign.loading import load_scenario
+from harness.campaign.scenario import Scenario
 from harness.campaign.shard import start_configurations
 from harness.errors import RecordingError
 from harness.recording.measurement import ToolKinematics

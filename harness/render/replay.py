@@ -31,8 +31,8 @@ import pandas as pd
 import pyarrow.dataset as ds
 
 from harness.campaign import store
-from harness.campaign.loading import load_campaign_scenario
-from harness.campaign.scenario import Scenario, read_toml
+from harness.campaign.loading import load_campaign_scenario, read_toml
+from harness.campaign.scenario import Scenario
 from harness.campaign.shard import timeline_of
 from harness.campaign.sweep import point_scenario
 from harness.errors import HarnessError
