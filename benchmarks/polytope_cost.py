@@ -32,8 +32,9 @@ import numpy as np
 
 from controllers import CONTROLLERS
 from harness.campaign.loading import load_scenario
+from harness.prediction.box import Box
 from harness.prediction.dynamics import PinocchioDynamics
-from harness.prediction.polytopes import Box, zonotopes
+from harness.prediction.polytopes import zonotopes
 from harness.robot.model import load_robot
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Timeline

@@ -15,7 +15,7 @@ from harness.campaign import store
 from harness.campaign.loading import load_scenario
 from harness.campaign.runner import plan_campaign, run_campaign
 from harness.errors import ScenarioError
-from harness.prediction.polytopes import Box
+from harness.prediction.box import Box
 from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario
 
 BOX_SCENARIO = """

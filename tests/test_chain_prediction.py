@@ -18,6 +18,7 @@ from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction import multi_arm
+from harness.prediction.box import Box
 from harness.prediction.chain import ChainPredictor
 from harness.prediction.chain_episodes import chain_max_pole_real, compensate, predict_chain_episodes
 from harness.prediction.chain_laws import (
@@ -31,7 +32,6 @@ from harness.prediction.chain_laws import (
     predict_hook,
     split_weights,
 )
-from harness.prediction.polytopes import Box
 from harness.prediction.two_arm import ChainPredictor as TwoArmPredictor
 from harness.robot.chain_configurations import solve_configuration
 from harness.robot.scene import load_scene

@@ -20,8 +20,9 @@ from hypothesis import strategies as st
 from controllers import CartesianComputedTorque, JacobianTranspose, JointComputedTorque
 from controllers.base import critical_damping_full
 from controllers.jacobian_transpose import critical_damping_matrix
+from harness.prediction.compliance_polytopes import stiffness
 from harness.prediction.multi_arm import closed_loop_poles, compensation_adjoint, compensation_paper
-from harness.prediction.polytopes import SingularComplianceError, stiffness
+from harness.prediction.polytopes import SingularComplianceError
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 # Eigenvalues of gain matrices [1/s²]: from a soft wrist (10) to a stiff task (10⁴).
@@ -414,7 +415,8 @@ def test_a_deviation_polytopes_dimension_is_its_maps_rank(seed, rank, m):
     """H = U Vᵀ of rank r (a short or locked arm gives such compliances) has a polytope of full
     dimension exactly when r = 3: decided at the module's tolerance, not by comparing
     round-off singular values (near 1e-17) with numpy's default threshold (near 7e-16)."""
-    from harness.prediction.polytopes import Box, zonotopes
+    from harness.prediction.box import Box
+    from harness.prediction.polytopes import zonotopes
 
     rng = np.random.default_rng(seed)
     H = rng.normal(size=(3, rank)) @ rng.normal(size=(rank, m)) * 1e-4  # [m/N]

@@ -8,14 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from harness.prediction.polytopes import (
-    Box,
-    SingularComplianceError,
-    admissible_forces,
-    combined_compliance,
-    eroded_tolerance,
-    zonotopes,
-)
+from harness.prediction.box import Box
+from harness.prediction.compliance_polytopes import admissible_forces, combined_compliance, eroded_tolerance
+from harness.prediction.polytopes import SingularComplianceError, zonotopes
 
 
 def _random_boxes(rng: np.random.Generator, m: int) -> Box:

@@ -33,18 +33,12 @@ import numpy as np
 
 from controllers import Controller
 from harness.errors import CommandLineError
+from harness.prediction.box import Box
 from harness.prediction.compliance import FORCE, WRENCH, compliance
+from harness.prediction.compliance_polytopes import admissible_forces, eroded_tolerance
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.gains import ToleranceGains, gains_for_tolerance
-from harness.prediction.polytopes import (
-    Box,
-    PolytopeSummary,
-    SingularComplianceError,
-    Zonotopes,
-    admissible_forces,
-    eroded_tolerance,
-    zonotopes,
-)
+from harness.prediction.polytopes import PolytopeSummary, SingularComplianceError, Zonotopes, zonotopes
 
 AXES = ("x", "y", "z")
 

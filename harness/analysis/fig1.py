@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from controllers import CONTROLLERS
+from harness.prediction.box import Box
 from harness.prediction.dynamics import PinocchioDynamics
-from harness.prediction.polytopes import Box, Zonotopes, zonotopes
+from harness.prediction.polytopes import Zonotopes, zonotopes
 from harness.robot.model import load_robot
 
 CONFIGURATIONS = (

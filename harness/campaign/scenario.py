@@ -31,7 +31,7 @@ import numpy as np
 from controllers import Controller
 from controllers.registry import load_class, resolve
 from harness.campaign.sweep_scenario import Sweep
-from harness.prediction.polytopes import Box
+from harness.prediction.box import Box
 from harness.robot.model import DEFAULT_ROBOT, JointLimits, RobotDescription
 from harness.simulation.plant import IDEAL_PLANT, Plant
 
@@ -121,7 +121,7 @@ class Forces:
     def vectors(self) -> np.ndarray:
         """The force of each episode of a configuration, in :meth:`steps` order [N], (n, 3)
         (world frame): axis steps, the box's vertices (in
-        :meth:`harness.prediction.polytopes.Box.vertices` order), then the interior forces."""
+        :meth:`harness.prediction.box.Box.vertices` order), then the interior forces."""
         axis_steps = [(axis, magnitude) for axis in self.axes for magnitude in self.magnitudes_n]
         forces = np.zeros((len(axis_steps), 3))
         for i, (axis, magnitude) in enumerate(axis_steps):

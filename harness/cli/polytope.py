@@ -44,7 +44,7 @@ from harness.analysis.deviation_polytope import PolytopeInputError, Request, ana
 from harness.analysis.deviation_polytope_text import to_json, to_text
 from harness.cli.command_line import ArgumentParser, parse_numbers
 from harness.errors import HarnessError
-from harness.prediction.polytopes import Box
+from harness.prediction.box import Box
 
 PROG = "deviation-polytope"
 

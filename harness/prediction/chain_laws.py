@@ -59,7 +59,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.prediction.polytopes import Box, Zonotopes, combined_compliance, zonotopes
+from harness.prediction.box import Box
+from harness.prediction.compliance_polytopes import combined_compliance
+from harness.prediction.polytopes import Zonotopes, zonotopes
 
 SPLITS = ("stiffness", "equal")
 

@@ -46,9 +46,10 @@ import numpy as np
 from controllers import Controller
 from controllers.base import TASK_DIM
 from harness.errors import HarnessError
+from harness.prediction.box import Box
 from harness.prediction.compliance import FORCE, WRENCH, compliance
 from harness.prediction.dynamics import PinocchioDynamics
-from harness.prediction.polytopes import Box, Zonotopes, zonotopes
+from harness.prediction.polytopes import Zonotopes, zonotopes
 
 # A joint whose position-Jacobian column is this small relative to the largest cannot move
 # the tool point.

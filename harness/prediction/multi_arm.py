@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.prediction.polytopes import combined_compliance
+from harness.prediction.compliance_polytopes import combined_compliance
 
 
 def cross_matrix(r: np.ndarray) -> np.ndarray:

@@ -28,9 +28,10 @@ flat) keeps its exact H-representation, volume, support and vertices (from the a
 or a convex hull in its affine span); its outside distances are then the exact
 bounded-variable least squares min_{lo ≤ x ≤ hi} ‖H x - y‖ (scipy), one point at a time.
 
-Eq. 20 (:func:`admissible_forces`) is the same construction with the stiffness K = H⁻¹ and
-the tolerance box; eq. 21 (:func:`combined_compliance`) gives the compliance of several arms
-holding one point.
+Eq. 20 (:func:`harness.prediction.compliance_polytopes.admissible_forces`) is the same
+construction with the stiffness K = H⁻¹ and the tolerance box; eq. 21
+(:func:`harness.prediction.compliance_polytopes.combined_compliance`) gives the compliance of
+several arms holding one point. The boxes are :class:`harness.prediction.box.Box`.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.errors import HarnessError
+from harness.prediction.box import Box
+from harness.prediction.polytope_vertices import vertex_mask
 
 # Relative tolerances: a generator shorter than this fraction of the longest is zero; a pair
 # whose cross product is this small relative to the two lengths is parallel; a generator
@@ -68,70 +71,6 @@ class SingularComplianceError(HarnessError):
         shown = ", ".join(f"{i} (cond {c:.3g})" for i, c in zip(indices[:5], cond[:5], strict=False))
         more = f" and {len(indices) - 5} more" if len(indices) > 5 else ""
         super().__init__(f"singular compliance H at batch index {shown}{more}: H⁻¹ does not exist")
-
-
-@dataclass(frozen=True)
-class Box:
-    """An axis-aligned box ``lo ≤ x ≤ hi`` of loads or deviations (same unit as the values).
-
-    Vertex ``v`` of :meth:`vertices` has coordinate ``k`` at ``hi[k]`` when bit ``k`` of ``v``
-    is set, else at ``lo[k]``: for m = 3, vertex 0 is (lo, lo, lo), 1 is (hi, lo, lo), 2 is
-    (lo, hi, lo), ..., 7 is (hi, hi, hi).
-
-    Attributes:
-        lo: lower corner, (m,).
-        hi: upper corner, (m,).
-
-    Raises:
-        ValueError: the corners have other shapes, are not finite, or ``lo < hi`` fails.
-    """
-
-    lo: np.ndarray
-    hi: np.ndarray
-
-    def __post_init__(self) -> None:
-        lo = np.array(self.lo, dtype=float).reshape(-1)
-        hi = np.array(self.hi, dtype=float).reshape(-1)
-        if lo.shape != hi.shape or lo.size == 0:
-            raise ValueError(f"box corners of different sizes: {lo.size} and {hi.size}")
-        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-            raise ValueError("box corners must be finite")
-        if not (lo < hi).all():
-            raise ValueError(f"a box needs lo < hi on every axis, got lo {lo.tolist()}, hi {hi.tolist()}")
-        lo.setflags(write=False)
-        hi.setflags(write=False)
-        object.__setattr__(self, "lo", lo)
-        object.__setattr__(self, "hi", hi)
-
-    @classmethod
-    def symmetric(cls, half_widths: np.ndarray | list[float] | tuple[float, ...]) -> Box:
-        """The box ``-w ≤ x ≤ w`` for half-widths ``w > 0``."""
-        w = np.asarray(half_widths, dtype=float)
-        return cls(-w, w)
-
-    @property
-    def dim(self) -> int:
-        """Its dimension m."""
-        return len(self.lo)
-
-    @property
-    def center(self) -> np.ndarray:
-        """(lo + hi) / 2, (m,)."""
-        return (self.lo + self.hi) / 2.0
-
-    @property
-    def half_widths(self) -> np.ndarray:
-        """(hi - lo) / 2, (m,)."""
-        return (self.hi - self.lo) / 2.0
-
-    def vertices(self) -> np.ndarray:
-        """The 2^m vertices in the order of the class docstring, (2^m, m)."""
-        bits = (np.arange(2**self.dim)[:, None] >> np.arange(self.dim)) & 1
-        return np.where(bits == 1, self.hi, self.lo)
-
-    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """``n`` points uniform in the box, (n, m)."""
-        return rng.uniform(self.lo, self.hi, size=(n, self.dim))
 
 
 def _pairs(m: int) -> np.ndarray:
@@ -463,9 +402,7 @@ def zonotopes(H: np.ndarray, box: Box) -> Zonotopes:
     sign = np.sign(proj) * (~in_pair[None]) * nonzero[:, None, :]  # (k, F, m)
     facet_center = center[:, None, :] + np.einsum("kfj,kji->kfi", sign, g)
 
-    is_vertex = _vertex_mask(
-        vertex_points, sign, facet_pair, facet_valid, general, full_dim, normals, offsets
-    )
+    is_vertex = vertex_mask(vertex_points, sign, facet_pair, facet_valid, general, full_dim, normals, offsets)
     arrays = (center, g, vertex_points, is_vertex, normals, offsets, facet_valid, facet_center, volume)
     for a in (*arrays, full_dim, general, H, facet_pair):
         a.setflags(write=False)
@@ -485,164 +422,6 @@ def zonotopes(H: np.ndarray, box: Box) -> Zonotopes:
         full_dim=full_dim,
         general=general,
     )
-
-
-def _vertex_mask(
-    vertex_points: np.ndarray,
-    sign: np.ndarray,
-    facet_pair: np.ndarray,
-    facet_valid: np.ndarray,
-    general: np.ndarray,
-    full_dim: np.ndarray,
-    normals: np.ndarray,
-    offsets: np.ndarray,
-) -> np.ndarray:
-    """Which box-vertex images are vertices, (k, 2^m).
-
-    General position: the four corners of every facet parallelogram, their bits those of
-    sign(n·g_l) (a zero generator's bit left at 0, so that coinciding images count once).
-    Otherwise, full-dimensional: an image on facets whose normals span R³ (three independent
-    supporting planes meet in one point of P); flat: the vertices of the convex hull in the
-    polytope's affine span.
-    """
-    k, V, _ = vertex_points.shape
-    m = sign.shape[2]
-    mask = np.zeros((k, V), dtype=bool)
-    weights = 1 << np.arange(m)
-    base = ((sign > 0) * weights).sum(axis=2)  # (k, F): bits of the other generators
-    rows, cols = np.nonzero(facet_valid & general[:, None])
-    for s_i in (0, 1):
-        for s_j in (0, 1):
-            corner = base + s_i * weights[facet_pair[:, 0]] + s_j * weights[facet_pair[:, 1]]
-            mask[rows, corner[rows, cols]] = True
-    for i in np.flatnonzero(~general):
-        mask[i] = _vertex_mask_one(vertex_points[i], normals[i], offsets[i], facet_valid[i], full_dim[i])
-    return mask
-
-
-def _first_of_duplicates(points: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """True where a masked point repeats an earlier masked one (to clear), (V,)."""
-    scale = max(float(np.abs(points).max()), 1e-300)
-    out = np.zeros(len(points), dtype=bool)
-    seen: list[np.ndarray] = []
-    for v in np.flatnonzero(mask):
-        if any(np.linalg.norm(points[v] - s) <= 1e-9 * scale for s in seen):
-            out[v] = True
-        else:
-            seen.append(points[v])
-    return out
-
-
-def _vertex_mask_one(
-    points: np.ndarray, normals: np.ndarray, offsets: np.ndarray, valid: np.ndarray, full_dim: bool
-) -> np.ndarray:
-    scale = max(float(np.abs(points).max()), 1e-300)
-    if full_dim:
-        A, b = normals[valid], offsets[valid]
-        active = (b[None, :] - points @ A.T) <= 1e-9 * scale
-        mask = np.array([np.linalg.matrix_rank(A[row], tol=1e-9) == 3 for row in active])
-    else:
-        mask = _hull_vertices_in_span(points, scale)
-    return mask & ~_first_of_duplicates(points, mask)
-
-
-def _hull_vertices_in_span(points: np.ndarray, scale: float) -> np.ndarray:
-    """Vertices of the convex hull of points lying in an affine subspace of dimension < 3."""
-    centred = points - points.mean(axis=0)
-    _, s, Vt = np.linalg.svd(centred, full_matrices=False)
-    dim = int((s > 1e-9 * scale).sum())
-    mask = np.zeros(len(points), dtype=bool)
-    if dim == 0:
-        mask[0] = True
-        return mask
-    coords = centred @ Vt[:dim].T
-    if dim == 1:
-        mask[np.argmin(coords[:, 0])] = True
-        mask[np.argmax(coords[:, 0])] = True
-        return mask
-    from scipy.spatial import ConvexHull
-
-    mask[ConvexHull(coords).vertices] = True
-    return mask
-
-
-def _check_invertible(H: np.ndarray) -> None:
-    cond = np.linalg.cond(H)
-    bad = np.flatnonzero(~(cond < SINGULAR_COND))
-    if len(bad):
-        raise SingularComplianceError(bad, cond[bad])
-
-
-def stiffness(H: np.ndarray) -> np.ndarray:
-    """K = H⁻¹ of square compliances (k, 3, 3) [N/m].
-
-    Raises:
-        SingularComplianceError: some H is singular (condition number above
-            :data:`SINGULAR_COND`); it names their batch indices.
-    """
-    H = np.asarray(H, dtype=float)
-    _check_invertible(H)
-    return np.linalg.inv(H)
-
-
-def admissible_forces(H: np.ndarray, tolerance: Box) -> Zonotopes:
-    """Eq. 20: the forces whose static deviation stays in a tolerance box,
-    ``P_f = {f : H f ∈ [ε_lo, ε_hi]} = {K ε : ε ∈ [ε_lo, ε_hi]}``, ``K = H⁻¹``.
-
-    The vertices of P_f are K times the tolerance box's vertices, in its vertex order: H maps
-    them onto the corners of the tolerance box.
-
-    Args:
-        H: square compliances, (k, 3, 3) [m/N].
-        tolerance: the deviation box [m].
-
-    Raises:
-        SingularComplianceError: some H is singular.
-    """
-    return zonotopes(stiffness(H), tolerance)
-
-
-def eroded_tolerance(tolerance: Box, H_torque: np.ndarray, torque_box: Box) -> Box:
-    """The deviations ε such that ε + H_τ τ stays in ``tolerance`` for every τ in
-    ``torque_box``: the tolerance box shrunk, axis by axis, by the torques' worst
-    contribution (a Pontryagin difference of a box by a zonotope is a box).
-
-    Args:
-        tolerance: the deviation box [m].
-        H_torque: the compliance's torque columns, (3, 3) [m/(N·m)].
-        torque_box: the torques' box [N·m].
-
-    Raises:
-        ValueError: the torques alone can leave the tolerance on some axis.
-    """
-    contribution = zonotopes(H_torque, torque_box)
-    eye = np.eye(3)
-    upper = contribution.support(eye[None])[0]  # max over τ of (H_τ τ)_i
-    lower = -contribution.support(-eye[None])[0]
-    lo, hi = tolerance.lo - lower, tolerance.hi - upper
-    if not (lo < hi).all():
-        axes = [a for a, ok in zip("xyz", lo < hi, strict=True) if not ok]
-        raise ValueError(
-            f"the torque box alone can move the tool out of the tolerance along {', '.join(axes)}"
-        )
-    return Box(lo, hi)
-
-
-def combined_compliance(H_arms: np.ndarray) -> np.ndarray:
-    """Eq. 21: the compliance (Σ_i K_i)⁻¹ of several arms holding one point, K_i = H_i⁻¹.
-
-    Args:
-        H_arms: each arm's point compliance, (r, k, 3, 3) [m/N].
-
-    Returns:
-        The compliance of the point they hold together, (k, 3, 3) [m/N].
-
-    Raises:
-        SingularComplianceError: an arm's H or the summed stiffness is singular.
-    """
-    H_arms = np.asarray(H_arms, dtype=float)
-    K = sum((stiffness(H) for H in H_arms), start=np.zeros(H_arms.shape[1:]))
-    return stiffness(K)
 
 
 @dataclass(frozen=True)
