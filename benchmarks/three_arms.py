@@ -36,7 +36,7 @@ from harness.robot.chain_configurations import (
     sample_configurations,
     solve_configuration,
 )
-from harness.robot.model import RobotDescription
+from harness.robot.description import RobotDescription
 from harness.robot.scene import Scene, SharedObject, load_scene, ring_of_arms
 
 LOAD = np.array([0.0, 0.0, -2.0 * 9.81, 0.0, 0.0, 0.0])  # [N; N·m]: the paper's 2 kg at the hook

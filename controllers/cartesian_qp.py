@@ -62,9 +62,9 @@ from harness.numerics.small_linalg import (
     pose_error,
 )
 from harness.numerics.small_qp import QP_OPTIMAL, solve_qp
+from harness.robot.description import JointLimits
 from harness.robot.kinematics import BIAS, JDOT_QDOT, MASS_MATRIX, TWIST, BatchKinematics
 from harness.robot.kinematics import pose_error as pose_error_numpy
-from harness.robot.model import JointLimits
 
 QP_TOLERANCE = 1e-9  # [rad/s² or N·m] largest constraint violation the solver accepts
 QP_MAX_ITER = 100

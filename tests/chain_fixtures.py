@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.robot.model import RobotDescription
+from harness.robot.description import RobotDescription
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters, ring_of_arms
 from harness.robot.two_arms import TwoArmDescription
 

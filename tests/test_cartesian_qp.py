@@ -12,8 +12,9 @@ import pytest
 from controllers import CartesianComputedTorque, CartesianQP
 from harness.numerics.small_linalg import jit
 from harness.numerics.small_qp import QP_INFEASIBLE, QP_OPTIMAL, solve_qp
+from harness.robot.description import JointLimits
 from harness.robot.kinematics import KinematicsReader, kinematics_at
-from harness.robot.model import TCP_SITE, JointLimits
+from harness.robot.model import TCP_SITE
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import random_configurations

@@ -24,7 +24,8 @@ from harness.prediction.chain import (
     tool_wrench_from_torques,
     tool_wrench_from_weld,
 )
-from harness.robot.model import RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import load_robot
 from harness.robot.scene import SceneDescription, load_scene
 from harness.robot.two_arms import load_scene as load_two_arm_scene
 from harness.simulation.chain_driver import simulate_chain_episodes

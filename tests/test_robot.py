@@ -10,7 +10,8 @@ import pytest
 
 from harness.errors import RobotModelError
 from harness.robot import catalog
-from harness.robot.model import TCP_SITE, Robot, RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import TCP_SITE, Robot, load_robot
 
 
 def _mujoco_terms(model, q):

@@ -23,8 +23,9 @@ from harness.robot.chain_configurations import (
     solve_configuration,
 )
 from harness.robot.closed_chain import solve_configuration as solve_two_arm_configuration
+from harness.robot.description import RobotDescription
 from harness.robot.kinematics import KinematicsReader
-from harness.robot.model import TCP_SITE, RobotDescription, load_robot
+from harness.robot.model import TCP_SITE, load_robot
 from harness.robot.scene import SceneArm, SceneDescription, SceneError, SharedObject, load_scene, ring_of_arms
 from harness.robot.two_arms import load_scene as load_two_arm_scene
 from tests.chain_fixtures import THREE_PANDAS, neutral, scene_of

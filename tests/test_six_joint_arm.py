@@ -9,8 +9,9 @@ import pytest
 from controllers import CartesianComputedTorque, JacobianTranspose
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.linear import predict_deviation
+from harness.robot.description import RobotDescription
 from harness.robot.kinematics import kinematics_at, pose_error
-from harness.robot.model import RobotDescription, load_robot
+from harness.robot.model import load_robot
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Status, Timeline
 

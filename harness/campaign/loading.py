@@ -19,7 +19,8 @@ from harness.campaign.scenario_parser import ScenarioParser
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_scenario_parser import parse_two_arm_scenario
 from harness.errors import RobotModelError, ScenarioError
-from harness.robot.model import RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import load_robot
 from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
 
 

@@ -32,7 +32,7 @@ from controllers import Controller
 from controllers.registry import load_class, resolve
 from harness.campaign.sweep_scenario import Sweep
 from harness.prediction.box import Box
-from harness.robot.model import DEFAULT_ROBOT, JointLimits, RobotDescription
+from harness.robot.description import DEFAULT_ROBOT, JointLimits, RobotDescription
 from harness.simulation.plant import IDEAL_PLANT, Plant
 
 AXES = ("x", "y", "z")

@@ -33,7 +33,8 @@ from harness.campaign.scenario import (
 from harness.campaign.sweep_scenario import parse_sweep
 from harness.errors import ControllerClassError, RobotModelError, ScenarioError
 from harness.robot import catalog
-from harness.robot.model import JointLimits, RobotDescription, load_robot
+from harness.robot.description import JointLimits, RobotDescription
+from harness.robot.model import load_robot
 from harness.simulation.plant import PLANT_KEYS, parse_plant
 
 # A controller's name in the data (file names, columns): a registered name, any other name with

@@ -28,7 +28,8 @@ from harness.prediction.exact import ExactPrediction, predict_exact
 from harness.prediction.limits import locked_deviation, predict_with_limits, solve_locked_equilibrium
 from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
-from harness.robot.model import RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import load_robot
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import LOOP_PARTS, SETTLE_CHECK_PERIOD, Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM

@@ -25,7 +25,7 @@ from harness.campaign.scenario import TWO_ARMS, Criteria, Timing
 from harness.robot.closed_chain import (
     ClosedChainConfiguration,
 )
-from harness.robot.model import RobotDescription
+from harness.robot.description import RobotDescription
 from harness.robot.two_arms import TwoArmDescription
 
 STANDARD_GRAVITY = 9.81  # [m/s²], MuJoCo's default gravity, for a load given as a mass

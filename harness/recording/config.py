@@ -25,7 +25,8 @@ from harness.campaign.loading import load_scenario, parse_robot_sections, read_t
 from harness.campaign.scenario import ControllerSpec
 from harness.errors import RobotModelError, ScenarioError
 from harness.recording.schema import JOINTS, POSE, WRENCH
-from harness.robot.model import RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import load_robot
 from harness.simulation.plant import IDEAL_PLANT, Plant, parse_plant
 
 _TOP = (

@@ -19,7 +19,8 @@ from harness.render import backend, decor, overlay, scene_model, video
 from harness.render import camera as cameras
 from harness.render.film import nice
 from harness.render.renderer import Renderer
-from harness.robot.model import TCP_SITE, RobotDescription
+from harness.robot.description import RobotDescription
+from harness.robot.model import TCP_SITE
 
 PANEL = (480, 360)  # [px]
 DEVIATION_RGBA = (1.0, 0.5, 0.05, 0.35)

@@ -9,7 +9,8 @@ import functools
 import mujoco
 import numpy as np
 
-from harness.robot.model import RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import load_robot
 from harness.robot.two_arms import INTERFACE, PREFIXES, TwoArmDescription, load_scene
 
 FLOOR = "render/floor"

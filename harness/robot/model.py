@@ -1,6 +1,6 @@
 """A serial arm, one URDF for both the simulator (MuJoCo) and the predictions (Pinocchio).
 
-A :class:`RobotDescription` says which arm a scenario uses: a robot shipped by
+A :class:`~harness.robot.description.RobotDescription` says which arm a scenario uses: a robot shipped by
 example-robot-data (``panda``, ``ur5``, ``xarm7``, ``kinova``) or the user's own URDF and SRDF;
 its tool frame; the joints held fixed, with their values; and the pose of its base in the
 world. :class:`Robot` builds both models from that one file:
@@ -24,14 +24,12 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import hashlib
 import os
 import re
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +39,7 @@ import pinocchio
 
 from harness.errors import RobotModelError
 from harness.robot import catalog
+from harness.robot.description import DEFAULT_ROBOT, IDENTITY_POSE, JointLimits, RobotDescription
 
 TCP_SITE = "tcp"
 # Joint stops (MuJoCo's limit constraints) made stiff: a 2 ms time constant (MuJoCo's floor at
@@ -50,112 +49,6 @@ STOP_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 # [rad or m]: a joint this close to its limit is at it. Stops hold a joint at or micro-radians
 # beyond its limit; a joint at rest this close to one by chance is unlikely.
 AT_LIMIT_TOL = 1e-6
-_IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class RobotDescription:
-    """Which arm, and how it is set up.
-
-    Attributes:
-        model: a shipped robot's name (see :data:`harness.robot.catalog.SHIPPED`), or None
-            for the user's own URDF.
-        urdf: the user's URDF (absolute path), None for a shipped robot.
-        srdf: the user's SRDF (absolute path), or None.
-        tcp_frame: the URDF frame whose origin is the tool point.
-        locked_joints: (joint, value [rad or m]) pairs of the joints held fixed.
-        base_pose: the base's pose in the world, (x, y, z [m], roll, pitch, yaw [rad]) in the
-            URDF convention R = Rz(yaw) Ry(pitch) Rx(roll).
-    """
-
-    model: str | None
-    urdf: Path | None
-    srdf: Path | None
-    tcp_frame: str
-    locked_joints: tuple[tuple[str, float], ...]
-    base_pose: tuple[float, ...] = _IDENTITY_POSE
-
-    @classmethod
-    def shipped(
-        cls,
-        name: str = catalog.DEFAULT_MODEL,
-        *,
-        tcp_frame: str | None = None,
-        locked_joints: dict[str, float] | None = None,
-        base_pose: tuple[float, ...] = _IDENTITY_POSE,
-    ) -> RobotDescription:
-        """A shipped robot, its defaults overridden where given; ``locked_joints`` are added
-        to the robot's default locks (and may change their values).
-
-        Raises:
-            RobotModelError: the name is unknown.
-        """
-        if name not in catalog.SHIPPED:
-            raise RobotModelError(
-                f"unknown robot {name!r}; shipped: {', '.join(catalog.SHIPPED)}", key="model"
-            )
-        defaults = catalog.SHIPPED[name]
-        locked = dict(defaults.locked_joints) | dict(locked_joints or {})
-        return cls(
-            model=name,
-            urdf=None,
-            srdf=None,
-            tcp_frame=tcp_frame or defaults.tcp_frame,
-            locked_joints=tuple(locked.items()),
-            base_pose=tuple(float(v) for v in base_pose),
-        )
-
-    @property
-    def name(self) -> str:
-        """The shipped robot's name, or the user URDF's file stem."""
-        return self.model if self.model is not None else Path(str(self.urdf)).stem
-
-    def files(self) -> tuple[Path, Path | None]:
-        """(URDF, SRDF or None) on this machine."""
-        if self.model is not None:
-            urdf, srdf = catalog.shipped_files(self.model)
-            return urdf, srdf if srdf.is_file() else None
-        assert self.urdf is not None
-        return self.urdf, self.srdf
-
-    def resolved(self) -> dict[str, Any]:
-        """JSON-ready, for the manifest; a user URDF is identified by its content's SHA-256."""
-        out: dict[str, Any] = {"model": self.model}
-        if self.model is None:
-            urdf, srdf = self.files()
-            out["urdf"] = str(urdf)
-            out["urdf_sha256"] = hashlib.sha256(urdf.read_bytes()).hexdigest()
-            out["srdf"] = None if srdf is None else str(srdf)
-        out["tcp_frame"] = self.tcp_frame
-        out["locked_joints"] = dict(self.locked_joints)
-        out["base_pose"] = list(self.base_pose)
-        return out
-
-
-DEFAULT_ROBOT = RobotDescription.shipped()
-
-
-@dataclass(frozen=True)
-class JointLimits:
-    """What the robot's joints allow, from its URDF; for the controllers that respect them.
-
-    Attributes:
-        q_lower, q_upper: position range [rad or m], (nv,); ±inf for a continuous joint.
-        velocity: largest speed [rad/s or m/s], (nv,).
-        effort: largest torque [N·m or N], (nv,).
-    """
-
-    q_lower: tuple[float, ...]
-    q_upper: tuple[float, ...]
-    velocity: tuple[float, ...]
-    effort: tuple[float, ...]
-
-    def resolved(self) -> dict[str, list[float]]:
-        """JSON-ready (an infinite bound is written as None)."""
-        return {
-            name: [v if np.isfinite(v) else None for v in values]  # type: ignore[misc]
-            for name, values in vars(self).items()
-        }
 
 
 def _rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -480,7 +373,7 @@ def _pose_matrix(pose: tuple[float, ...]) -> pinocchio.SE3:
 
 def _place_base(model: pinocchio.Model, pose: tuple[float, ...]) -> None:
     """Move the whole arm by the base pose: the joints and frames hung on the universe."""
-    if pose == _IDENTITY_POSE:
+    if pose == IDENTITY_POSE:
         return
     base = _pose_matrix(pose)
     for joint_id in range(1, model.njoints):
@@ -494,7 +387,7 @@ def _place_base(model: pinocchio.Model, pose: tuple[float, ...]) -> None:
 
 def _place_world_children(spec: mujoco.MjSpec, pose: tuple[float, ...]) -> None:
     """Move the bodies and geoms hung on MuJoCo's world body by the base pose."""
-    if pose == _IDENTITY_POSE:
+    if pose == IDENTITY_POSE:
         return
     base = _pose_matrix(pose)
     quat_base = _quat_of(base.rotation)

@@ -1,7 +1,7 @@
 """A scene of N arms (N ≥ 1), each its own robot, optionally holding one rigid object together.
 
 A :class:`SceneDescription` lists the arms, each a :class:`SceneArm`: its robot (any shipped
-model or a URDF, as :class:`~harness.robot.model.RobotDescription` says, with its own base pose
+model or a URDF, as :class:`~harness.robot.description.RobotDescription` says, with its own base pose
 in the world) and, when the scene has a shared object, its *grasp*, the pose of its tool frame in
 the object's frame ``O``. The arms may be different robots. The optional :class:`SharedObject`
 is a rigid box (its mass, size and a solid box's inertia) whose frame ``O`` has its origin at
@@ -40,7 +40,8 @@ import numpy as np
 import pinocchio
 
 from harness.errors import HarnessError
-from harness.robot.model import TCP_SITE, RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import TCP_SITE, load_robot
 
 OBJECT = "interface"
 HOOK_SITE = f"{OBJECT}/hook"

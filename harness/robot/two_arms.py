@@ -30,7 +30,8 @@ import mujoco
 import numpy as np
 import pinocchio
 
-from harness.robot.model import TCP_SITE, RobotDescription, load_robot
+from harness.robot.description import RobotDescription
+from harness.robot.model import TCP_SITE, load_robot
 
 PREFIXES = ("arm1/", "arm2/")
 INTERFACE = "interface"
