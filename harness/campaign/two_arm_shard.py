@@ -23,7 +23,8 @@ import pyarrow as pa
 from controllers import CONTROLLERS, CartesianComputedTorque, Controller
 from controllers.base import TASK_DIM, critical_damping_full
 from harness.campaign import store
-from harness.campaign.shard import ShardOutput, timeline_of, trace_samples
+from harness.campaign.shard import ShardOutput, timeline_of
+from harness.campaign.shard_columns import trace_samples
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.multi_arm import closed_loop_poles, compensation_adjoint, compensation_paper
 from harness.prediction.two_arm import (

@@ -34,11 +34,11 @@ from harness.campaign.runner import prepare_output
 from harness.campaign.scenario import AXES, Scenario, Timing
 from harness.campaign.shard import (
     ShardOutput,
-    episode_limit_columns,
-    exact_columns,
     predict_shard_exact,
     prediction_dynamics,
+    prediction_kinematics,
 )
+from harness.campaign.shard_columns import episode_limit_columns, exact_columns
 from harness.errors import OutputError
 from harness.prediction.linear import predict_deviation
 from harness.recording.alignment import AlignedRecording, align, read_streams
@@ -188,7 +188,14 @@ def run_shard(task: RecordingTask) -> ShardOutput:
     pred_apriori = predict_deviation(controller, dynamics, q_star, np.nan_to_num(force))
     exact = predict_shard_exact(scenario, spec.controller.build(), q_star, np.nan_to_num(force))
     limits = episode_limit_columns(
-        scenario, spec.controller.build(), q_star, np.nan_to_num(force), q_final, dev, exact, pred_apriori
+        prediction_kinematics(scenario),
+        spec.controller.build(),
+        q_star,
+        np.nan_to_num(force),
+        q_final,
+        dev,
+        exact,
+        pred_apriori,
     )
     norm = np.linalg.norm(dev, axis=1)
     columns: dict[str, Any] = {
