@@ -19,9 +19,10 @@ from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM, coulomb_kernel, gaz2019_torque
-from harness.simulation.lockstep import Status, Timeline, _window_drift
+from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.plant import Plant, plant_model
 from harness.simulation.plant_loop import EpisodeNoise
+from harness.simulation.settling import window_drift
 from tests.conftest import random_configurations
 
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
@@ -303,11 +304,11 @@ def test_the_window_drift_sees_a_ramp_and_not_noise(rng):
     age = np.arange(w)
     ramp = np.zeros((1, w, 3))
     ramp[0, :, 0] = -age * 1e-9  # 1 nm per step, the newest sample the largest
-    drift, se = _window_drift(ramp, age)
+    drift, se = window_drift(ramp, age)
     np.testing.assert_allclose(drift, [100e-9], rtol=1e-9)
     assert se[0] < 1e-15
     noise = rng.normal(scale=1e-6, size=(400, w, 3))
-    drift, se = _window_drift(noise, age)
+    drift, se = window_drift(noise, age)
     assert np.mean(drift <= 3 * se) > 0.95
 
 

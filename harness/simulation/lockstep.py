@@ -54,6 +54,7 @@ import mujoco.batch
 import numpy as np
 
 from harness.simulation import lockstep_kernels as kernels
+from harness.simulation.settling import window_drift, window_spread
 from harness.stopwatch import Stopwatch
 
 # MuJoCo's warnings of a diverged simulation: a non-finite or huge position, velocity or
@@ -392,7 +393,7 @@ def run_lockstep(
             starting = phase == _HOLD
             p_before[starting] = recent_p[starting].mean(axis=1) if noisy else point[starting]
             q_before[starting] = recent_q[starting].mean(axis=1) if noisy else q_record[starting]
-            hold_spread[starting] = _spread(recent_p[starting])
+            hold_spread[starting] = window_spread(recent_p[starting])
             force_active[starting] = force_world[starting]
             phase[starting] = _FORCE
             if starting.any():
@@ -410,9 +411,9 @@ def run_lockstep(
                 rows = np.flatnonzero(checking)
                 window_p = recent_p[rows]
                 age = (step - window_steps) % window
-                spread_now = _spread(window_p)
+                spread_now = window_spread(window_p)
                 if noisy:
-                    drift_now, drift_se = _window_drift(window_p, age)
+                    drift_now, drift_se = window_drift(window_p, age)
                     still = drift_now <= settle_tol + NOISE_SIGMAS * drift_se
                 else:
                     still = spread_now <= settle_tol
@@ -426,7 +427,7 @@ def run_lockstep(
                 if noisy:
                     drift[going] = drift_now[still | last]
                 else:  # only for the rows that go (row by row, the same as among all)
-                    drift[going] = _window_drift(window_p[still | last], age)[0]
+                    drift[going] = window_drift(window_p[still | last], age)[0]
                 q_final[going] = recent_q[going].mean(axis=1) if noisy else q_record[going]
                 p_final[going] = recent_p[going].mean(axis=1) if noisy else point[going]
                 status[rows[~still & last]] = Status.not_settled
@@ -488,32 +489,3 @@ def run_lockstep(
         q_fixed=q_fixed,
         dev_fixed=dev_fixed,
     )
-
-
-def _spread(window_p: np.ndarray) -> np.ndarray:
-    """Largest displacement between two instants of each window: the norm of the per-axis
-    range of positions (k, window, 3) [m] -> (k,)."""
-    return np.linalg.norm(window_p.max(axis=1) - window_p.min(axis=1), axis=1)
-
-
-def _window_drift(window_p: np.ndarray, age: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The least-squares drift of positions over a window and its standard error [m], (k,) each.
-
-    Args:
-        window_p: positions over the window, by ring slot [m], (k, w, 3).
-        age: steps since each slot was written, (w,) (0: the newest).
-
-    Per axis, the slope b of p = a + b t fitted over the window, times its span (w − 1 steps),
-    and the standard error of that product from the fit's residuals (w − 2 degrees of
-    freedom); both reported as norms over the axes.
-    """
-    t = -age.astype(float)
-    t -= t.mean()
-    sxx = t @ t
-    mean = window_p.mean(axis=1, keepdims=True)
-    slope = np.einsum("kwa,w->ka", window_p - mean, t) / sxx
-    residual = window_p - mean - slope[:, None, :] * t[None, :, None]
-    dof = max(1, window_p.shape[1] - 2)
-    se = np.sqrt((residual**2).sum(axis=1) / dof / sxx)
-    span = window_p.shape[1] - 1
-    return np.linalg.norm(slope, axis=1) * span, np.linalg.norm(se, axis=1) * span
