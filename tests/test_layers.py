@@ -1,5 +1,5 @@
 """The code's structure: no import cycle between the modules of ``harness`` and ``controllers``,
-and no module using another's private names.
+no module using another's private names, and none longer than :data:`MAX_LINES`.
 
 The layers themselves (which package may import which) are ``lint-imports``' contract in
 ``pyproject.toml``, run by ``.ci/run``; a cycle inside one layer is beyond it, so it is checked
@@ -162,3 +162,19 @@ def test_no_private_name_across_modules() -> None:
         for use in private_uses(path.read_text(), str(path.relative_to(root)))
     ]
     assert uses == []
+
+
+# A module longer than this holds more than one concept: split it along the data flow.
+MAX_LINES = 500
+
+
+def test_no_module_above_500_lines() -> None:
+    """Every module of ``harness`` and ``controllers`` is at most MAX_LINES lines long."""
+    root = Path(__file__).resolve().parent.parent
+    lengths = {
+        str(path.relative_to(root)): len(path.read_text().splitlines())
+        for package in PACKAGES
+        for path in (root / package).rglob("*.py")
+    }
+    assert len(lengths) > 100  # the whole project was read
+    assert {path: n for path, n in lengths.items() if n > MAX_LINES} == {}
