@@ -22,7 +22,7 @@ import sys
 
 from floor import bare_step_times
 
-from harness.campaign.scenario import load_scenario
+from harness.campaign.loading import load_scenario
 
 
 def _measure(scenario_path: str, nsim: int, repeat: int, barrier: mp.Barrier, out: mp.Queue) -> None:

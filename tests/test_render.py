@@ -25,9 +25,8 @@ from PIL import Image
 
 from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
-from harness.campaign.loading import load_campaign_scenario
+from harness.campaign.loading import load_campaign_scenario, load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import load_scenario
 from harness.cli.render import main as render_main
 from harness.render import backend, camera, video
 from harness.render.film import EpisodeFilm, View, frame_samples, magnification, nice
@@ -156,9 +155,7 @@ def test_the_recorded_scenario_file_is_found_and_checked(arm_campaign, tmp_path)
     changed = tmp_path / "changed.toml"
     changed.write_text(scenario.read_text().replace("seed = 7", "seed = 8"))
     store.write_json(manifest | {"scenario_file": str(changed)}, copy / store.MANIFEST)
-    with pytest.raises(
-        RenderInputError, match=r"changed\.toml is gone or was changed since"
-    ):
+    with pytest.raises(RenderInputError, match=r"changed\.toml is gone or was changed since"):
         open_campaign(copy)
     store.write_json(manifest | {"scenario_file": None}, copy / store.MANIFEST)
     with pytest.raises(RenderInputError, match=r"the manifest names no file.*pass --scenario FILE"):

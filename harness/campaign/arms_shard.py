@@ -27,7 +27,8 @@ from controllers import CartesianComputedTorque
 from controllers.base import TASK_DIM
 from harness.campaign import store
 from harness.campaign.arms_scenario import IDEAL, ArmsScenario
-from harness.campaign.shard import ShardOutput, timeline_of, trace_samples
+from harness.campaign.shard import ShardOutput, timeline_of
+from harness.campaign.shard_columns import trace_samples
 from harness.campaign.two_arm_shard import ArmLaws
 from harness.prediction.chain import ChainPredictor, ChainState, PoseCompliance
 from harness.prediction.chain_episodes import (

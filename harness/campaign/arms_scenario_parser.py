@@ -1,0 +1,368 @@
+"""The parser of N-arm scenarios (:mod:`harness.campaign.arms_scenario`): the two-arm parser's
+checks (:class:`harness.campaign.two_arm_scenario_parser.TwoArmParser`), and the N-arm tables;
+every configuration solved when the file is read."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers import CartesianComputedTorque
+from harness.campaign.arms_scenario import (
+    ARMS,
+    MAX_ARMS,
+    ArmsCompensation,
+    ArmSpec,
+    ArmsScenario,
+    NamedObjectPose,
+)
+from harness.campaign.scenario import NAME_PATTERN, Criteria, Timing
+from harness.campaign.two_arm_scenario import (
+    COMPENSATION_POINTS,
+    COMPENSATIONS,
+    RANDOM_CONFIGS_STREAM,
+    RandomConfigurations,
+)
+from harness.campaign.two_arm_scenario_parser import TwoArmParser
+from harness.errors import HarnessError, RobotModelError, ScenarioError
+from harness.prediction.chain_laws import SPLITS
+from harness.robot.chain_configurations import (
+    ChainChecker,
+    ChainConfiguration,
+    InfeasibleChainError,
+    sample_configurations,
+    solve_configuration,
+)
+from harness.robot.model import load_robot
+from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters, load_scene
+from harness.simulation.chain_plant import check_chain_plant
+from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
+
+_TOP_KEYS = (
+    "name",
+    "seed",
+    "description",
+    ARMS,
+    "object",
+    "weld",
+    "limit_margin",
+    "configurations",
+    "random",
+    "load",
+    "gains",
+    "compensation",
+    "plant",
+    "beside_ideal",
+    "timing",
+    "criteria",
+)
+_ARM_KEYS = ("robot", "base_pose", "grasp", "controller", "q_preferred")
+_ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints")
+
+
+def is_arms_document(data: dict[str, Any]) -> bool:
+    """Whether a scenario's TOML document is an N-arm one (it has ``[[arms]]`` tables)."""
+    return ARMS in data
+
+
+def parse_arms_scenario(path: Path, data: dict[str, Any]) -> ArmsScenario:
+    """Validate an N-arm scenario's TOML document and solve its configurations.
+
+    Raises:
+        ScenarioError: a key is unknown, mistyped or out of range, or a configuration cannot be
+            held (unreachable, too near a joint limit, colliding).
+    """
+    return _ArmsParser(path).scenario(data)
+
+
+class _ArmsParser(TwoArmParser):
+    """The two-arm parser's checks, and the N-arm tables."""
+
+    def __init__(self, path: Path, prefix: str = "") -> None:
+        super().__init__(path)
+        self.prefix = prefix
+
+    def error(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.path, f"{self.prefix}.{key}" if self.prefix else key, problem)
+
+    def scenario(self, data: dict[str, Any]) -> ArmsScenario:  # type: ignore[override]
+        self.only(data, "", _TOP_KEYS)
+        name = data.get("name")
+        if not isinstance(name, str) or not NAME_PATTERN.match(name):
+            raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise self.error("description", f"must be a string, got {description!r}")
+        seed = self.integer(data, "seed", "seed", minimum=0)
+        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
+        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
+        if criteria.settle_window >= timing.force:
+            raise self.error(
+                "criteria.settle_window", f"must be shorter than the load step ({timing.force:g} s)"
+            )
+        tables = data[ARMS]
+        if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+            raise self.error(ARMS, "must be [[arms]] tables")
+        if not 2 <= len(tables) <= MAX_ARMS:
+            raise self.error(
+                ARMS, f"must be 2 to {MAX_ARMS} [[arms]] tables (one arm is a [robot]), got {len(tables)}"
+            )
+        arms = tuple(_ArmsParser(self.path, f"{ARMS}[{i}]").arm(t) for i, t in enumerate(tables))
+        shared_object = self.shared_object(self.table(data, "object", ("mass_kg", "size_m", "hook_m")))
+        two_arm_weld = self.weld(self.table(data, "weld", ("solref", "solimp")))
+        weld = WeldParameters(two_arm_weld.solref, two_arm_weld.solimp)
+        description_scene = SceneDescription(
+            arms=tuple(SceneArm(a.robot, a.grasp) for a in arms), shared_object=shared_object, weld=weld
+        )
+        try:
+            scene = load_scene(description_scene)
+            scene.mujoco_model(timing.dt)
+        except (ValueError, HarnessError) as exc:
+            raise self.error("object", f"MuJoCo cannot build the scene of the arms: {exc}") from None
+        for i, (arm, model) in enumerate(zip(arms, scene.arms, strict=True)):
+            if len(arm.q_preferred) not in (0, model.nv):
+                raise self.error(f"{ARMS}[{i}].q_preferred", f"must be a list of {model.nv} numbers [rad]")
+        arms = tuple(
+            a
+            if a.q_preferred
+            else dataclasses.replace(
+                a, q_preferred=tuple(np.where(m.limited, 0.5 * (m.q_lower + m.q_upper), 0.0).tolist())
+            )
+            for a, m in zip(arms, scene.arms, strict=True)
+        )
+        limit_margin = self.number(data, "limit_margin", "limit_margin", 0.1, positive=False)
+        if limit_margin < 0:
+            raise self.error("limit_margin", f"must be >= 0 [rad], got {limit_margin!r}")
+        named = self.named_poses(data.get("configurations"))
+        random = self.random(data)
+        if not named and random is None:
+            raise self.error("configurations", "needs at least one [[configurations]] table, or [random]")
+        wrench, mass = self.load(self.table(data, "load", ("mass_kg", "wrench")))
+        gain_tuples = self.gain_tuples(self.table(data, "gains", ("tuples",)), len(arms))
+        compensation = None
+        if "compensation" in data:
+            compensation = self.arms_compensation(
+                self.table(data, "compensation", ("reference", "arm", "to", "variants", "splits", "at")),
+                len(arms),
+            )
+            if any(a.controller != CartesianComputedTorque.name for a in arms):
+                raise self.error(
+                    "compensation",
+                    "eq. 23-24 compensate Λ K_Px: every arm's controller must be "
+                    f"{CartesianComputedTorque.name!r}",
+                )
+            if "loaded" in compensation.at and compensation.reference not in gain_tuples:
+                raise self.error(
+                    "compensation.reference",
+                    f"{list(compensation.reference)} must be one of gains.tuples: the 'loaded' compensation "
+                    "is evaluated where that tuple's episode settles",
+                )
+        plant, beside_ideal = self.plants(data, arms, scene)
+        configurations = self.solve_chain(scene, arms, named, random, limit_margin, seed)
+        return ArmsScenario(
+            name=name,
+            seed=seed,
+            arms=arms,
+            shared_object=shared_object,
+            weld=weld,
+            limit_margin=limit_margin,
+            named=named,
+            random=random,
+            wrench=wrench,
+            load_mass_kg=mass,
+            gain_tuples=gain_tuples,
+            compensation=compensation,
+            plant=plant,
+            beside_ideal=beside_ideal,
+            timing=timing,
+            criteria=criteria,
+            description=description,
+            configurations=configurations[0],
+            random_tries=configurations[1],
+        )
+
+    def arm(self, table: dict[str, Any]) -> ArmSpec:
+        """One ``[[arms]]`` table (this parser's prefix names it)."""
+        self.only(table, "", _ARM_KEYS)
+        if "robot" not in table:
+            raise self.error("robot", "is required: a table with the keys of a single-arm [robot]")
+        robot = self.robot(self.table(table, "robot", _ROBOT_KEYS))
+        base_pose = self.pose(table, "base_pose", "base_pose", [0.0] * 6)
+        robot = dataclasses.replace(robot, base_pose=base_pose)
+        grasp = self.pose(table, "grasp", "grasp")
+        controller_table = table.get("controller", {})
+        if not isinstance(controller_table, dict):
+            raise self.error("controller", f"must be a table, got {type(controller_table).__name__}")
+        try:
+            nv = load_robot(robot).nv
+        except RobotModelError as exc:
+            raise self.error(f"robot.{exc.key}" if exc.key else "robot", str(exc)) from None
+        controller, gains = self.arm_controller(controller_table, nv)
+        q_preferred: tuple[float, ...] = ()
+        if "q_preferred" in table:
+            value = table["q_preferred"]
+            if not isinstance(value, list) or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
+            ):
+                raise self.error("q_preferred", f"must be a list of numbers [rad], got {value!r}")
+            q_preferred = tuple(float(v) for v in value)
+        return ArmSpec(robot, grasp, controller, gains, q_preferred)
+
+    def shared_object(self, data: dict[str, Any]) -> SharedObject:
+        d = SharedObject()
+        size = self.numbers(data, "size_m", "object.size_m", 3, list(d.size_m))
+        if min(size) <= 0:
+            raise self.error("object.size_m", f"must be 3 lengths > 0 [m], got {list(size)}")
+        hook = self.numbers(data, "hook_m", "object.hook_m", 3, list(d.hook_m))
+        return SharedObject(
+            mass_kg=self.number(data, "mass_kg", "object.mass_kg", d.mass_kg),
+            size_m=(size[0], size[1], size[2]),
+            hook_m=(hook[0], hook[1], hook[2]),
+        )
+
+    def named_poses(self, tables: Any) -> tuple[NamedObjectPose, ...]:
+        if tables is None:
+            return ()
+        if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+            raise self.error("configurations", "must be [[configurations]] tables")
+        out: list[NamedObjectPose] = []
+        for i, table in enumerate(tables):
+            key = f"configurations[{i}]"
+            self.only(table, key, ("name", "object_pose"))
+            label = table.get("name", f"config-{i}")
+            if not isinstance(label, str) or not label:
+                raise self.error(f"{key}.name", f"must be a non-empty string, got {label!r}")
+            if label in {p.name for p in out}:
+                raise self.error(f"{key}.name", f"repeats the name {label!r}")
+            out.append(NamedObjectPose(label, self.pose(table, "object_pose", f"{key}.object_pose")))
+        return tuple(out)
+
+    def gain_tuples(self, table: dict[str, Any], r: int) -> tuple[tuple[float, ...], ...]:
+        tuples = table.get("tuples")
+        if (
+            not isinstance(tuples, list)
+            or not tuples
+            or any(
+                not isinstance(t, list)
+                or len(t) != r
+                or any(
+                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
+                    for v in t
+                )
+                for t in tuples
+            )
+        ):
+            raise self.error(
+                "gains.tuples", f"must be a non-empty list of gain tuples, {r} gains > 0 each, got {tuples!r}"
+            )
+        out = tuple(tuple(float(v) for v in t) for t in tuples)
+        if len(set(out)) != len(out):
+            raise self.error("gains.tuples", "must not repeat a tuple")
+        return out
+
+    def arms_compensation(self, table: dict[str, Any], r: int) -> ArmsCompensation:
+        reference = self.numbers(table, "reference", "compensation.reference", r)
+        if min(reference) <= 0:
+            raise self.error("compensation.reference", f"must be {r} gains > 0, got {list(reference)}")
+        arm = self.integer(table, "arm", "compensation.arm", minimum=1)
+        if arm > r:
+            raise self.error("compensation.arm", f"must be an arm's number, 1 to {r}, got {arm}")
+        to = self.number(table, "to", "compensation.to", 0.0)
+
+        def choices(key: str, allowed: tuple[str, ...], default: list[str]) -> tuple[str, ...]:
+            value = table.get(key, default)
+            if (
+                not isinstance(value, list)
+                or not value
+                or any(v not in allowed for v in value)
+                or len(set(value)) != len(value)
+            ):
+                raise self.error(
+                    f"compensation.{key}",
+                    f"must be a non-empty list among {list(allowed)} without repeats, got {value!r}",
+                )
+            return tuple(value)
+
+        return ArmsCompensation(
+            reference=reference,
+            arm=arm,
+            to=to,
+            variants=choices("variants", COMPENSATIONS, list(COMPENSATIONS)),
+            splits=choices("splits", SPLITS, ["stiffness"]),
+            at=choices("at", COMPENSATION_POINTS, ["loaded"]),
+        )
+
+    def plants(self, data: dict[str, Any], arms: tuple[ArmSpec, ...], scene: Any) -> tuple[Plant, bool]:
+        table = self.table(data, "plant", tuple(PLANT_KEYS))
+        plants = [
+            parse_plant(table, model.nv, a.robot.name, self.error)
+            for a, model in zip(arms, scene.arms, strict=True)
+        ]
+        if len({p.resolved().__repr__() for p in plants}) > 1:
+            raise self.error("plant", "must fit every arm the same way (the arms' joint counts differ)")
+        try:
+            check_chain_plant(plants)
+        except HarnessError as exc:
+            key = str(exc).split(":", 1)[0].replace(f"{ARMS}[0].", "")
+            raise self.error(key, str(exc).split(": ", 1)[-1]) from None
+        beside = data.get("beside_ideal", False)
+        if not isinstance(beside, bool):
+            raise self.error("beside_ideal", f"must be true or false, got {beside!r}")
+        if beside and not plants[0].resolved():
+            raise self.error(
+                "beside_ideal", "runs the episodes on the ideal plant too: give a [plant] that is not"
+            )
+        return plants[0], beside
+
+    def solve_chain(
+        self,
+        scene: Any,
+        arms: tuple[ArmSpec, ...],
+        named: tuple[NamedObjectPose, ...],
+        random: RandomConfigurations | None,
+        limit_margin: float,
+        seed: int,
+    ) -> tuple[tuple[ChainConfiguration, ...], int]:
+        checker = ChainChecker(scene)
+        preferred = [np.asarray(a.q_preferred) for a in arms]
+        out = []
+        for i, pose in enumerate(named):
+            try:
+                out.append(
+                    solve_configuration(
+                        scene,
+                        pose.name,
+                        pose.object_pose,
+                        preferred,
+                        limit_margin=limit_margin,
+                        checker=checker,
+                    )
+                )
+            except InfeasibleChainError as exc:
+                raise self.error(
+                    f"configurations[{i}].object_pose", f"configuration {pose.name!r} cannot be held: {exc}"
+                ) from None
+        tries = 0
+        if random is not None:
+            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(RANDOM_CONFIGS_STREAM,)))
+            try:
+                drawn, tries = sample_configurations(
+                    scene,
+                    rng,
+                    random.n_configs,
+                    random.center_pose,
+                    random.half_ranges,
+                    preferred,
+                    limit_margin=limit_margin,
+                    max_tries=random.max_tries,
+                )
+            except InfeasibleChainError as exc:
+                raise self.error(
+                    "random", f"{exc}: widen the poses' ranges or allow more tries (max_tries)"
+                ) from None
+            out += drawn
+        return tuple(out), tries
