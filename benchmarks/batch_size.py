@@ -19,13 +19,14 @@ import json
 import multiprocessing as mp
 import statistics
 import sys
+from typing import Any
 
 from floor import bare_step_times
 
 from harness.campaign.loading import load_scenario
 
 
-def _measure(scenario_path: str, nsim: int, repeat: int, barrier: mp.Barrier, out: mp.Queue) -> None:
+def _measure(scenario_path: str, nsim: int, repeat: int, barrier: Any, out: Any) -> None:
     scenario = load_scenario(scenario_path)
     bare_step_times(scenario, nsim, steps=20, repeat=1)  # the model built and the caches warm
     barrier.wait()

@@ -97,15 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     command += ["--workers", str(args.workers), "--executor", args.executor, "--overwrite"]
     if args.shard_configs is not None:
         command += ["--shard-configs", str(args.shard_configs)]
-    # The floor is a single-arm campaign's (a two-arm one is measured without it), its bare step
-    # measured at the campaign's shard size.
-    single_arm = isinstance(scenario, Scenario)
-    nsim = (
-        shard_nsim(scenario, args.shard_configs or default_shard_configs(scenario, args.workers))
-        if single_arm
-        else 0
-    )
-    bare = bare_step_times(scenario, nsim, repeat=args.bare_repeat) if single_arm else []
+    # The floor is a single-arm campaign's (one of more arms is measured without it), its bare
+    # step measured at the campaign's shard size.
+    single_arm = scenario if isinstance(scenario, Scenario) else None
+    nsim, bare = 0, []
+    if single_arm is not None:
+        shard_configs = args.shard_configs or default_shard_configs(single_arm, args.workers)
+        nsim = shard_nsim(single_arm, shard_configs)
+        bare = bare_step_times(single_arm, nsim, repeat=args.bare_repeat)
     children_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -132,11 +131,11 @@ def main(argv: list[str] | None = None) -> int:
         "peak_worker_rss_mb": peak_worker / 2**20,
         "out": out,
     }
-    if process.returncode == 0 and isinstance(scenario, Scenario):
-        bare += bare_step_times(scenario, nsim, repeat=args.bare_repeat)
+    if process.returncode == 0 and single_arm is not None:
+        bare += bare_step_times(single_arm, nsim, repeat=args.bare_repeat)
         bare_s = statistics.median(wall for wall, _ in bare)
         bare_cpu_s = statistics.median(cpu for _, cpu in bare)
-        steps = simulated_steps(scenario, Path(out))
+        steps = simulated_steps(single_arm, Path(out))
         floor = floor_s(steps, bare_s, args.workers)
         result |= {
             "simulated_steps": steps,
