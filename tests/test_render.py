@@ -26,17 +26,26 @@ from PIL import Image
 from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
 from harness.campaign.loading import load_campaign_scenario
-from harness.campaign.runner import run_campaign
 from harness.campaign.scenario import load_scenario
 from harness.cli.render import main as render_main
+from harness.kinds.registry import kind_of_output, run_campaign
 from harness.render import backend, camera, video
 from harness.render.film import EpisodeFilm, View, frame_samples, magnification, nice
-from harness.render.kinds import replay_episodes
+from harness.render.kinds import Replayer, replay_episodes
 from harness.render.renderer import Renderer
 from harness.render.replay import RenderInputError, open_campaign
 from tests.conftest import write_scenario
 
 SIZE = (160, 120)
+
+
+def _replay(out: Path) -> Replayer:
+    """The replay of the campaign's kind, as render-episode finds it."""
+    replay = kind_of_output(out).replay
+    assert replay is not None
+    return replay
+
+
 TWO_ARMS = """
 name = "render-two-arms"
 seed = 3
@@ -105,7 +114,7 @@ def arm_replays(arm_campaign):
     out, scenario = arm_campaign
     episodes = store.read_episodes(out)
     ids = [int(i) for i in episodes.loc[episodes["status"] != "self_collision", "episode_id"]]
-    return replay_episodes(open_campaign(out, scenario), ids)
+    return replay_episodes(open_campaign(out, scenario), ids, _replay(out))
 
 
 def _one_arm_ok(replays, controller: str = "cartesian_ct"):
@@ -128,7 +137,7 @@ def test_two_arm_replay_reproduces_the_campaign(two_arm_campaign):
     deviation and status."""
     out, scenario = two_arm_campaign
     ids = [int(i) for i in store.read_episodes_table(out)["episode_id"]]
-    replays = replay_episodes(open_campaign(out, scenario), ids)
+    replays = replay_episodes(open_campaign(out, scenario), ids, _replay(out))
     for r in replays:
         assert r.replayed_status == r.status
         assert r.replay_mismatch_m <= 1e-12
@@ -156,9 +165,7 @@ def test_the_recorded_scenario_file_is_found_and_checked(arm_campaign, tmp_path)
     changed = tmp_path / "changed.toml"
     changed.write_text(scenario.read_text().replace("seed = 7", "seed = 8"))
     store.write_json(manifest | {"scenario_file": str(changed)}, copy / store.MANIFEST)
-    with pytest.raises(
-        RenderInputError, match=r"changed\.toml is gone or was changed since"
-    ):
+    with pytest.raises(RenderInputError, match=r"changed\.toml is gone or was changed since"):
         open_campaign(copy)
     store.write_json(manifest | {"scenario_file": None}, copy / store.MANIFEST)
     with pytest.raises(RenderInputError, match=r"the manifest names no file.*pass --scenario FILE"):
@@ -250,7 +257,7 @@ def test_a_two_arm_episode_shows_both_arms_and_the_object(renderer_ok, two_arm_c
     """Both arms and the carried object are in the picture: each covers pixels of the rendered
     frame (by segmentation of the same view), and those pixels are not the sky's."""
     out, scenario = two_arm_campaign
-    (r,) = replay_episodes(open_campaign(out, scenario), [0])
+    (r,) = replay_episodes(open_campaign(out, scenario), [0], _replay(out))
     model = r.model
     with Renderer(model, *SIZE) as renderer:
         film = EpisodeFilm(r, View(*SIZE, text=False), renderer)
@@ -303,7 +310,9 @@ def test_report_strips_link_their_videos(renderer_ok, arm_campaign, tmp_path):
     from harness.analysis.report_robots import PANEL, robots_section
 
     out, scenario = arm_campaign
-    text = robots_section(out, ["cartesian_ct"], tmp_path, videos=True, scenario_path=scenario)
+    text = robots_section(
+        out, ["cartesian_ct"], tmp_path, videos=True, scenario_path=scenario, replayer=_replay(out)
+    )
     assert 'src="robots-cartesian_ct.png"' in text and "median error" in text
     links = [part.split('"')[0] for part in text.split('<a href="')[1:] if part.startswith("videos/")]
     with Image.open(tmp_path / "robots-cartesian_ct.png") as image:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -137,13 +137,14 @@ class Campaign:
 Figures = Callable[[dict[str, Any], Path], dict[str, float | None]]
 
 
-def read_campaign(out_dir: Path, kind_figures: Mapping[str, Figures] | None = None) -> Campaign:
+def read_campaign(out_dir: Path, figures: Figures | None = None) -> Campaign:
     """The manifest and the figures of a finished campaign.
 
     Args:
         out_dir: the campaign's output directory.
-        kind_figures: the figures of an output whose manifest has a ``kind`` (validate-recording's
-            has ``"recording"``), by kind; any other output's are :func:`summary_figures`.
+        figures: the figures of the output's experiment kind (its
+            :meth:`~harness.kinds.base.ExperimentKind.regression_figures`, which may refuse the
+            kind in one line); a single-arm campaign's (:func:`summary_figures`) by default.
 
     Raises:
         RegressionInputError: DIR, its manifest or its summary is missing, unreadable,
@@ -158,16 +159,8 @@ def read_campaign(out_dir: Path, kind_figures: Mapping[str, Figures] | None = No
         raise RegressionInputError(f"{manifest_path}: lacks 'scenario.name' or 'scenario_digest'")
     if manifest.get("complete") is not True:
         raise RegressionInputError(f"{manifest_path}: the campaign is not complete; rerun it to the end")
-    if scenario.get("kind") == store.TWO_ARM_KIND:
-        raise RegressionInputError(
-            f"{manifest_path}: a two-arm campaign; the regression gate covers single-arm campaigns only"
-        )
-    if scenario.get("kind") == store.ARMS_KIND:
-        raise RegressionInputError(f"{manifest_path}: no baseline figures for kind arms")
     summary = _read_json(summary_path, "the campaign's summary")
-    kind = manifest.get("kind")
-    figures = (kind_figures or {}).get(kind, summary_figures) if isinstance(kind, str) else summary_figures
-    return Campaign(out_dir, manifest, figures(summary, summary_path))
+    return Campaign(out_dir, manifest, (figures or summary_figures)(summary, summary_path))
 
 
 def summary_figures(summary: dict[str, Any], path: Path) -> dict[str, float | None]:

@@ -36,7 +36,7 @@ import pyarrow as pa
 from harness.analysis import figures
 from harness.analysis.html_page import PAGE_CSS, escape, html_table
 from harness.analysis.report_polytopes import polytope_section
-from harness.analysis.report_robots import robots_section
+from harness.analysis.report_robots import replay_one_arm, robots_section
 from harness.analysis.report_table1 import table1_section
 from harness.campaign import statistics, store
 from harness.errors import HarnessError, OutputError
@@ -851,7 +851,12 @@ def render_report(
         _configurations_section(campaign),
         _exclusion_section(campaign, report_dir),
         robots_section(
-            campaign.out_dir, campaign.controllers, report_dir, videos=videos, scenario_path=scenario_path
+            campaign.out_dir,
+            campaign.controllers,
+            report_dir,
+            videos=videos,
+            scenario_path=scenario_path,
+            replayer=replay_one_arm,
         ),
         _profile_section(campaign, report_dir),
         _static_section(campaign),
@@ -910,23 +915,3 @@ simulated norm.</p>
     except OSError as exc:
         raise OutputError(f"cannot write {index}: {exc.strerror or exc}") from None
     return index
-
-
-def is_two_arm_campaign(out_dir: Path) -> bool:
-    """Whether ``out_dir`` holds a two-arm campaign (its manifest says so); False when the
-    manifest cannot be read, which :func:`load_campaign` then reports."""
-    try:
-        manifest = store.read_json(out_dir / store.MANIFEST)
-    except (OSError, ValueError):
-        return False
-    scenario = manifest.get("scenario") if isinstance(manifest, dict) else None
-    return isinstance(scenario, dict) and scenario.get("kind") == store.TWO_ARM_KIND
-
-
-def is_recording_output(out_dir: Path) -> bool:
-    """Whether ``out_dir`` holds ``validate-recording``'s output (its manifest's ``kind``)."""
-    try:
-        manifest = store.read_json(out_dir / store.MANIFEST)
-    except (OSError, ValueError):
-        return False
-    return isinstance(manifest, dict) and manifest.get("kind") == "recording"

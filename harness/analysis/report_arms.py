@@ -112,17 +112,6 @@ def _table(header: list[str], rows: list[list[str]], numeric_from: int = 1) -> s
     return f'<div class="wide"><table>{head}<tbody>{body}</tbody></table></div>'
 
 
-def is_arms_campaign(out_dir: Path) -> bool:
-    """Whether ``out_dir`` holds an N-arm campaign (its manifest's ``scenario.kind``); False when
-    the manifest cannot be read, which the other kinds' readers then report."""
-    try:
-        manifest = store.read_json(out_dir / store.MANIFEST)
-    except (OSError, ValueError):
-        return False
-    scenario = manifest.get("scenario") if isinstance(manifest, dict) else None
-    return isinstance(scenario, dict) and scenario.get("kind") == store.ARMS_KIND
-
-
 def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame, pd.DataFrame]:
     manifest = store.read_json_object(out_dir / store.MANIFEST, ArmsReportError, "a campaign file")
     summary = store.read_json_object(out_dir / store.SUMMARY, ArmsReportError, "a campaign file")

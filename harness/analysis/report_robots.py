@@ -18,12 +18,17 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from harness.analysis.figures import si_length
 from harness.campaign import statistics, store
+
+if TYPE_CHECKING:
+    from harness.render.kinds import Replayer
+    from harness.render.replay import CampaignSource, Replay
 
 PANEL = (352, 264)  # [px] each picture of a strip
 VIDEO_FPS = 25.0
@@ -85,6 +90,22 @@ def _errors_text(errors: dict[str, float], sep: str = ", ") -> str:
     )
 
 
+def replay_one_arm(source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+    """One arm's replay (:func:`harness.render.replay_arm.replay`), the render package imported
+    only when a picture is made (a campaign never loads it, nor OpenGL)."""
+    from harness.render import replay_arm
+
+    return replay_arm.replay(source, rows)
+
+
+def replay_two_arms(source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+    """Two arms' replay (:func:`harness.render.replay_two_arms.replay`), imported as
+    :func:`replay_one_arm`'s."""
+    from harness.render import replay_two_arms as replay
+
+    return replay.replay(source, rows)
+
+
 def _note(text: str) -> str:
     return (
         '<section id="robots"><h2>The robots behind the statistics</h2>'
@@ -101,8 +122,10 @@ def robots_section(
     videos: bool = False,
     scenario_path: Path | None = None,
     error: str = "err_online",
+    replayer: Replayer,
 ) -> str:
-    """The section's HTML; its strips (``robots-CONTROLLER.png``) and, with ``videos``, the
+    """The section's HTML (``replayer``: the campaign's kind's, :mod:`harness.render.kinds`); its
+    strips (``robots-CONTROLLER.png``) and, with ``videos``, the
     episodes' videos (``videos/episode-ID.mp4``) written into ``report_dir``."""
     from harness.render import backend
 
@@ -123,7 +146,7 @@ def robots_section(
         episodes = pd.read_parquet(out_dir / store.EPISODES, columns=columns)
         picks = {c: choose_episodes(episodes, c, error) for c in controllers}
         ids = [p.episode_id for chosen in picks.values() for p in chosen]
-        replays = {r.episode_id: r for r in replay_episodes(source, ids)} if ids else {}
+        replays = {r.episode_id: r for r in replay_episodes(source, ids, replayer)} if ids else {}
     except HarnessError as exc:
         return _note(str(exc))
     figures, made = [], 0

@@ -30,11 +30,6 @@ class SweepReportError(HarnessError):
     """A sweep directory the report cannot use, the file named."""
 
 
-def is_sweep(out_dir: Path) -> bool:
-    """Whether ``out_dir`` holds a sweep rather than a campaign."""
-    return (out_dir / SWEEP_MANIFEST).exists() and not (out_dir / store.MANIFEST).exists()
-
-
 def sweep_figure(table: pd.DataFrame, entry: str, path: Path) -> None:
     """The static error against the values of one sweep key, a line per controller."""
     rows = table[table["entry"] == entry].sort_values("order")

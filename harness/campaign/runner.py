@@ -19,17 +19,15 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pyarrow as pa
 
-from harness.campaign import arms_campaign, containment, statistics, store, table1, two_arm_campaign
-from harness.campaign.arms_scenario import ArmsScenario
+from harness.campaign import containment, statistics, store, table1
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.errors import CampaignInterruptedError, OutputError
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.collision import SelfCollisionChecker
@@ -42,6 +40,37 @@ DEFAULT_SHARD_CONFIGS = 128
 DEFAULT_SHARD_EPISODES = 256
 MIN_SHARDS_PER_WORKER = 4  # of a small campaign, so that no worker idles long at its end
 _VERSIONED = ("mujoco", "pin", "example-robot-data", "numpy", "pandas", "pyarrow")
+
+
+class CampaignScenario(Protocol):
+    """What the runner reads of a campaign's scenario, of any kind: its name, seed and robot
+    for the manifest, its resolved form and digest for resuming."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def seed(self) -> int: ...
+
+    @property
+    def robot(self) -> Any: ...
+
+    def digest(self) -> str: ...
+
+    def resolved(self) -> dict[str, Any]: ...
+
+
+class CampaignKind(Protocol):
+    """What the runner needs of an experiment kind (the whole interface is
+    :class:`harness.kinds.base.ExperimentKind`): plan the campaign, cut it into shard tasks,
+    and write the kind's datasets and summary once every shard is written. The caller passes
+    the kind, so that the runner knows no kind but the single-arm default."""
+
+    def plan(self, scenario: Any, shard_configs: int) -> Any: ...
+
+    def shard_tasks(self, scenario: Any, plan: Any) -> list[AnyTask]: ...
+
+    def finalize(self, scenario: Any, plan: Any, out_dir: Path) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -102,6 +131,23 @@ def shard_tasks(scenario: Scenario, plan: CampaignPlan) -> list[ShardTask]:
     ]
 
 
+class SingleArmCampaign:
+    """The single-arm force-step campaign as a :class:`CampaignKind`: :func:`plan_campaign`,
+    :func:`shard_tasks` and :func:`finalize`; :func:`run_campaign`'s default."""
+
+    def plan(self, scenario: Scenario, shard_configs: int) -> CampaignPlan:
+        return plan_campaign(scenario, shard_configs)
+
+    def shard_tasks(self, scenario: Scenario, plan: CampaignPlan) -> list[AnyTask]:
+        return list(shard_tasks(scenario, plan))
+
+    def finalize(self, scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str, Any]:
+        return finalize(scenario, plan, out_dir)
+
+
+SINGLE_ARM_CAMPAIGN = SingleArmCampaign()
+
+
 def prepare_output(out_dir: Path) -> None:
     """Create the output directory, or say clearly why it cannot be written."""
     try:
@@ -114,7 +160,7 @@ def prepare_output(out_dir: Path) -> None:
 
 
 def open_output(
-    scenario: Scenario | TwoArmScenario | ArmsScenario,
+    scenario: CampaignScenario,
     out_dir: Path,
     shard_configs: int,
     overwrite: bool,
@@ -163,7 +209,7 @@ def open_output(
 
 
 def run_campaign(
-    scenario: Scenario | TwoArmScenario | ArmsScenario,
+    scenario: CampaignScenario,
     out_dir: Path,
     *,
     executor: str = "local",
@@ -174,11 +220,12 @@ def run_campaign(
     progress: Callable[[Progress], None] | None = None,
     log: Callable[[str], None] = lambda message: None,
     scenario_file: Path | None = None,
+    kind: CampaignKind = SINGLE_ARM_CAMPAIGN,
 ) -> dict[str, Any]:
     """Run every shard not yet done, then write configs, profile, summary and manifest.
 
     Args:
-        scenario: the campaign, of one arm or of two (:mod:`harness.campaign.two_arm_campaign`).
+        scenario: the campaign, of the kind ``kind``.
         out_dir: its output directory.
         executor: ``local`` (this machine's processes) or ``dask``.
         workers: worker processes (``local``, or ``dask`` without ``scheduler``).
@@ -189,6 +236,8 @@ def run_campaign(
         log: called with a line for each notable event (resume, damaged shard).
         scenario_file: the file the scenario was read from, recorded in the manifest
             (``scenario_file``, absolute) for the renderer's replays.
+        kind: the experiment kind that plans, cuts and finalises the campaign (the registry's,
+            :func:`harness.kinds.registry.kind_of`); the single-arm campaign by default.
 
     Returns:
         The summary (as written to ``summary.json``). The manifest records the wall time and,
@@ -204,14 +253,8 @@ def run_campaign(
     start = time.perf_counter()
     watch = Stopwatch()
     manifest = open_output(scenario, out_dir, shard_configs, overwrite, log, scenario_file)
-    tasks: list[AnyTask]
-    if isinstance(scenario, TwoArmScenario):
-        tasks = list(two_arm_campaign.shard_tasks(scenario, manifest["shard_configs"]))
-    elif isinstance(scenario, ArmsScenario):
-        tasks = list(arms_campaign.shard_tasks(scenario, manifest["shard_configs"]))
-    else:
-        plan = plan_campaign(scenario, manifest["shard_configs"])
-        tasks = list(shard_tasks(scenario, plan))
+    plan = kind.plan(scenario, manifest["shard_configs"])
+    tasks = kind.shard_tasks(scenario, plan)
     watch.lap("plan_s")
     removed = store.remove_temporary_files(out_dir)
     if removed:
@@ -251,12 +294,7 @@ def run_campaign(
         except KeyboardInterrupt:
             raise CampaignInterruptedError(done, len(tasks), out_dir) from None
     watch.lap("run_s")
-    if isinstance(scenario, TwoArmScenario):
-        summary = two_arm_campaign.finalize(scenario, out_dir)
-    elif isinstance(scenario, ArmsScenario):
-        summary = arms_campaign.finalize(scenario, out_dir)
-    else:
-        summary = finalize(scenario, plan, out_dir)
+    summary = kind.finalize(scenario, plan, out_dir)
     watch.lap("finalize_s")
     manifest["complete"] = True
     manifest["wall_time_s"] = time.perf_counter() - start
@@ -366,7 +404,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
 
 
 def _new_manifest(
-    scenario: Scenario | TwoArmScenario | ArmsScenario, shard_configs: int, scenario_file: Path | None
+    scenario: CampaignScenario, shard_configs: int, scenario_file: Path | None
 ) -> dict[str, Any]:
     versions: dict[str, str | None] = {}
     for name in _VERSIONED:

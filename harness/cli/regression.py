@@ -5,19 +5,11 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
 
 from harness.analysis.regression import BASELINE_DIR, check_baseline, read_campaign, update_baseline
 from harness.cli.command_line import ArgumentParser
 from harness.errors import HarnessError
-
-
-def _recording_figures(summary: dict[str, Any], path: Path) -> dict[str, float | None]:
-    """validate-recording's figures (:func:`harness.recording.kind.regression_figures`), its
-    modules imported only for a recording's output (they take seconds)."""
-    from harness.recording.kind import regression_figures
-
-    return regression_figures(summary, path)
+from harness.kinds.registry import kind_of_output
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
-        campaign = read_campaign(args.dir, {"recording": _recording_figures})
+        campaign = read_campaign(args.dir, kind_of_output(args.dir).regression_figures)
         path = args.baseline if args.baseline is not None else BASELINE_DIR / f"{campaign.scenario}.json"
         return update_baseline(campaign, path) if args.update else check_baseline(campaign, path)
     except HarnessError as exc:

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from harness.errors import HarnessError
+from harness.kinds import registry
+from harness.kinds.registry import kind_of_output
 from harness.render.replay import Replay
 
 PROG = "render-episode"
@@ -126,8 +128,12 @@ def render_episode(args: argparse.Namespace) -> str:
     reason = backend.unavailable_reason()
     if reason is not None:
         raise backend.RendererUnavailableError(reason)
+    kind = kind_of_output(args.dir)
+    if kind.replay is None:
+        known = ", ".join(k.name for k in registry.KINDS if k.replay is not None)
+        raise RenderInputError(f"{args.dir}: a campaign of kind {kind.name!r} has no replay; known: {known}")
     source = open_campaign(args.dir, args.scenario)
-    (replay,) = replay_episodes(source, [args.episode_id])
+    (replay,) = replay_episodes(source, [args.episode_id], kind.replay)
     width, height = args.size
     view = View(width=width, height=height, camera=args.camera, magnify=args.magnify)
     with Renderer(replay.model, width, height) as renderer:

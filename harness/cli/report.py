@@ -6,17 +6,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from harness.analysis.report import (
-    REPORT_DIR,
-    is_recording_output,
-    is_two_arm_campaign,
-    load_campaign,
-    render_report,
-)
-from harness.analysis.report_arms import is_arms_campaign, render_arms_report
-from harness.analysis.report_sweep import is_sweep, render_sweep_report
+from harness.analysis.report import REPORT_DIR
 from harness.cli.command_line import ArgumentParser
 from harness.errors import HarnessError
+from harness.kinds.registry import kind_of_output
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,28 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
-        if is_recording_output(args.dir):
-            from harness.recording import kind
-
-            print(kind.render_report(args.dir, args.dir / REPORT_DIR))
-            return 0
-        if is_arms_campaign(args.dir):
-            print(render_arms_report(args.dir, args.dir / REPORT_DIR))
-            return 0
-        if is_two_arm_campaign(args.dir):
-            from harness.analysis.report_two_arms import render_two_arm_report
-
-            index = render_two_arm_report(
-                args.dir, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
-            )
-            print(index)
-            return 0
-        if is_sweep(args.dir):
-            print(render_sweep_report(args.dir))
-            return 0
-        campaign = load_campaign(args.dir)
-        index = render_report(
-            campaign, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
+        index = kind_of_output(args.dir).render_report(
+            args.dir, args.dir / REPORT_DIR, videos=args.videos, scenario_path=args.scenario
         )
     except HarnessError as exc:
         print(f"campaign-report: error: {exc}", file=sys.stderr)

@@ -1,11 +1,8 @@
-"""How each kind of campaign replays its episodes: one function per kind, in one table.
-
-The campaign's kind is its manifest's ``scenario.kind`` (one arm when absent). Each entry
-takes the campaign and its episode rows and returns their :class:`~harness.render.replay.Replay`:
-one arm (:mod:`harness.render.replay_arm`), two arms holding a load
-(:mod:`harness.render.replay_two_arms`). A measured recording's twin is one more entry: a
-function that simulates the twin from its recording's manifest and returns its replays; nothing
-else in the package changes.
+"""How a campaign's episodes are replayed: each experiment kind's replay is a
+:data:`Replayer` (one arm: :func:`harness.render.replay_arm.replay`, two arms holding a load:
+:func:`harness.render.replay_two_arms.replay`), which the kind carries
+(:attr:`harness.kinds.base.ExperimentKind.replay`) and its caller passes here: the renderer
+itself tests no kind.
 """
 
 from __future__ import annotations
@@ -14,24 +11,16 @@ from collections.abc import Callable
 
 import pandas as pd
 
-from harness.campaign import store
-from harness.render import replay_arm, replay_two_arms
-from harness.render.replay import SINGLE_ARM_KIND, CampaignSource, RenderInputError, Replay, read_episodes
+from harness.render.replay import CampaignSource, Replay, read_episodes
 
-REPLAYS: dict[str, Callable[[CampaignSource, pd.DataFrame], list[Replay]]] = {
-    SINGLE_ARM_KIND: replay_arm.replay,
-    store.TWO_ARM_KIND: replay_two_arms.replay,
-}
+# A kind's replay: the campaign and its episode rows -> their replays, in the rows' order.
+Replayer = Callable[[CampaignSource, pd.DataFrame], list[Replay]]
 
 
-def replay_episodes(source: CampaignSource, episode_ids: list[int]) -> list[Replay]:
-    """Replay these episodes of the campaign, in the order asked.
+def replay_episodes(source: CampaignSource, episode_ids: list[int], replay: Replayer) -> list[Replay]:
+    """Replay these episodes of the campaign, in the order asked, with its kind's ``replay``.
 
     Raises:
-        RenderInputError: an id is not in the campaign, or the campaign's kind has no replay.
+        RenderInputError: an id is not in the campaign.
     """
-    if source.kind not in REPLAYS:
-        raise RenderInputError(
-            f"{source.out_dir}: a campaign of kind {source.kind!r} has no replay; known: {', '.join(REPLAYS)}"
-        )
-    return REPLAYS[source.kind](source, read_episodes(source.out_dir, episode_ids))
+    return replay(source, read_episodes(source.out_dir, episode_ids))

@@ -14,8 +14,10 @@ recorded file, else the shipped ``scenarios/<name>.toml``, else any shipped scen
 points included) whose digest is the manifest's: a file whose digest differs is refused, so a
 replay never runs another campaign's settings.
 
-**Kinds.** How an episode is replayed depends on the campaign's kind, through one table
-(:data:`harness.render.kinds.REPLAYS`).
+**Kinds.** How an episode is replayed depends on the campaign's kind: each experiment kind
+carries its replay (:attr:`harness.kinds.base.ExperimentKind.replay`, a
+:data:`harness.render.kinds.Replayer`), which its caller passes to
+:func:`harness.render.kinds.replay_episodes`.
 """
 
 from __future__ import annotations
@@ -39,7 +41,6 @@ from harness.campaign.sweep import point_scenario
 from harness.errors import HarnessError
 from harness.simulation.lockstep import Timeline
 
-SINGLE_ARM_KIND = "single_arm"
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent.parent / "scenarios"
 
 
@@ -161,11 +162,6 @@ class CampaignSource:
     manifest: dict[str, Any]
     scenario: Any
     scenario_path: Path
-
-    @property
-    def kind(self) -> str:
-        """The campaign's kind (the manifest's ``scenario.kind``; one arm when absent)."""
-        return str(self.manifest["scenario"].get("kind", SINGLE_ARM_KIND))
 
     def timeline(self) -> Timeline:
         """The episodes' timeline, recording every step."""
