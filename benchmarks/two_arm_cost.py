@@ -38,8 +38,8 @@ import mujoco.batch
 import numpy as np
 
 from controllers import CartesianComputedTorque
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
+from harness.kinds.registry import load_campaign_scenario
 from harness.robot.model import load_robot
 from harness.robot.two_arms import load_scene
 from harness.simulation.episodes import simulate_episodes

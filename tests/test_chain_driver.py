@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque, JointComputedTorque
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
+from harness.kinds.registry import load_campaign_scenario
 from harness.prediction.chain import (
     ChainPredictor,
     gravity_torques,

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
+from harness.kinds.registry import load_campaign_scenario
 from harness.prediction import multi_arm
 from harness.prediction.chain import ChainPredictor
 from harness.prediction.chain_episodes import chain_max_pole_real, compensate, predict_chain_episodes

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
+from harness.kinds.registry import load_campaign_scenario
 from harness.prediction.chain import ChainPredictor
 from harness.prediction.chain_episodes import predict_chain_episodes
 from harness.prediction.chain_statics import ClosedChainStatics, predict_chain_exact

@@ -270,9 +270,9 @@ def test_the_two_arm_scenarios_compensated_gains_are_damped():
     variants, its three configurations; repeated eigenvalues 500 ×3 for the paper variant's
     untouched rotation block) has a critical damping, one batch for all as the controller
     computes it, and the closed chain it gives is stable."""
-    from harness.campaign.loading import load_campaign_scenario
     from harness.campaign.two_arm_scenario import TwoArmScenario
     from harness.campaign.two_arm_shard import compensate, episode_gains
+    from harness.kinds.registry import load_campaign_scenario
     from harness.prediction.two_arm import ChainPredictor
     from harness.robot.two_arms import load_scene
 

@@ -26,9 +26,6 @@ KINDS_OWN = {
     "harness/recording/kind.py",
     "harness/analysis/report_two_arms.py",
     "harness/analysis/report_arms.py",
-    # Left for later: the renderer finds a campaign's scenario file with campaign/loading.py's
-    # reader of every kind and searches a sweep's points (docs/development.md, "Experiment kinds").
-    "harness/render/replay.py",
 }
 _DISPATCHED = ("scenario", "task")
 _HOLDERS = ("manifest", "summary", "scenario", "source", "campaign")

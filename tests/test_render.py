@@ -25,18 +25,22 @@ from PIL import Image
 
 from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.scenario import load_scenario
 from harness.cli.render import main as render_main
-from harness.kinds.registry import kind_of_output, run_campaign
+from harness.kinds.registry import kind_of_output, load_campaign_scenario, run_campaign
 from harness.render import backend, camera, video
 from harness.render.film import EpisodeFilm, View, frame_samples, magnification, nice
 from harness.render.kinds import Replayer, replay_episodes
 from harness.render.renderer import Renderer
-from harness.render.replay import RenderInputError, open_campaign
+from harness.render.replay import RenderInputError, Scenarios, open_campaign
 from tests.conftest import write_scenario
 
 SIZE = (160, 120)
+
+
+def _scenarios(out: Path) -> Scenarios:
+    """How the campaign's kind reads its scenario files, as render-episode finds it."""
+    return _replay(out).scenarios
 
 
 def _replay(out: Path) -> Replayer:
@@ -114,7 +118,7 @@ def arm_replays(arm_campaign):
     out, scenario = arm_campaign
     episodes = store.read_episodes(out)
     ids = [int(i) for i in episodes.loc[episodes["status"] != "self_collision", "episode_id"]]
-    return replay_episodes(open_campaign(out, scenario), ids, _replay(out))
+    return replay_episodes(open_campaign(out, scenario, scenarios=_scenarios(out)), ids, _replay(out))
 
 
 def _one_arm_ok(replays, controller: str = "cartesian_ct"):
@@ -137,7 +141,7 @@ def test_two_arm_replay_reproduces_the_campaign(two_arm_campaign):
     deviation and status."""
     out, scenario = two_arm_campaign
     ids = [int(i) for i in store.read_episodes_table(out)["episode_id"]]
-    replays = replay_episodes(open_campaign(out, scenario), ids, _replay(out))
+    replays = replay_episodes(open_campaign(out, scenario, scenarios=_scenarios(out)), ids, _replay(out))
     for r in replays:
         assert r.replayed_status == r.status
         assert r.replay_mismatch_m <= 1e-12
@@ -149,7 +153,7 @@ def test_a_scenario_of_another_campaign_is_refused(arm_campaign, tmp_path):
     out, _ = arm_campaign
     other = write_scenario(tmp_path, (Path(__file__).parent.parent / "scenarios" / "smoke.toml").read_text())
     with pytest.raises(RenderInputError, match="is not the scenario"):
-        open_campaign(out, other)
+        open_campaign(out, other, scenarios=_scenarios(out))
 
 
 def test_the_recorded_scenario_file_is_found_and_checked(arm_campaign, tmp_path):
@@ -159,17 +163,17 @@ def test_the_recorded_scenario_file_is_found_and_checked(arm_campaign, tmp_path)
     out, scenario = arm_campaign
     manifest = store.read_json(out / store.MANIFEST)
     assert manifest["scenario_file"] == str(scenario.resolve())
-    assert open_campaign(out).scenario_path == scenario.resolve()
+    assert open_campaign(out, scenarios=_scenarios(out)).scenario_path == scenario.resolve()
     copy = tmp_path / "out"
     shutil.copytree(out, copy)
     changed = tmp_path / "changed.toml"
     changed.write_text(scenario.read_text().replace("seed = 7", "seed = 8"))
     store.write_json(manifest | {"scenario_file": str(changed)}, copy / store.MANIFEST)
     with pytest.raises(RenderInputError, match=r"changed\.toml is gone or was changed since"):
-        open_campaign(copy)
+        open_campaign(copy, scenarios=_scenarios(out))
     store.write_json(manifest | {"scenario_file": None}, copy / store.MANIFEST)
     with pytest.raises(RenderInputError, match=r"the manifest names no file.*pass --scenario FILE"):
-        open_campaign(copy)
+        open_campaign(copy, scenarios=_scenarios(out))
 
 
 def test_a_deflected_arm_shows_in_the_pixels(renderer_ok, arm_replays):
@@ -257,7 +261,7 @@ def test_a_two_arm_episode_shows_both_arms_and_the_object(renderer_ok, two_arm_c
     """Both arms and the carried object are in the picture: each covers pixels of the rendered
     frame (by segmentation of the same view), and those pixels are not the sky's."""
     out, scenario = two_arm_campaign
-    (r,) = replay_episodes(open_campaign(out, scenario), [0], _replay(out))
+    (r,) = replay_episodes(open_campaign(out, scenario, scenarios=_scenarios(out)), [0], _replay(out))
     model = r.model
     with Renderer(model, *SIZE) as renderer:
         film = EpisodeFilm(r, View(*SIZE, text=False), renderer)

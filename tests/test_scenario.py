@@ -205,7 +205,7 @@ def test_the_shipped_scenarios_no_other_test_reads_parse_as_their_comments_say(n
     """Each of these shipped scenarios is read without error (robot built, configurations
     solved, every controller constructed) and holds what its file says: its size, robot,
     controllers, sweep points."""
-    from harness.campaign.loading import load_campaign_scenario
+    from harness.kinds.registry import load_campaign_scenario
 
     scenario = load_campaign_scenario(f"scenarios/{name}.toml")
     assert scenario.name == name

@@ -14,8 +14,8 @@ import mujoco.batch
 import numpy as np
 import pytest
 
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
+from harness.kinds.registry import load_campaign_scenario
 from harness.robot.chain_configurations import (
     ChainChecker,
     InfeasibleChainError,

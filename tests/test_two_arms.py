@@ -16,8 +16,8 @@ import pinocchio
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.loading import load_campaign_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
+from harness.kinds.registry import load_campaign_scenario
 from harness.prediction.multi_arm import (
     closed_loop_poles,
     compensation_adjoint,

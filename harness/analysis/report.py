@@ -36,7 +36,7 @@ import pyarrow as pa
 from harness.analysis import figures
 from harness.analysis.html_page import PAGE_CSS, escape, html_table
 from harness.analysis.report_polytopes import polytope_section
-from harness.analysis.report_robots import replay_one_arm, robots_section
+from harness.analysis.report_robots import ONE_ARM_REPLAY, robots_section
 from harness.analysis.report_table1 import table1_section
 from harness.campaign import statistics, store
 from harness.errors import HarnessError, OutputError
@@ -856,7 +856,7 @@ def render_report(
             report_dir,
             videos=videos,
             scenario_path=scenario_path,
-            replayer=replay_one_arm,
+            replayer=ONE_ARM_REPLAY,
         ),
         _profile_section(campaign, report_dir),
         _static_section(campaign),

@@ -18,13 +18,16 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from harness.analysis.figures import si_length
 from harness.campaign import statistics, store
+from harness.campaign.scenario import parse_scenario, read_toml
+from harness.campaign.sweep import point_scenario
+from harness.campaign.two_arm_scenario import parse_two_arm_scenario
 
 if TYPE_CHECKING:
     from harness.render.kinds import Replayer
@@ -90,20 +93,43 @@ def _errors_text(errors: dict[str, float], sep: str = ", ") -> str:
     )
 
 
-def replay_one_arm(source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
-    """One arm's replay (:func:`harness.render.replay_arm.replay`), the render package imported
-    only when a picture is made (a campaign never loads it, nor OpenGL)."""
-    from harness.render import replay_arm
+class OneArmReplay:
+    """One arm's :class:`~harness.render.kinds.Replayer`: its scenario files (a sweep's points
+    included) and :func:`harness.render.replay_arm.replay`, the render package imported only
+    when a picture is made (a campaign never loads it, nor OpenGL)."""
 
-    return replay_arm.replay(source, rows)
+    def scenarios(self, path: Path, name: str | None) -> list[Any]:
+        document = read_toml(path)
+        if name is not None and document.get("name") != name and "sweep" not in document:
+            return []  # another campaign's file, not even parsed
+        scenario = parse_scenario(path, document)
+        points = () if scenario.sweep is None else scenario.sweep.points
+        return [scenario, *(point_scenario(scenario, point) for point in points)]
+
+    def replay(self, source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+        from harness.render import replay_arm
+
+        return replay_arm.replay(source, rows)
 
 
-def replay_two_arms(source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
-    """Two arms' replay (:func:`harness.render.replay_two_arms.replay`), imported as
-    :func:`replay_one_arm`'s."""
-    from harness.render import replay_two_arms as replay
+class TwoArmReplay:
+    """Two arms' :class:`~harness.render.kinds.Replayer`: the ``[two_arms]`` scenario files and
+    :func:`harness.render.replay_two_arms.replay`, imported as :class:`OneArmReplay`'s."""
 
-    return replay.replay(source, rows)
+    def scenarios(self, path: Path, name: str | None) -> list[Any]:
+        document = read_toml(path)
+        if name is not None and document.get("name") != name:
+            return []  # another campaign's file: not parsed (it solves its configurations)
+        return [parse_two_arm_scenario(path, document)]
+
+    def replay(self, source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+        from harness.render import replay_two_arms
+
+        return replay_two_arms.replay(source, rows)
+
+
+ONE_ARM_REPLAY = OneArmReplay()
+TWO_ARM_REPLAY = TwoArmReplay()
 
 
 def _note(text: str) -> str:
@@ -141,7 +167,7 @@ def robots_section(
     from harness.render.replay import open_campaign
 
     try:
-        source = open_campaign(out_dir, scenario_path)
+        source = open_campaign(out_dir, scenario_path, scenarios=replayer.scenarios)
         columns = ["episode_id", "config_id", "controller", "status", error]
         episodes = pd.read_parquet(out_dir / store.EPISODES, columns=columns)
         picks = {c: choose_episodes(episodes, c, error) for c in controllers}

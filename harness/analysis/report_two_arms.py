@@ -30,7 +30,7 @@ import pyarrow as pa
 from harness.analysis import two_arm_figures
 from harness.analysis.figures import si_length
 from harness.analysis.html_page import PAGE_CSS, escape, html_table
-from harness.analysis.report_robots import replay_two_arms, robots_section
+from harness.analysis.report_robots import TWO_ARM_REPLAY, robots_section
 from harness.campaign import store
 from harness.errors import HarnessError, OutputError
 from harness.paper import PAPER_COMPENSATION, PAPER_EQ22_ERROR
@@ -161,7 +161,7 @@ def render_two_arm_report(
             videos=videos,
             scenario_path=scenario_path,
             error="err_6d",
-            replayer=replay_two_arms,
+            replayer=TWO_ARM_REPLAY,
         ),
     ]
     page = f"""<!DOCTYPE html>

@@ -132,7 +132,7 @@ def render_episode(args: argparse.Namespace) -> str:
     if kind.replay is None:
         known = ", ".join(k.name for k in registry.KINDS if k.replay is not None)
         raise RenderInputError(f"{args.dir}: a campaign of kind {kind.name!r} has no replay; known: {known}")
-    source = open_campaign(args.dir, args.scenario)
+    source = open_campaign(args.dir, args.scenario, scenarios=kind.replay.scenarios)
     (replay,) = replay_episodes(source, [args.episode_id], kind.replay)
     width, height = args.size
     view = View(width=width, height=height, camera=args.camera, magnify=args.magnify)

@@ -12,7 +12,7 @@ from typing import Any
 
 from harness.analysis.regression import summary_figures
 from harness.analysis.report import load_campaign, render_report
-from harness.analysis.report_robots import replay_one_arm
+from harness.analysis.report_robots import ONE_ARM_REPLAY
 from harness.campaign.runner import SINGLE_ARM_CAMPAIGN, CampaignPlan, default_shard_configs
 from harness.campaign.scenario import Scenario, parse_scenario
 from harness.campaign.shard import AnyTask
@@ -117,7 +117,7 @@ class SingleArm(CampaignRun):
     shard_configs_help = (
         "one arm: about 256 episodes' worth, fewer for a campaign too small to give every worker 4 shards"
     )
-    replay = staticmethod(replay_one_arm)
+    replay = ONE_ARM_REPLAY
 
     def matches_document(self, document: dict[str, Any]) -> bool:
         return True  # the registry asks it last: a document no other kind claims

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from harness.analysis.report_robots import replay_two_arms
+from harness.analysis.report_robots import TWO_ARM_REPLAY
 from harness.analysis.report_two_arms import render_two_arm_report, summary_table
 from harness.campaign import store, two_arm_campaign
 from harness.campaign.scenario import TWO_ARMS
@@ -27,7 +27,7 @@ class TwoArms(CampaignRun):
         f"two arms: {two_arm_campaign.TWO_ARM_SHARD_CONFIGS}, each configuration having an episode per "
         "gain variant"
     )
-    replay = staticmethod(replay_two_arms)
+    replay = TWO_ARM_REPLAY
 
     def matches_document(self, document: dict[str, Any]) -> bool:
         return TWO_ARMS in document

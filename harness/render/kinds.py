@@ -1,26 +1,40 @@
-"""How a campaign's episodes are replayed: each experiment kind's replay is a
-:data:`Replayer` (one arm: :func:`harness.render.replay_arm.replay`, two arms holding a load:
-:func:`harness.render.replay_two_arms.replay`), which the kind carries
-(:attr:`harness.kinds.base.ExperimentKind.replay`) and its caller passes here: the renderer
-itself tests no kind.
+"""How a campaign's episodes are replayed: each experiment kind that has pictures carries a
+:class:`Replayer` (:attr:`harness.kinds.base.ExperimentKind.replay`; one arm's and two arms'
+are :data:`harness.analysis.report_robots.ONE_ARM_REPLAY` and ``TWO_ARM_REPLAY``), which its caller passes
+here and to :func:`harness.render.replay.open_campaign`: the renderer itself tests no kind.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Protocol
 
 import pandas as pd
 
 from harness.render.replay import CampaignSource, Replay, read_episodes
 
-# A kind's replay: the campaign and its episode rows -> their replays, in the rows' order.
-Replayer = Callable[[CampaignSource, pd.DataFrame], list[Replay]]
+
+class Replayer(Protocol):
+    """A kind's replay: its scenario files read, its episodes simulated again."""
+
+    def scenarios(self, path: Path, name: str | None) -> list[Any]:
+        """The scenarios of the file ``path`` that may be campaign ``name``'s (a sweep's points
+        included; None: whatever its name); an empty list for a file of another campaign.
+
+        Raises:
+            ScenarioError: the file cannot be read as this kind's scenario.
+        """
+        ...
+
+    def replay(self, source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+        """The replays of these episode rows, in their order."""
+        ...
 
 
-def replay_episodes(source: CampaignSource, episode_ids: list[int], replay: Replayer) -> list[Replay]:
-    """Replay these episodes of the campaign, in the order asked, with its kind's ``replay``.
+def replay_episodes(source: CampaignSource, episode_ids: list[int], replayer: Replayer) -> list[Replay]:
+    """Replay these episodes of the campaign, in the order asked, with its kind's ``replayer``.
 
     Raises:
         RenderInputError: an id is not in the campaign.
     """
-    return replay(source, read_episodes(source.out_dir, episode_ids))
+    return replayer.replay(source, read_episodes(source.out_dir, episode_ids))

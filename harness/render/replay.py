@@ -34,10 +34,7 @@ import pandas as pd
 import pyarrow.dataset as ds
 
 from harness.campaign import store
-from harness.campaign.loading import load_campaign_scenario
-from harness.campaign.scenario import Scenario, read_toml
 from harness.campaign.shard import timeline_of
-from harness.campaign.sweep import point_scenario
 from harness.errors import HarnessError
 from harness.simulation.lockstep import Timeline
 
@@ -174,29 +171,25 @@ def _scenario_candidates(name: str) -> list[Path]:
     return ([first] if first.exists() else []) + others
 
 
-def _matching(path: Path, name: str, digest: str) -> Any | None:
-    """The scenario of ``path`` (or one of its sweep's points) whose digest is ``digest``; a
-    file of another name and without a sweep is not even parsed (a two-arm one solves its
-    configurations when read)."""
+# The scenarios of a file that may be campaign ``name``'s (None: any): the kind's
+# :meth:`harness.render.kinds.Replayer.scenarios`.
+Scenarios = Callable[[Path, "str | None"], list[Any]]
+
+
+def _matching(path: Path, name: str, digest: str, scenarios: Scenarios) -> Any | None:
+    """The scenario of ``path`` (or one of its sweep's points) whose digest is ``digest``."""
     try:
-        document = read_toml(path)
-        if document.get("name") != name and "sweep" not in document:
-            return None
-        scenario = load_campaign_scenario(path)
+        candidates = scenarios(path, name)
     except HarnessError:
         return None
-    if scenario.digest() == digest:
-        return scenario
-    if isinstance(scenario, Scenario) and scenario.sweep is not None:
-        for point in scenario.sweep.points:
-            candidate = point_scenario(scenario, point)
-            if candidate.digest() == digest:
-                return candidate
-    return None
+    return next((c for c in candidates if c.digest() == digest), None)
 
 
-def open_campaign(out_dir: Path, scenario_path: Path | None = None) -> CampaignSource:
-    """A finished campaign and its scenario.
+def open_campaign(
+    out_dir: Path, scenario_path: Path | None = None, *, scenarios: Scenarios
+) -> CampaignSource:
+    """A finished campaign and its scenario, read by its kind's ``scenarios``
+    (:meth:`harness.render.kinds.Replayer.scenarios`).
 
     Raises:
         RenderInputError: no campaign there, or no scenario file with the manifest's digest
@@ -212,11 +205,13 @@ def open_campaign(out_dir: Path, scenario_path: Path | None = None) -> CampaignS
             f"{out_dir / store.MANIFEST}: no scenario digest; is it a campaign's?"
         ) from None
     if scenario_path is not None:
-        scenario = load_campaign_scenario(scenario_path)
-        if scenario.digest() != digest:
+        given = scenarios(scenario_path, None)
+        scenario = next((c for c in given if c.digest() == digest), None)
+        if scenario is None:
+            theirs = ", ".join(c.digest()[:12] for c in given) or "none"
             raise RenderInputError(
                 f"--scenario: {scenario_path} is not the scenario {out_dir} ran (digest "
-                f"{scenario.digest()[:12]}, the campaign's {digest[:12]})"
+                f"{theirs}, the campaign's {digest[:12]})"
             )
         return CampaignSource(out_dir, manifest, scenario, scenario_path)
     recorded = manifest.get("scenario_file")
@@ -224,7 +219,7 @@ def open_campaign(out_dir: Path, scenario_path: Path | None = None) -> CampaignS
     if isinstance(recorded, str) and Path(recorded).is_file():
         candidates.insert(0, Path(recorded))
     for path in candidates:
-        found = _matching(path, name, digest)
+        found = _matching(path, name, digest, scenarios)
         if found is not None:
             return CampaignSource(out_dir, manifest, found, path)
     where = f"its file {recorded} is gone or was changed since" if recorded else "the manifest names no file"
