@@ -77,6 +77,7 @@ nav:
       - Campaigns: reference/campaign.md
       - Analysis: reference/analysis.md
       - Recordings: reference/recording.md
+      - Experiment kinds: reference/kinds.md
       - Rendering: reference/render.md
       - Command lines and errors: reference/cli.md
   - Changelog: changelog.md
