@@ -18,12 +18,20 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from harness.analysis.figures import si_length
 from harness.campaign import statistics, store
+from harness.campaign.loading import parse_scenario, read_toml
+from harness.campaign.sweep import point_scenario
+from harness.campaign.two_arm_scenario_parser import parse_two_arm_scenario
+
+if TYPE_CHECKING:
+    from harness.render.kinds import Replayer
+    from harness.render.replay import CampaignSource, Replay
 
 PANEL = (352, 264)  # [px] each picture of a strip
 VIDEO_FPS = 25.0
@@ -85,6 +93,45 @@ def _errors_text(errors: dict[str, float], sep: str = ", ") -> str:
     )
 
 
+class OneArmReplay:
+    """One arm's :class:`~harness.render.kinds.Replayer`: its scenario files (a sweep's points
+    included) and :func:`harness.render.replay_arm.replay`, the render package imported only
+    when a picture is made (a campaign never loads it, nor OpenGL)."""
+
+    def scenarios(self, path: Path, name: str | None) -> list[Any]:
+        document = read_toml(path)
+        if name is not None and document.get("name") != name and "sweep" not in document:
+            return []  # another campaign's file, not even parsed
+        scenario = parse_scenario(path, document)
+        points = () if scenario.sweep is None else scenario.sweep.points
+        return [scenario, *(point_scenario(scenario, point) for point in points)]
+
+    def replay(self, source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+        from harness.render import replay_arm
+
+        return replay_arm.replay(source, rows)
+
+
+class TwoArmReplay:
+    """Two arms' :class:`~harness.render.kinds.Replayer`: the ``[two_arms]`` scenario files and
+    :func:`harness.render.replay_two_arms.replay`, imported as :class:`OneArmReplay`'s."""
+
+    def scenarios(self, path: Path, name: str | None) -> list[Any]:
+        document = read_toml(path)
+        if name is not None and document.get("name") != name:
+            return []  # another campaign's file: not parsed (it solves its configurations)
+        return [parse_two_arm_scenario(path, document)]
+
+    def replay(self, source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+        from harness.render import replay_two_arms
+
+        return replay_two_arms.replay(source, rows)
+
+
+ONE_ARM_REPLAY = OneArmReplay()
+TWO_ARM_REPLAY = TwoArmReplay()
+
+
 def _note(text: str) -> str:
     return (
         '<section id="robots"><h2>The robots behind the statistics</h2>'
@@ -101,8 +148,10 @@ def robots_section(
     videos: bool = False,
     scenario_path: Path | None = None,
     error: str = "err_online",
+    replayer: Replayer,
 ) -> str:
-    """The section's HTML; its strips (``robots-CONTROLLER.png``) and, with ``videos``, the
+    """The section's HTML (``replayer``: the campaign's kind's, :mod:`harness.render.kinds`); its
+    strips (``robots-CONTROLLER.png``) and, with ``videos``, the
     episodes' videos (``videos/episode-ID.mp4``) written into ``report_dir``."""
     from harness.render import backend
 
@@ -118,12 +167,12 @@ def robots_section(
     from harness.render.replay import open_campaign
 
     try:
-        source = open_campaign(out_dir, scenario_path)
+        source = open_campaign(out_dir, scenario_path, scenarios=replayer.scenarios)
         columns = ["episode_id", "config_id", "controller", "status", error]
         episodes = pd.read_parquet(out_dir / store.EPISODES, columns=columns)
         picks = {c: choose_episodes(episodes, c, error) for c in controllers}
         ids = [p.episode_id for chosen in picks.values() for p in chosen]
-        replays = {r.episode_id: r for r in replay_episodes(source, ids)} if ids else {}
+        replays = {r.episode_id: r for r in replay_episodes(source, ids, replayer)} if ids else {}
     except HarnessError as exc:
         return _note(str(exc))
     figures, made = [], 0

@@ -27,7 +27,7 @@ import pandas as pd
 import pyarrow as pa
 
 from harness.analysis.html_page import PAGE_CSS, escape
-from harness.analysis.report_robots import robots_section
+from harness.analysis.report_robots import TWO_ARM_REPLAY, robots_section
 from harness.analysis.report_two_arms_sections import (
     TwoArmReportError,
     compensation_section,
@@ -148,6 +148,7 @@ def render_two_arm_report(
             videos=videos,
             scenario_path=scenario_path,
             error="err_6d",
+            replayer=TWO_ARM_REPLAY,
         ),
     ]
     page = f"""<!DOCTYPE html>

@@ -1,7 +1,5 @@
-"""Reading scenario files: a campaign's of any kind, one arm (:mod:`harness.campaign.scenario`),
-two arms holding a load (a ``[two_arms]`` table, :mod:`harness.campaign.two_arm_scenario`) or N
-arms (``[[arms]]`` tables, :mod:`harness.campaign.arms_scenario`); a single-arm one; and the robot
-sections of a file of another kind (a recording's)."""
+"""Reading scenario files: a single-arm one, and the robot sections of a file of another kind
+(a recording's). A file of any kind is read by its kind (:func:`harness.kinds.registry.load_scenario`)."""
 
 from __future__ import annotations
 
@@ -10,8 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.campaign.arms_scenario import ARMS, ArmsScenario
-from harness.campaign.arms_scenario_parser import parse_arms_scenario
+from harness.campaign.arms_scenario import ARMS
 from harness.campaign.scenario import (
     ROBOT_KEYS,
     TWO_ARMS,
@@ -19,28 +16,10 @@ from harness.campaign.scenario import (
     Scenario,
 )
 from harness.campaign.scenario_parser import ScenarioParser
-from harness.campaign.two_arm_scenario import TwoArmScenario
-from harness.campaign.two_arm_scenario_parser import parse_two_arm_scenario
 from harness.errors import RobotModelError, ScenarioError
 from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
 from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
-
-
-def load_campaign_scenario(path: str | Path) -> Scenario | TwoArmScenario | ArmsScenario:
-    """Read and validate a scenario file of any kind: one arm, two arms holding a load (a
-    ``[two_arms]`` table), or N arms (``[[arms]]`` tables).
-
-    Raises:
-        ScenarioError: as :func:`load_scenario`, for either kind.
-    """
-    path = Path(path)
-    data = read_toml(path)
-    if TWO_ARMS in data:
-        return parse_two_arm_scenario(path, data)
-    if ARMS in data:
-        return parse_arms_scenario(path, data)
-    return parse_scenario(path, data)
 
 
 def load_scenario(path: str | Path) -> Scenario:

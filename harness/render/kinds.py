@@ -1,37 +1,40 @@
-"""How each kind of campaign replays its episodes: one function per kind, in one table.
-
-The campaign's kind is its manifest's ``scenario.kind`` (one arm when absent). Each entry
-takes the campaign and its episode rows and returns their :class:`~harness.render.replay.Replay`:
-one arm (:mod:`harness.render.replay_arm`), two arms holding a load
-(:mod:`harness.render.replay_two_arms`). A measured recording's twin is one more entry: a
-function that simulates the twin from its recording's manifest and returns its replays; nothing
-else in the package changes.
+"""How a campaign's episodes are replayed: each experiment kind that has pictures carries a
+:class:`Replayer` (:attr:`harness.kinds.base.ExperimentKind.replay`; one arm's and two arms'
+are :data:`harness.analysis.report_robots.ONE_ARM_REPLAY` and ``TWO_ARM_REPLAY``), which its caller passes
+here and to :func:`harness.render.replay.open_campaign`: the renderer itself tests no kind.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Protocol
 
 import pandas as pd
 
-from harness.campaign import store
-from harness.render import replay_arm, replay_two_arms
-from harness.render.replay import SINGLE_ARM_KIND, CampaignSource, RenderInputError, Replay, read_episodes
-
-REPLAYS: dict[str, Callable[[CampaignSource, pd.DataFrame], list[Replay]]] = {
-    SINGLE_ARM_KIND: replay_arm.replay,
-    store.TWO_ARM_KIND: replay_two_arms.replay,
-}
+from harness.render.replay import CampaignSource, Replay, read_episodes
 
 
-def replay_episodes(source: CampaignSource, episode_ids: list[int]) -> list[Replay]:
-    """Replay these episodes of the campaign, in the order asked.
+class Replayer(Protocol):
+    """A kind's replay: its scenario files read, its episodes simulated again."""
+
+    def scenarios(self, path: Path, name: str | None) -> list[Any]:
+        """The scenarios of the file ``path`` that may be campaign ``name``'s (a sweep's points
+        included; None: whatever its name); an empty list for a file of another campaign.
+
+        Raises:
+            ScenarioError: the file cannot be read as this kind's scenario.
+        """
+        ...
+
+    def replay(self, source: CampaignSource, rows: pd.DataFrame) -> list[Replay]:
+        """The replays of these episode rows, in their order."""
+        ...
+
+
+def replay_episodes(source: CampaignSource, episode_ids: list[int], replayer: Replayer) -> list[Replay]:
+    """Replay these episodes of the campaign, in the order asked, with its kind's ``replayer``.
 
     Raises:
-        RenderInputError: an id is not in the campaign, or the campaign's kind has no replay.
+        RenderInputError: an id is not in the campaign.
     """
-    if source.kind not in REPLAYS:
-        raise RenderInputError(
-            f"{source.out_dir}: a campaign of kind {source.kind!r} has no replay; known: {', '.join(REPLAYS)}"
-        )
-    return REPLAYS[source.kind](source, read_episodes(source.out_dir, episode_ids))
+    return replayer.replay(source, read_episodes(source.out_dir, episode_ids))

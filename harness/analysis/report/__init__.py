@@ -35,8 +35,6 @@ from harness.analysis.report.loading import (
 from harness.analysis.report.page import (
     INDEX,
     REPORT_DIR,
-    is_recording_output,
-    is_two_arm_campaign,
     render_report,
 )
 from harness.analysis.report.setup_sections import EXCLUSION_REASONS
@@ -47,8 +45,6 @@ __all__ = [
     "REPORT_DIR",
     "Campaign",
     "ReportInputError",
-    "is_recording_output",
-    "is_two_arm_campaign",
     "load_campaign",
     "render_report",
 ]

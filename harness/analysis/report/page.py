@@ -1,5 +1,4 @@
-"""The report's page: its sections in order, the navigation, ``index.html``; and which kind of
-output a directory holds."""
+"""The report's page: its sections in order, the navigation, ``index.html``."""
 
 from __future__ import annotations
 
@@ -22,9 +21,8 @@ from harness.analysis.report.prediction_sections import (
 )
 from harness.analysis.report.setup_sections import configurations_section, exclusion_section, scenario_section
 from harness.analysis.report_polytopes import polytope_section
-from harness.analysis.report_robots import robots_section
+from harness.analysis.report_robots import ONE_ARM_REPLAY, robots_section
 from harness.analysis.report_table1 import table1_section
-from harness.campaign import store
 from harness.errors import OutputError
 
 REPORT_DIR = "report"
@@ -53,7 +51,12 @@ def render_report(
         configurations_section(campaign),
         exclusion_section(campaign, report_dir),
         robots_section(
-            campaign.out_dir, campaign.controllers, report_dir, videos=videos, scenario_path=scenario_path
+            campaign.out_dir,
+            campaign.controllers,
+            report_dir,
+            videos=videos,
+            scenario_path=scenario_path,
+            replayer=ONE_ARM_REPLAY,
         ),
         profile_section(campaign, report_dir),
         static_section(campaign),
@@ -112,23 +115,3 @@ simulated norm.</p>
     except OSError as exc:
         raise OutputError(f"cannot write {index}: {exc.strerror or exc}") from None
     return index
-
-
-def is_two_arm_campaign(out_dir: Path) -> bool:
-    """Whether ``out_dir`` holds a two-arm campaign (its manifest says so); False when the
-    manifest cannot be read, which :func:`load_campaign` then reports."""
-    try:
-        manifest = store.read_json(out_dir / store.MANIFEST)
-    except (OSError, ValueError):
-        return False
-    scenario = manifest.get("scenario") if isinstance(manifest, dict) else None
-    return isinstance(scenario, dict) and scenario.get("kind") == store.TWO_ARM_KIND
-
-
-def is_recording_output(out_dir: Path) -> bool:
-    """Whether ``out_dir`` holds ``validate-recording``'s output (its manifest's ``kind``)."""
-    try:
-        manifest = store.read_json(out_dir / store.MANIFEST)
-    except (OSError, ValueError):
-        return False
-    return isinstance(manifest, dict) and manifest.get("kind") == "recording"
