@@ -14,7 +14,13 @@ from harness.analysis.regression import summary_figures
 from harness.analysis.report import load_campaign, render_report
 from harness.analysis.report_robots import ONE_ARM_REPLAY
 from harness.campaign.loading import parse_scenario
-from harness.campaign.runner import SINGLE_ARM_CAMPAIGN, CampaignPlan, default_shard_configs
+from harness.campaign.runner import (
+    DEFAULT_SHARD_EPISODES,
+    MIN_SHARDS_PER_WORKER,
+    SINGLE_ARM_CAMPAIGN,
+    CampaignPlan,
+    default_shard_configs,
+)
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask
 from harness.kinds.base import CampaignRun
@@ -116,7 +122,8 @@ class SingleArm(CampaignRun):
 
     name = "single_arm"  # its manifests record no kind
     shard_configs_help = (
-        "one arm: about 256 episodes' worth, fewer for a campaign too small to give every worker 4 shards"
+        f"one arm: about {DEFAULT_SHARD_EPISODES} episodes' worth, fewer for a campaign too small to give "
+        f"every worker {MIN_SHARDS_PER_WORKER} shards"
     )
     replay = ONE_ARM_REPLAY
 
