@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 from harness.campaign import statistics, store
@@ -128,3 +130,37 @@ def test_profile_is_the_same_whatever_the_block_size(tiny_campaign):
     assert len(whole) > 0
     pd.testing.assert_frame_equal(whole, blocked, check_exact=True)
     pd.testing.assert_frame_equal(whole, pd.read_parquet(out / store.PROFILE), check_exact=True)
+
+
+def test_the_compact_episodes_give_the_statistics_of_the_whole_table(tiny_campaign):
+    """The finalize reads a few values per episode (the scalars and the measures derived from
+    the vectors, a shard at a time) instead of every vector: its statistics are those of the
+    whole episodes table, to the last bit, and its trace errors are those of each episode."""
+    _, out = tiny_campaign
+    whole = store.read_episodes(out)
+    compact = store.read_episodes_compact(out, statistics.measures, statistics.VECTORS_READ)
+    assert "dev_sim" not in compact and "q_final" in compact and len(compact) == len(whole)
+    assert statistics.summarize(compact, 3) == statistics.summarize(statistics.with_measures(whole), 3)
+    ids = statistics.profile_episode_ids(compact)
+    (times, err), *_ = store.trace_error_blocks(out, ids)
+    traces = store.read_traces(out, ["episode_id", "t", "err"])
+    first = traces[traces["episode_id"] == ids[-1]]
+    np.testing.assert_array_equal(first["t"].to_numpy()[: len(times)], times)
+    np.testing.assert_array_equal(first["err"].to_numpy()[: len(times)], err[-1])
+
+
+def test_traces_with_an_episode_missing_samples_are_refused(tiny_campaign, tmp_path):
+    """The profile pools every kept episode at every sample time: traces where an episode
+    lacks samples (a damaged or foreign file) are refused, not averaged over fewer episodes."""
+    _, out = tiny_campaign
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    ids = statistics.profile_episode_ids(store.read_episodes(copy))
+    for path in sorted((copy / store.TRACES).glob("*.parquet")):
+        table = pq.read_table(path)
+        rows = np.flatnonzero(table["episode_id"].to_numpy() == ids[0])
+        if len(rows):  # the file of a kept episode: its last sample removed
+            pq.write_table(table.filter(np.arange(table.num_rows) != rows[-1]), path)
+            break
+    with pytest.raises(ValueError, match="miss samples"):
+        list(store.trace_error_blocks(copy, ids))

@@ -17,16 +17,16 @@ def _episodes(n: int) -> pd.DataFrame:
             "axis": "x",
             "force_n": 20.0,
             "controller": controller,
-            "limit_active": np.zeros(7, dtype=bool),
+            "limit_any": False,  # with_measures's: no joint at a limit
             "err_apriori": 1e-3 + (2e-12 if controller == "cartesian_qp" else 0.0),
             "q_final": np.zeros(7),
         }
         for controller in ("cartesian_ct", "cartesian_qp")
         for i in range(n)
     ]
-    columns = ["config_id", "axis", "force_n", "controller", "limit_active", "err_apriori", "q_final"]
+    columns = ["config_id", "axis", "force_n", "controller", "limit_any", "err_apriori", "q_final"]
     # The column types of a campaign's episodes table, which an empty table keeps too.
-    types = {"config_id": int, "force_n": float, "err_apriori": float}
+    types = {"config_id": int, "force_n": float, "err_apriori": float, "limit_any": bool}
     return pd.DataFrame(rows, columns=columns).astype(types)
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 
 QUANTILES = {"p05": 5, "q25": 25, "median": 50, "q75": 75, "p95": 95}
 # The linear prediction is "good enough" while its relative error against the exact one stays
@@ -45,7 +47,8 @@ def summarize(
     """Static-phase statistics per controller x axis, online and a priori, and the counts.
 
     Args:
-        episodes: the episodes table.
+        episodes: the episodes table with its measures (:func:`with_measures`; its vector
+            columns but ``q_final`` are not read).
         n_configs: the configurations sampled.
         reductions: controller -> the campaign's controller whose law it is when none of its
             constraints is active (``Controller.reduces_to``: ``cartesian_qp`` -> ``cartesian_ct``);
@@ -67,27 +70,26 @@ def summarize(
             "axes": {},
         }
         for axis, rows in group[group_kept].groupby("axis", sort=False):
-            dev = np.linalg.norm(np.stack(rows["dev_sim"].to_numpy()), axis=1)
             entry["axes"][axis] = {
                 "online": describe(rows["err_online"].to_numpy()),
                 "apriori": describe(rows["err_apriori"].to_numpy()),
-                "deviation_norm": describe(dev),
+                "deviation_norm": describe(rows["deviation_norm"].to_numpy()),
             }
             if "err_exact" in rows:
                 entry["axes"][axis]["exact"] = describe(rows["err_exact"].to_numpy())
-        if "q_pred" in group:
+        if "q_pred_gap_rad" in group:
             entry["exact_prediction"] = exact_prediction_summary(group)
-        if "limit_active" in group:
+        if "limit_any" in group:
             entry["limits"] = limits_summary(group[group_kept])
         summary["controllers"][controller] = entry
-    if "dev_pred_exact" in episodes:
+    if "linear_relative_error" in episodes:
         summary["linearity"] = linearity(episodes)
     pairs = {
         name: reference
         for name, reference in (reductions or {}).items()
         if {name, reference} <= set(summary["controllers"])
     }
-    if "limit_active" in episodes and pairs:
+    if "limit_any" in episodes and pairs:
         summary["reductions"] = {
             name: {"reference": reference, **against_reduction(episodes[kept], name, reference)}
             for name, reference in pairs.items()
@@ -116,17 +118,14 @@ def limits_summary(kept: pd.DataFrame) -> dict[str, Any]:
         (those of every prediction of :data:`LIMIT_PREDICTIONS` on the others), in m; None
         where there is no episode to describe.
     """
-    active = np.array([bool(np.any(flags)) for flags in kept["limit_active"]], dtype=bool)
+    active = kept["limit_any"].to_numpy(dtype=bool)
     limited = kept[active]
-    same_set = [
-        predicted is not None and np.array_equal(predicted, measured)
-        for predicted, measured in zip(limited["pred_limit_active"], limited["limit_active"], strict=True)
-    ]
+    same_set = limited["lock_set_predicted"].to_numpy(dtype=bool)
     return {
         "episodes": len(kept),
         "with_active_limit": int(active.sum()),
         "active_fraction": float(active.mean()) if len(kept) else None,
-        "lock_set_predicted": float(np.mean(same_set)) if same_set else None,
+        "lock_set_predicted": float(np.mean(same_set)) if len(same_set) else None,
         "free": {"apriori": _describe_any(kept.loc[~active, "err_apriori"].to_numpy())},
         "limited": {
             name: _describe_any(limited[column].to_numpy()) for name, column in LIMIT_PREDICTIONS.items()
@@ -154,7 +153,7 @@ def against_reduction(kept: pd.DataFrame, name: str, reference: str) -> dict[str
         to rest more than :data:`OTHER_REST_RAD` apart (another equilibrium, in the null space).
     """
     # A boolean mask, not a list: an empty list would select no columns of an empty frame.
-    free = kept[np.array([not np.any(flags) for flags in kept["limit_active"]], dtype=bool)]
+    free = kept[~kept["limit_any"].to_numpy(dtype=bool)]
     key = ["config_id", "axis", "force_n"]
     pair = free[free["controller"] == name].merge(
         free[free["controller"] == reference], on=key, suffixes=("_a", "_b")
@@ -182,8 +181,8 @@ def exact_prediction_summary(episodes: pd.DataFrame) -> dict[str, Any]:
     failed = episodes["pred_status"] == "predict_failed"
     ok = (episodes["status"] == "ok") & (episodes["pred_status"] == "ok")
     rows = episodes[ok]
-    q_gap = np.abs(_matrix(rows, "q_pred") - _matrix(rows, "q_final")).max(axis=1, initial=0.0)
-    rot_gap = np.linalg.norm(_matrix(rows, "rot_pred_exact") - _matrix(rows, "rot_sim"), axis=1)
+    q_gap = rows["q_pred_gap_rad"].to_numpy()
+    rot_gap = rows["rot_pred_gap_rad"].to_numpy()
     return {
         "predicted": int(predicted.sum()),
         "predict_failed": int(failed.sum()),
@@ -195,33 +194,88 @@ def exact_prediction_summary(episodes: pd.DataFrame) -> dict[str, Any]:
     }
 
 
+# The vector columns the statistics read, besides the measures that :func:`measures` derives
+# from the others: the reduction's comparison of two controllers' rests.
+VECTORS_READ = ("q_final",)
+# The columns :func:`measures` reads.
+MEASURED = (
+    "dev_sim", "limit_active", "pred_limit_active", "q_pred", "q_final", "rot_pred_exact", "rot_sim",
+    "dev_pred_exact", "dev_pred_apriori", "pred_status", "pred_joint_limit", "pred_stable",
+)  # fmt: skip
+
+
+def measures(table: pa.Table) -> dict[str, np.ndarray]:
+    """The per-episode figures that the statistics take from an episodes table's vector
+    columns, one number or flag per episode, so that a campaign's statistics hold a few values
+    per episode, not its vectors (:func:`harness.campaign.store.read_episodes_compact`).
+
+    Returns:
+        ``deviation_norm`` (‖dev_sim‖ [m]) and, where the table has the columns they come from:
+        ``limit_any`` (a joint ended at its limit), ``lock_set_predicted`` (the a-priori
+        prediction locks exactly those joints), ``q_pred_gap_rad`` (max_i |q_pred_i − q_final_i|
+        [rad]), ``rot_pred_gap_rad`` (‖rot_pred_exact − rot_sim‖ [rad]) and
+        ``linear_relative_error``: ‖ε̂_linear − ε̂_exact‖ / ‖ε̂_exact‖, the paper's a-priori
+        formula (eq. 8, 13 or 18 at q*) against the exact a-priori prediction, NaN where there
+        is no rest to compare with (not predicted, not converged, outside the joint range, or
+        not stable).
+    """
+    names = set(table.column_names)
+    out = {"deviation_norm": np.linalg.norm(_rows(table, "dev_sim")[0], axis=1)}
+    if "limit_active" in names:
+        measured, measured_valid = _rows(table, "limit_active")
+        predicted, predicted_valid = _rows(table, "pred_limit_active")
+        out["limit_any"] = measured.any(axis=1) & measured_valid
+        out["lock_set_predicted"] = predicted_valid & measured_valid & (predicted == measured).all(axis=1)
+    if "q_pred" in names:
+        gap = np.abs(_rows(table, "q_pred")[0] - _rows(table, "q_final")[0])
+        out["q_pred_gap_rad"] = gap.max(axis=1, initial=0.0)
+        rotation = _rows(table, "rot_pred_exact")[0] - _rows(table, "rot_sim")[0]
+        out["rot_pred_gap_rad"] = np.linalg.norm(rotation, axis=1)
+    if "dev_pred_exact" in names:
+
+        def equal(column: str, value: object) -> np.ndarray:
+            return pc.fill_null(pc.equal(table[column], value), False).to_numpy(zero_copy_only=False)
+
+        usable = equal("pred_status", "ok") & equal("pred_joint_limit", False) & equal("pred_stable", True)
+        exact, linear = _rows(table, "dev_pred_exact")[0][usable], _rows(table, "dev_pred_apriori")[0][usable]
+        relative = np.full(table.num_rows, np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            relative[usable] = np.linalg.norm(linear - exact, axis=1) / np.linalg.norm(exact, axis=1)
+        out["linear_relative_error"] = relative
+    return out
+
+
+def _rows(table: pa.Table, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """A column of equal-length lists as an (n, k) array, NaN (False for flags) in its null
+    rows, and whether each row is valid (n,)."""
+    array = table[column].combine_chunks()
+    valid = ~array.is_null().to_numpy(zero_copy_only=False)
+    values = array.flatten().to_numpy(zero_copy_only=False)
+    fixed = getattr(array.type, "list_size", None)  # a pandas column comes back as a list<>
+    width = fixed if fixed is not None else len(values) // max(int(valid.sum()), 1)
+    rows = np.full((len(array), width), False if values.dtype == bool else np.nan, dtype=values.dtype)
+    rows[valid] = values.reshape(-1, width)
+    return rows, valid
+
+
 def _matrix(frame: pd.DataFrame, column: str) -> np.ndarray:
-    """A column of fixed-size float lists as an (n, k) array ((0, 0) when empty)."""
+    """A pandas column of fixed-size float lists as an (n, k) array ((0, 0) when empty)."""
     return np.stack(frame[column].to_numpy()) if len(frame) else np.zeros((0, 0))
 
 
-def linear_relative_error(episodes: pd.DataFrame) -> pd.Series:
-    """‖ε̂_linear - ε̂_exact‖ / ‖ε̂_exact‖ of each episode: the paper's a-priori formula (eq. 8,
-    13 or 18 at q*) against the exact a-priori prediction; NaN where there is no rest to
-    compare with (not predicted, not converged, outside the joint range, or not stable)."""
-    usable = (episodes["pred_status"] == "ok") & (episodes["pred_joint_limit"] == False)  # noqa: E712
-    usable &= episodes["pred_stable"] == True  # noqa: E712
-    out = pd.Series(np.nan, index=episodes.index)
-    rows = episodes[usable]
-    if len(rows):
-        exact = _matrix(rows, "dev_pred_exact")
-        linear = _matrix(rows, "dev_pred_apriori")
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out[usable] = np.linalg.norm(linear - exact, axis=1) / np.linalg.norm(exact, axis=1)
-    return out
+def with_measures(episodes: pd.DataFrame) -> pd.DataFrame:
+    """A pandas episodes table with its :func:`measures` as columns."""
+    columns = [c for c in MEASURED if c in episodes]
+    table = pa.Table.from_pandas(episodes[columns], preserve_index=False)
+    return episodes.assign(**measures(table))
 
 
 def linearity(episodes: pd.DataFrame) -> dict[str, Any]:
     """Where the paper's linear a-priori prediction stops being good enough, per controller.
 
-    For every force magnitude |f| of the campaign, the median and the 95th percentile of
-    :func:`linear_relative_error` over the episodes of that magnitude (every configuration,
-    axis and sign a sample; self-colliding configurations and rests outside the joint range or
+    For every force magnitude |f| of the campaign, the median and the 95th percentile of the
+    ``linear_relative_error`` of :func:`measures` over the episodes of that magnitude (every
+    configuration, axis and sign a sample; self-colliding configurations and rests outside the joint range or
     unstable left out), and the largest force at which the 95th percentile is within 1 %.
 
     Returns:
@@ -232,7 +286,7 @@ def linearity(episodes: pd.DataFrame) -> dict[str, Any]:
         interpolated log-log between the tested forces around it (None when it does not cross
         within them).
     """
-    relative = linear_relative_error(episodes)
+    relative = episodes["linear_relative_error"]
     out: dict[str, Any] = {
         "tolerance": LINEARITY_TOLERANCE,
         "quantile": LINEARITY_QUANTILE,

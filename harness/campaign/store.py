@@ -20,15 +20,13 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.compute as pc
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 MANIFEST = "manifest.json"
@@ -208,6 +206,32 @@ def read_episodes(out_dir: Path) -> pd.DataFrame:
     return frame
 
 
+def read_episodes_compact(
+    out_dir: Path, measure: Callable[[pa.Table], dict[str, np.ndarray]], keep: tuple[str, ...] = ()
+) -> pd.DataFrame:
+    """Every episode of a campaign, sorted by ``episode_id``: its scalar columns, the vector
+    columns named in ``keep``, and the columns ``measure`` derives from a shard's table.
+
+    The shards are read one at a time and their other vectors never become pandas cells: a
+    cell costs about 120 bytes, and the heap they leave behind is not given back, so that
+    reading every vector of a 20,000-configuration campaign (460,000 episodes, 15 vector
+    columns) took 1.7 GB where this takes a few hundred bytes per episode.
+    """
+    frames = []
+    for path in sorted((out_dir / EPISODES).glob("*.parquet")):
+        table = pq.read_table(path)
+        lists = [f.name for f in table.schema if pa.types.is_fixed_size_list(f.type)]
+        frame = table.drop_columns(lists).to_pandas()
+        for column in set(keep) & set(lists):
+            values = table[column].combine_chunks().flatten().to_numpy()
+            frame[column] = list(values.reshape(len(frame), -1))
+        frames.append(frame.assign(**measure(table)))
+    if not frames:
+        raise FileNotFoundError(f"{out_dir / EPISODES}: no shard files")
+    frame = pd.concat(frames, ignore_index=True)
+    return frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
+
+
 def read_episodes_table(out_dir: Path) -> pd.DataFrame:
     """Every episode of a campaign as written, sorted by ``episode_id`` (a two-arm campaign's,
     which has no single-arm ``force``)."""
@@ -247,8 +271,10 @@ def trace_error_blocks(
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """The traces' ``err`` of the given episodes, a block of sample times at a time.
 
-    Memory stays bounded whatever the campaign's size: each block holds at most about
-    ``max_values`` values, and the dataset is scanned once per block.
+    Memory and time stay linear in the traces read, whatever the campaign's size: the traces
+    are read once, a shard file at a time, into an anonymous scratch file laid out sample time
+    by sample time (4 bytes per episode and sample, in the system's temporary directory), and
+    each block is one contiguous read of it, of at most about ``max_values`` values.
 
     Args:
         out_dir: the campaign's output directory.
@@ -257,26 +283,66 @@ def trace_error_blocks(
 
     Yields:
         (times (k,) [s], err (len(episode_ids), k) [m]) with rows in ``episode_ids`` order.
+
+    Raises:
+        ValueError: an episode has other sample times than the others, or none.
     """
-    dataset = ds.dataset(out_dir / TRACES, format="parquet")
-    first = dataset.head(1, columns=["episode_id"])
-    if len(episode_ids) == 0 or first.num_rows == 0:
+    files = sorted((out_dir / TRACES).glob("*.parquet"))
+    n = len(episode_ids)
+    if n == 0 or not files:
         return
-    one_episode = pc.field("episode_id") == first["episode_id"][0]
-    times = dataset.to_table(columns=["t"], filter=one_episode)["t"].to_numpy()
-    times = np.sort(times)
-    per_block = max(1, max_values // len(episode_ids))
-    wanted = pc.field("episode_id").isin(pa.array(episode_ids, pa.int64()))
-    for start in range(0, len(times), per_block):
-        block = times[start : start + per_block]
-        in_block = (pc.field("t") >= pa.scalar(block[0], pa.float32())) & (
-            pc.field("t") <= pa.scalar(block[-1], pa.float32())
-        )
-        table = dataset.to_table(columns=["episode_id", "t", "err"], filter=wanted & in_block)
-        table = table.sort_by([("episode_id", "ascending"), ("t", "ascending")])
-        if table.num_rows != len(episode_ids) * len(block):
-            raise ValueError(f"traces of {out_dir} miss samples: every episode must have the same samples")
-        yield block, table["err"].to_numpy().reshape(len(episode_ids), len(block))
+    missing = f"traces of {out_dir} miss samples: every episode must have the same samples"
+    times: np.ndarray | None = None
+    seen = np.zeros(n, dtype=bool)
+    with tempfile.TemporaryFile(prefix="trace-errors-", buffering=0) as scratch:
+        fd = scratch.fileno()
+        for path in files:
+            table = pq.read_table(path, columns=["episode_id", "t", "err"])
+            # Membership by bisection: an Arrow `isin` rebuilds its hash set of every wanted
+            # episode for each file, quadratic in the campaign's size.
+            ids = table["episode_id"].to_numpy()
+            at = np.minimum(np.searchsorted(episode_ids, ids), n - 1)
+            table = table.filter(pa.array(episode_ids[at] == ids))
+            if table.num_rows == 0:
+                continue
+            table = table.sort_by([("episode_id", "ascending"), ("t", "ascending")])
+            ids = table["episode_id"].to_numpy()
+            shard_ids, first = np.unique(ids, return_index=True)
+            t = table["t"].to_numpy()
+            if times is None:
+                times = t[: first[1] if len(first) > 1 else len(t)]
+            shape = (len(shard_ids), len(times))
+            if len(t) != shape[0] * shape[1] or (t.reshape(shape) != times).any():
+                raise ValueError(missing)
+            rows = np.searchsorted(episode_ids, shard_ids)
+            if seen[rows].any():
+                raise ValueError(f"traces of {out_dir} hold an episode twice ({path.name})")
+            seen[rows] = True
+            by_time = np.ascontiguousarray(table["err"].to_numpy().astype(np.float32).reshape(shape).T)
+            # One write per sample time and run of consecutive rows (a shard's episodes are one).
+            for run in np.split(np.arange(len(rows)), np.flatnonzero(np.diff(rows) != 1) + 1):
+                for k in range(len(times)):
+                    os.pwrite(fd, by_time[k, run].tobytes(), (k * n + int(rows[run[0]])) * 4)
+        if times is None or not seen.all():
+            raise ValueError(missing)
+        per_block = max(1, max_values // n)
+        for start in range(0, len(times), per_block):
+            block = times[start : start + per_block]
+            values = _pread_all(fd, len(block) * n * 4, start * n * 4)
+            yield block, np.frombuffer(values, dtype=np.float32).reshape(len(block), n).T
+
+
+def _pread_all(fd: int, size: int, offset: int) -> bytes:
+    """``size`` bytes of file ``fd`` from ``offset`` (os.pread may return fewer at once)."""
+    parts = []
+    while size > 0:
+        part = os.pread(fd, size, offset)
+        if not part:
+            raise OSError(f"scratch file ended {size} bytes early")
+        parts.append(part)
+        size -= len(part)
+        offset += len(part)
+    return b"".join(parts)
 
 
 def column_matrix(frame: pd.DataFrame, column: str) -> np.ndarray:

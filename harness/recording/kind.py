@@ -256,7 +256,7 @@ def run_shard(task: RecordingTask) -> ShardOutput:
 def summarize(episodes: pd.DataFrame, n_steps: int) -> dict[str, Any]:
     """The campaign's static statistics over the ``ok`` steps (each step its own
     configuration: a recording keeps every step that is ``ok``), and the recording's own."""
-    per_step = episodes.assign(config_id=episodes["episode_id"])
+    per_step = statistics.with_measures(episodes.assign(config_id=episodes["episode_id"]))
     summary = statistics.summarize(per_step, n_steps)
     summary["kind"] = KIND
     summary["steps"] = {
