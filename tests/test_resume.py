@@ -201,6 +201,48 @@ def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
     assert_same_dataset(out, expected)
 
 
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_a_killed_campaign_leaves_no_worker_running(reference, tmp_path, signum):
+    """A signal to the campaign's process alone (not its group, as `kill PID` or a batch
+    system's stop sends it): its pool's workers end too, instead of running on as orphans.
+    SIGTERM stops the campaign as Ctrl-C does (exit 130, the finished shards kept); after
+    SIGKILL the kernel ends the workers with their parent.
+
+    The campaign cannot finish first, by construction: once two shards are on disk its two
+    workers are stopped (SIGSTOP), with shards still to run, until the signal has been sent
+    (and for SIGTERM, until the campaign has said it is stopping)."""
+    scenario, _ = reference
+    out = tmp_path / "out"
+    process = _start(_command(scenario, out, "--workers", "2"))
+    workers: list[psutil.Process] = []
+    try:
+        _wait_for_shards(out, 2, process)
+        workers = _campaign_pool_workers(process.pid)
+        assert len(workers) == 2
+        for worker in workers:
+            worker.suspend()
+        os.kill(process.pid, signum)
+        if signum == signal.SIGTERM:
+            # Read in a thread: orphaned workers would hold the pipe open, and a read block.
+            lines: queue.Queue[str] = queue.Queue()
+            stderr = process.stderr
+            assert stderr is not None
+            threading.Thread(target=lambda: list(map(lines.put, stderr)), daemon=True).start()
+            while "interrupted: stopping the workers" not in lines.get(timeout=60):
+                pass
+        _release(workers)
+        process.wait(timeout=60)
+        _, alive = psutil.wait_procs(workers, timeout=30)
+    finally:
+        _release(workers)
+        _end(process)
+        for worker in workers:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                worker.kill()
+    assert not alive, f"workers still running after the campaign's {signal.Signals(signum).name}"
+    assert process.returncode == (130 if signum == signal.SIGTERM else -signal.SIGKILL)
+
+
 def test_damaged_shard_is_recomputed_on_resume(reference, tmp_path):
     """A truncated shard file is detected on resume, named in the log, and recomputed."""
     scenario, expected = reference

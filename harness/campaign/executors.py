@@ -15,10 +15,14 @@ outputs of the warm-ups are dropped.
 from __future__ import annotations
 
 import concurrent.futures
+import ctypes
 import math
 import multiprocessing
+import os
 import signal
+import sys
 import threading
+import time
 from collections.abc import Hashable, Iterable, Iterator
 
 from harness.campaign.shard import AnyTask, ShardOutput, kernel_key, run_shard, warm_up_tasks
@@ -35,9 +39,33 @@ def _check(interrupted: threading.Event | None) -> None:
         raise KeyboardInterrupt
 
 
-def _ignore_sigint() -> None:
-    # Ctrl-C is the campaign's to handle: it stops the pool itself, workers included.
+def _start_worker(campaign_pid: int) -> None:
+    """A pool worker's set-up: Ctrl-C is the campaign's to handle (it stops the pool itself,
+    workers included), and the worker ends with the campaign's process, however that ends.
+
+    A campaign killed outright (SIGKILL, or SIGTERM before its handler is installed) stops
+    no pool; its workers would run on, orphans, to the end of their shards and beyond. On
+    Linux the kernel kills a worker when its parent dies (PR_SET_PDEATHSIG); elsewhere a
+    thread of the worker watches its parent. Checked after the request, so that a campaign
+    that died before it leaves no worker either.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    else:
+        threading.Thread(target=_watch_parent, args=(campaign_pid,), daemon=True).start()
+    if os.getppid() != campaign_pid:
+        os._exit(1)
+
+
+_PR_SET_PDEATHSIG = 1  # from <sys/prctl.h>
+
+
+def _watch_parent(campaign_pid: int) -> None:
+    while os.getppid() == campaign_pid:
+        time.sleep(1.0)
+    os._exit(1)
 
 
 class Schedule:
@@ -121,7 +149,9 @@ def run_local(
     context = multiprocessing.get_context("spawn")
     warm_ups = warm_up_tasks(pending.values())
     for attempt in range(_POOL_RESTARTS + 1):
-        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
+        pool = concurrent.futures.ProcessPoolExecutor(
+            workers, mp_context=context, initializer=_start_worker, initargs=(os.getpid(),)
+        )
         # The kernels are in the disk cache once the first pool has compiled them.
         schedule = Schedule(pending.values(), warm_ups if attempt == 0 else ())
         futures: dict[concurrent.futures.Future[ShardOutput], tuple[AnyTask, bool]] = {}

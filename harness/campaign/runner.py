@@ -335,7 +335,8 @@ class Progress:
 
 @contextmanager
 def interrupt_flag(log: Callable[[str], None], *, raise_at_once: bool) -> Iterator[threading.Event]:
-    """Ctrl-C (SIGINT) recorded for the duration of a campaign, so that none is ever lost.
+    """Ctrl-C (SIGINT), and SIGTERM (what a batch system sends a job it stops), recorded for
+    the duration of a campaign, so that none is ever lost.
 
     The handler sets the event; the executors check it while they wait, the loop after each
     shard, and stop. With ``raise_at_once`` it also raises KeyboardInterrupt, as Python's own
@@ -357,14 +358,15 @@ def interrupt_flag(log: Callable[[str], None], *, raise_at_once: bool) -> Iterat
             raise KeyboardInterrupt
 
     try:
-        previous = signal.signal(signal.SIGINT, handler)
+        previous = {signum: signal.signal(signum, handler) for signum in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread
         yield event
         return
     try:
         yield event
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, action in previous.items():
+            signal.signal(signum, action)
 
 
 def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str, Any]:
