@@ -69,3 +69,9 @@ class RecordingError(HarnessError):
     timestamps, NaN samples, joint names that are not the robot's, a wrench in an unknown frame,
     no force step, a gap longer than the plateau. The message names the file and the topic or
     column; the recording itself is never modified."""
+
+
+class DatasetSchemaError(HarnessError):
+    """A campaign's Parquet file whose columns do not match its declared schema
+    (:mod:`harness.campaign.schemas`): a column missing or of another type. The message names
+    the file and the column."""

@@ -10,6 +10,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from hypothesis import settings
 
@@ -164,3 +166,14 @@ def assert_same_dataset(a: Path, b: Path) -> None:
     first, second = read_dataset(a), read_dataset(b)
     for name in first:
         pd.testing.assert_frame_equal(first[name], second[name], check_exact=True, obj=name)
+
+
+def rewrite_column(path: Path, column: str, dtype: pa.DataType | None = None) -> None:
+    """Rewrite the Parquet file ``path`` with ``column`` dropped, or cast to ``dtype``: a file
+    off its declared schema, as another tool or an older harness might leave it."""
+    table = pq.read_table(path)
+    if dtype is None:
+        table = table.drop_columns([column])
+    else:
+        table = table.set_column(table.column_names.index(column), column, table[column].cast(dtype))
+    pq.write_table(table, path)

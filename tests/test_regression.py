@@ -8,6 +8,7 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
+import pyarrow as pa
 import pytest
 
 from harness.analysis import regression
@@ -16,7 +17,7 @@ from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli import regression as regression_cli
 from harness.cli.campaign import SCENARIOS_DIR
-from tests.conftest import write_scenario
+from tests.conftest import rewrite_column, write_scenario
 
 
 @pytest.fixture(scope="module")
@@ -210,6 +211,23 @@ def test_unusable_input_exits_2_with_one_line_naming_the_file(
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert err.startswith("check-regression: error: ")
     assert str(named) in err and problem in err
+
+
+@pytest.mark.parametrize(("column", "dtype"), [("err_online", None), ("config_id", pa.float64())])
+def test_a_dataset_off_its_schema_exits_2_naming_the_file_and_column(
+    campaign, baseline, tmp_path, capsys, column, dtype
+):
+    """An episodes file that lacks a declared column, or holds one with another type, is refused
+    before any figure is compared: exit 2, one line naming the file and the column."""
+    out = tmp_path / "copy"
+    shutil.copytree(campaign, out)
+    path = sorted((out / store.EPISODES).glob("*.parquet"))[-1]
+    rewrite_column(path, column, dtype)
+    capsys.readouterr()
+    assert regression_cli.main([str(out), "--baseline", str(baseline)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith(f"check-regression: error: {path}: ") and f"'{column}'" in err
 
 
 def test_update_keeps_tolerances_and_refreshes_values(campaign, baseline):

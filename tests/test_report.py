@@ -9,7 +9,10 @@ import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
@@ -20,7 +23,7 @@ from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli import report as report_cli
 from harness.paper import PAPER_STATIC
-from tests.conftest import write_scenario
+from tests.conftest import rewrite_column, write_scenario
 
 SECTIONS = (
     "scenario",
@@ -135,6 +138,30 @@ def _copy(campaign: Path, tmp_path: Path) -> Path:
     out = tmp_path / "copy"
     shutil.copytree(campaign, out, ignore=shutil.ignore_patterns(report.REPORT_DIR))
     return out
+
+
+@pytest.mark.parametrize(
+    ("dataset", "column", "dtype"),
+    [(store.EPISODES, "dev_sim", None), (store.CONFIGS, "q_star", pa.float64()), (store.TRACES, "err", None)],
+)
+def test_a_dataset_off_its_schema_exits_2_naming_the_file_and_column(
+    campaign, tmp_path, capsys, dataset, column, dtype
+):
+    """A dataset with a declared column dropped or retyped (a vector column made a float) is
+    refused from its footer: exit 2, one line naming the file and the column, no page."""
+    out = _copy(campaign, tmp_path)
+    path = out / dataset if (out / dataset).is_file() else sorted((out / dataset).glob("*.parquet"))[0]
+    if dtype is None:
+        rewrite_column(path, column)
+    else:
+        table = pq.read_table(path)
+        index = table.column_names.index(column)
+        pq.write_table(table.set_column(index, column, pa.array(np.zeros(table.num_rows), dtype)), path)
+    assert report_cli.main([str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith(f"campaign-report: error: {path}: ") and f"'{column}'" in err
+    assert not (out / report.REPORT_DIR / report.INDEX).exists()
 
 
 @pytest.mark.parametrize(

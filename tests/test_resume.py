@@ -19,13 +19,14 @@ from pathlib import Path
 from typing import Any, cast
 
 import psutil
+import pyarrow as pa
 import pytest
 
 from harness.campaign import store
 from harness.campaign.loading import load_scenario
 from harness.campaign.runner import Progress, run_campaign
 from harness.errors import HarnessError, OutputError
-from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
+from tests.conftest import SMALL_SCENARIO, assert_same_dataset, rewrite_column, write_scenario
 
 # The tiny scenario on 6 configurations, one per shard: 12 shards of 4 episodes.
 SCENARIO = SMALL_SCENARIO.replace("n_configs = 3", "n_configs = 6")
@@ -202,16 +203,21 @@ def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
 
 
 def test_damaged_shard_is_recomputed_on_resume(reference, tmp_path):
-    """A truncated shard file is detected on resume, named in the log, and recomputed."""
+    """A truncated shard file, and one whose column is not of its declared type (a traces file
+    rewritten with float64 ``t``), are detected on resume, named in the log with what is wrong,
+    and recomputed."""
     scenario, expected = reference
     out = tmp_path / "out"
     run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1)
     victim = sorted((out / store.EPISODES).glob("*.parquet"))[3]
     victim.write_bytes(victim.read_bytes()[: victim.stat().st_size // 2])
+    retyped = sorted((out / store.TRACES).glob("*.parquet"))[5]
+    rewrite_column(retyped, "t", pa.float64())
     lines: list[str] = []
     run_campaign(load_scenario(scenario), out, workers=1, shard_configs=1, log=lines.append)
     assert any(victim.stem in line and "damaged" in line and "recomputing" in line for line in lines)
-    assert any("resuming: 11 of 12 shards already done" in line for line in lines)
+    assert any(retyped.stem in line and "column 't' is double, not float" in line for line in lines)
+    assert any("resuming: 10 of 12 shards already done" in line for line in lines)
     assert_same_dataset(out, expected)
 
 

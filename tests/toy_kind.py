@@ -61,6 +61,10 @@ class ToyTask:
     def episode_ids(self) -> range:
         return range(self.first, self.first + len(self.q))
 
+    @property
+    def declared_schemas(self) -> None:
+        return None  # a kind of a test, whose tables no schema declares
+
     def run(self, nthread: int = 1) -> ShardOutput:
         start = time.perf_counter()
         ids = np.arange(self.first, self.first + len(self.q))
@@ -129,6 +133,9 @@ class Toy(CampaignRun):
         index = report_dir / "index.html"
         index.write_text(f"<p>{self.console_table(summary)}</p>\n", encoding="utf-8")
         return index
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> dict[str, pa.Schema]:
+        return {}  # nothing declared: its readers read what it writes
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         raise RegressionInputError(f"{path}: a toy campaign has no regression figures")

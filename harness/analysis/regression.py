@@ -25,12 +25,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.campaign import store
+import pyarrow as pa
+
+from harness.campaign import dataset_schemas, store
 from harness.errors import RegressionInputError
 
 BASELINE_DIR = Path(__file__).resolve().parents[2] / "results" / "baseline"
@@ -135,20 +137,29 @@ class Campaign:
 
 # The figures of a summary read from a path: :func:`summary_figures`, or a kind's own.
 Figures = Callable[[dict[str, Any], Path], dict[str, float | None]]
+# The declared schemas of a campaign's datasets, from its directory and manifest.
+Datasets = Callable[[Path, dict[str, Any]], Mapping[str, pa.Schema]]
 
 
-def read_campaign(out_dir: Path, figures: Figures | None = None) -> Campaign:
-    """The manifest and the figures of a finished campaign.
+def read_campaign(
+    out_dir: Path, figures: Figures | None = None, datasets: Datasets | None = None
+) -> Campaign:
+    """The manifest and the figures of a finished campaign, once its datasets match their
+    declared schemas (footers only).
 
     Args:
         out_dir: the campaign's output directory.
         figures: the figures of the output's experiment kind (its
             :meth:`~harness.kinds.base.ExperimentKind.regression_figures`, which may refuse the
             kind in one line); a single-arm campaign's (:func:`summary_figures`) by default.
+        datasets: the kind's declared schemas
+            (:meth:`~harness.kinds.base.ExperimentKind.dataset_schemas`); a single-arm
+            campaign's by default.
 
     Raises:
         RegressionInputError: DIR, its manifest or its summary is missing, unreadable,
             incomplete or malformed.
+        DatasetSchemaError: a dataset lacks a declared column or holds it with another type.
     """
     if not out_dir.is_dir():
         raise RegressionInputError(f"{out_dir}: no such campaign directory")
@@ -160,6 +171,7 @@ def read_campaign(out_dir: Path, figures: Figures | None = None) -> Campaign:
     if manifest.get("complete") is not True:
         raise RegressionInputError(f"{manifest_path}: the campaign is not complete; rerun it to the end")
     summary = _read_json(summary_path, "the campaign's summary")
+    dataset_schemas.check(out_dir, (datasets or dataset_schemas.single_arm)(out_dir, manifest))
     return Campaign(out_dir, manifest, (figures or summary_figures)(summary, summary_path))
 
 

@@ -33,7 +33,7 @@ import pyarrow as pa
 from harness.analysis import two_arm_figures
 from harness.analysis.figures import si_length
 from harness.analysis.html_page import PAGE_CSS
-from harness.campaign import store
+from harness.campaign import dataset_schemas, store
 from harness.errors import HarnessError, OutputError
 
 
@@ -122,6 +122,7 @@ def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame, 
             raise ArmsReportError(
                 f"{out_dir / name}: no such file or directory; is {out_dir} a finished campaign?"
             )
+    dataset_schemas.check(out_dir, dataset_schemas.arms(out_dir, manifest))
     try:
         episodes = store.read_episodes_table(out_dir)
         configs = pd.read_parquet(out_dir / store.CONFIGS)

@@ -18,7 +18,7 @@ import pandas as pd
 
 from harness.analysis import figures
 from harness.analysis.html_page import escape, html_table
-from harness.campaign import store
+from harness.campaign import schemas, store
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
 from harness.errors import HarnessError, OutputError
 from harness.paper import PAPER_OVERALL
@@ -95,11 +95,13 @@ def render_sweep_report(out_dir: Path) -> Path:
 
     Raises:
         SweepReportError: the sweep's files are missing or unreadable (not finished).
+        DatasetSchemaError: the sweep's table lacks a declared column or holds it with another type.
         OutputError: the report cannot be written.
     """
     manifest = store.read_json_object(out_dir / SWEEP_MANIFEST, SweepReportError, "a sweep's manifest")
     if not manifest.get("complete") or not (out_dir / SWEEP_TABLE).exists():
         raise SweepReportError(f"{out_dir / SWEEP_TABLE}: no such file; is {out_dir} a finished sweep?")
+    schemas.check_file(out_dir / SWEEP_TABLE, schemas.sweep_schema())
     try:
         table = pd.read_parquet(out_dir / SWEEP_TABLE)
     except (OSError, ValueError) as exc:

@@ -40,7 +40,7 @@ from harness.analysis.report_two_arms_sections import (
     share_section,
     weld_section,
 )
-from harness.campaign import store
+from harness.campaign import dataset_schemas, store
 from harness.errors import OutputError
 from harness.paper import PAPER_COMPENSATION, PAPER_EQ22_ERROR
 
@@ -109,6 +109,7 @@ def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame, 
             raise TwoArmReportError(
                 f"{out_dir / name}: no such file or directory; is {out_dir} a finished campaign?"
             )
+    dataset_schemas.check(out_dir, dataset_schemas.two_arms(out_dir, manifest))
     try:
         episodes = store.read_episodes_table(out_dir)
         configs = pd.read_parquet(out_dir / store.CONFIGS)

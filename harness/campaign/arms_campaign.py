@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.campaign import arms_statistics, statistics, store
+from harness.campaign import arms_statistics, schemas, statistics, store
 from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.arms_shard import ArmsShardTask
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
@@ -54,12 +54,15 @@ def finalize(scenario: ArmsScenario, out_dir: Path) -> dict[str, Any]:
         measures = conditioning(PinocchioDynamics(scene.arms[arm]), q)
         for column, values in vars(measures).items():
             configs[f"{column}_{arm + 1}"] = pa.array(values, pa.float64())
-    store.write_parquet(pa.table(configs), out_dir / store.CONFIGS)
+    configs_schema = schemas.chain_configs_schema([len(d) for d in scene.dofs], "object_pose")
+    store.write_parquet(schemas.table(configs, configs_schema), out_dir / store.CONFIGS)
     as_controllers = arms_statistics.variants_as_controllers(episodes)
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(as_controllers))
     profile = statistics.error_profile(as_controllers, blocks).rename(columns={"controller": "variant"})
     profile = profile.drop(columns=["axis", "sign"])
-    store.write_parquet(pa.Table.from_pandas(profile, preserve_index=False), out_dir / store.PROFILE)
+    store.write_parquet(
+        schemas.table_from_frame(profile, schemas.variants_profile_schema()), out_dir / store.PROFILE
+    )
     summary = arms_statistics.summarize(episodes, scenario)
     store.write_json(summary, out_dir / store.SUMMARY)
     return summary

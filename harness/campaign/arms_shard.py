@@ -25,7 +25,7 @@ import pyarrow as pa
 
 from controllers import CartesianComputedTorque
 from controllers.base import TASK_DIM
-from harness.campaign import store
+from harness.campaign import schemas, store
 from harness.campaign.arms_scenario import IDEAL, ArmsScenario
 from harness.campaign.shard import ShardOutput, timeline_of
 from harness.campaign.shard_columns import trace_samples
@@ -83,6 +83,12 @@ class ArmsShardTask:
         """The ids of the shard's episodes, configuration-major, then plant, then variant."""
         k = self.episodes_per_config
         return range(self.first_config * k, self.stop_config * k)
+
+    @property
+    def declared_schemas(self) -> tuple[pa.Schema, pa.Schema]:
+        """The schemas of the shard's (episodes, traces) tables."""
+        nvs = [len(q) for q in self.scenario.configurations[0].q]
+        return schemas.arms_episodes_schema(nvs), schemas.traces_schema()
 
     def run(self, nthread: int = 1) -> ShardOutput:
         """Simulate and predict the shard's episodes."""
@@ -213,7 +219,7 @@ def _run_plant(task: ArmsShardTask, plant_index: int, plant: str, nthread: int) 
     columns["compensation_split"] = pa.array(splits, pa.string())
     columns["compensation_at"] = pa.array(at.astype(str), pa.string())
     traces = _trace_table(predictor, ids, star, wrench, timeline, results, compliance6)
-    return pa.table(columns), traces
+    return schemas.table(columns, schemas.arms_episodes_schema([len(d) for d in scene.dofs])), traces
 
 
 def _groups(rows: np.ndarray, kinds: np.ndarray, splits: np.ndarray) -> list[np.ndarray]:

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness.campaign import statistics, store
+from harness.campaign import schemas, statistics, store
 from harness.campaign.scenario import INTERIOR, VERTEX, Scenario
 from harness.prediction.compliance import compliance
 from harness.prediction.dynamics import PinocchioDynamics
@@ -151,7 +151,8 @@ def to_arrow(table: pd.DataFrame) -> pa.Table:
             columns[name] = pa.array(table[name].to_numpy(dtype=object), pa.string())
         else:
             columns[name] = pa.array(table[name].to_numpy())
-    return pa.table(columns)
+    box_forces = len(table["signed_distances_apriori"].iloc[0]) if len(table) else 0
+    return schemas.table(columns, schemas.polytopes_schema(box_forces))
 
 
 def summarize(table: pd.DataFrame, inside_tol: float) -> dict[str, Any]:

@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 import pyarrow as pa
 
-from harness.campaign import containment, statistics, store, table1
+from harness.campaign import containment, schemas, statistics, store, table1
 from harness.campaign.executors import run_dask, run_local
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
@@ -261,7 +261,9 @@ def run_campaign(
         log(f"removed {removed} partly written files of an interrupted run")
     todo = []
     for task in tasks:
-        damage = store.shard_damage(out_dir, task.name, task.expected_rows, task.episode_ids)
+        damage = store.shard_damage(
+            out_dir, task.name, task.expected_rows, task.episode_ids, task.declared_schemas
+        )
         if damage is None:
             continue
         if damage != "missing":
@@ -384,10 +386,11 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
         first_failure = rows[rows["status"] != "ok"].groupby("config_id")["status"].first()
         status = first_failure.reindex(np.arange(scenario.n_configs)).fillna("ok")
         configs[f"status_{spec.name}"] = pa.array(status.to_numpy(dtype=object), pa.string())
-    store.write_parquet(pa.table(configs), out_dir / store.CONFIGS)
+    configs_schema = schemas.configs_schema(plan.q_star.shape[1], [c.name for c in scenario.controllers])
+    store.write_parquet(schemas.table(configs, configs_schema), out_dir / store.CONFIGS)
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(episodes))
     profile = statistics.error_profile(episodes, blocks)
-    store.write_parquet(pa.Table.from_pandas(profile, preserve_index=False), out_dir / store.PROFILE)
+    store.write_parquet(schemas.table_from_frame(profile, schemas.profile_schema()), out_dir / store.PROFILE)
     summary = statistics.summarize(episodes, scenario.n_configs, scenario.reductions())
     summary["scenario"] = scenario.name
     summary["kept_episodes"] = int(statistics.kept_episodes(episodes).sum())
@@ -397,7 +400,7 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
         summary["polytopes"] = containment.summarize(polytopes, scenario.forces.box_inside_tol)
     if scenario.configurations is not None:
         rows = table1.table1_frame(episodes, scenario.repetitions)
-        store.write_parquet(pa.Table.from_pandas(rows, preserve_index=False), out_dir / table1.TABLE1)
+        store.write_parquet(schemas.table_from_frame(rows, schemas.table1_schema()), out_dir / table1.TABLE1)
         summary["table1"] = table1.overall(rows, episodes)
     store.write_json(summary, out_dir / store.SUMMARY)
     return summary

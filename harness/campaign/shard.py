@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow as pa
 
 from controllers import Controller
-from harness.campaign import store
+from harness.campaign import schemas, store
 from harness.campaign.scenario import Criteria, Scenario, Timing
 from harness.campaign.shard_columns import episode_limit_columns, exact_columns, trace_table
 from harness.prediction.dynamics import PinocchioDynamics
@@ -84,6 +84,11 @@ class ShardTask:
         n_samples = len(timeline_of(self.scenario).sample_steps)
         traced = int((~self.self_collision).sum()) * n_forces
         return len(self.self_collision) * n_forces, traced * n_samples
+
+    @property
+    def declared_schemas(self) -> tuple[pa.Schema, pa.Schema]:
+        """The schemas of the shard's (episodes, traces) tables."""
+        return schemas.episodes_schema(self.q_star.shape[1]), schemas.traces_schema()
 
     @property
     def episode_ids(self) -> range:
@@ -218,6 +223,11 @@ class SelfRunningTask(Protocol):
     @property
     def episode_ids(self) -> range: ...
 
+    @property
+    def declared_schemas(self) -> tuple[pa.Schema, pa.Schema] | None:
+        """The schemas of its (episodes, traces) tables, or None when it declares none."""
+        ...
+
     def run(self, nthread: int = 1) -> ShardOutput: ...
 
 
@@ -348,7 +358,7 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
     )
     watch.lap("predict_limits_s")
     status_names = np.array([Status(s).name for s in range(len(Status))], dtype=object)[status]
-    episodes = pa.table(
+    episodes = schemas.table(
         {
             "episode_id": pa.array(ids, pa.int64()),
             "config_id": pa.array(config_ids, pa.int32()),
@@ -374,7 +384,8 @@ def run_shard(task: AnyTask, nthread: int = 1) -> ShardOutput:
             "dev_pred_fixed": store.vectors(pred_fixed),
             **exact_columns(exact, dev_sim, np.where(collision_free[:, None], results.rot_sim, np.nan)),
             **limit_columns,
-        }
+        },
+        schemas.episodes_schema(q_star.shape[1]),
     )
     traces = trace_table(
         controller,

@@ -7,7 +7,7 @@ import numpy as np
 import pyarrow as pa
 
 from controllers import Controller
-from harness.campaign import store
+from harness.campaign import schemas, store
 from harness.campaign.scenario import AXES
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.exact import ExactPrediction
@@ -97,14 +97,6 @@ def episode_limit_columns(
     return columns
 
 
-TRACE_SCHEMA = pa.schema(
-    [("episode_id", pa.int64()), ("t", pa.float32())]
-    + [(f"dev_sim_{a}", pa.float32()) for a in AXES]
-    + [(f"dev_pred_{a}", pa.float32()) for a in AXES]
-    + [("err", pa.float32())]
-)
-
-
 def trace_table(
     controller: Controller,
     dynamics: PinocchioDynamics,
@@ -148,4 +140,4 @@ def trace_samples(ids: np.ndarray, timeline: Timeline, trace_dev: np.ndarray, pr
     for k, a in enumerate(AXES):
         columns[f"dev_pred_{a}"] = pred[:, :, k].reshape(-1).astype(np.float32)
     columns["err"] = err.reshape(-1).astype(np.float32)
-    return pa.table(columns, schema=TRACE_SCHEMA)
+    return schemas.table(columns, schemas.traces_schema())

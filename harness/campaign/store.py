@@ -31,6 +31,8 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
+from harness.campaign import schemas
+
 MANIFEST = "manifest.json"
 CONFIGS = "configs.parquet"
 EPISODES = "episodes"
@@ -99,7 +101,11 @@ def shard_files(out_dir: Path, name: str) -> tuple[Path, Path]:
 
 
 def shard_damage(
-    out_dir: Path, name: str, expected_rows: tuple[int, int], episode_ids: range | None = None
+    out_dir: Path,
+    name: str,
+    expected_rows: tuple[int, int],
+    episode_ids: range | None = None,
+    declared: tuple[pa.Schema, pa.Schema] | None = None,
 ) -> str | None:
     """Why a shard written earlier cannot be kept, or None if it is whole.
 
@@ -110,16 +116,18 @@ def shard_damage(
         episode_ids: the episodes it must hold, or None not to check them: its episodes table
             must hold each once, its traces table none other (a file copied from another
             shard has the right schema and row count, not the right episodes).
+        declared: the schemas its (episodes, traces) tables must match
+            (:func:`harness.campaign.schemas.mismatch`), or None not to check them.
 
     Returns:
         ``"missing"`` when its episodes file does not exist (it never finished), else a
-        description of the damage (unreadable or truncated file, wrong row count, other
-        episodes).
+        description of the damage (unreadable or truncated file, wrong row count, a column
+        missing or of another type, other episodes).
     """
     paths = shard_files(out_dir, name)
     if not paths[0].exists():
         return "missing"
-    tables = []
+    tables: list[pa.Table] = []
     for path, rows in zip(paths, expected_rows, strict=True):
         try:
             table = pq.read_table(path)
@@ -127,6 +135,9 @@ def shard_damage(
             return f"{path.name} in {path.parent.name}/ is unreadable ({exc.__class__.__name__})"
         if table.num_rows != rows:
             return f"{path.name} in {path.parent.name}/ has {table.num_rows} rows instead of {rows}"
+        problem = None if declared is None else schemas.mismatch(table.schema, declared[len(tables)])
+        if problem is not None:
+            return f"{path.name} in {path.parent.name}/ {problem}"
         tables.append(table)
     if episode_ids is None:
         return None
@@ -198,9 +209,16 @@ def flags(array: np.ndarray, valid: np.ndarray) -> pa.FixedSizeListArray:
     return pa.FixedSizeListArray.from_arrays(values, array.shape[1], mask=pa.array(~valid))
 
 
-def read_episodes(out_dir: Path) -> pd.DataFrame:
+def read_episodes(out_dir: Path, schema: pa.Schema | None = None) -> pd.DataFrame:
     """Every episode of a campaign, sorted by ``episode_id``; the ``force`` of episodes written
-    before that column existed is rebuilt from their ``axis`` and ``force_n``."""
+    before that column existed is rebuilt from their ``axis`` and ``force_n``.
+
+    Raises:
+        DatasetSchemaError: a file does not match ``schema`` (when given): the file and the
+            column named.
+    """
+    if schema is not None:
+        schemas.check_dataset(out_dir / EPISODES, schema)
     frame = pd.read_parquet(out_dir / EPISODES)
     frame = frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
     if "force" not in frame or frame["force"].isna().any():
@@ -208,9 +226,15 @@ def read_episodes(out_dir: Path) -> pd.DataFrame:
     return frame
 
 
-def read_episodes_table(out_dir: Path) -> pd.DataFrame:
+def read_episodes_table(out_dir: Path, schema: pa.Schema | None = None) -> pd.DataFrame:
     """Every episode of a campaign as written, sorted by ``episode_id`` (a two-arm campaign's,
-    which has no single-arm ``force``)."""
+    which has no single-arm ``force``).
+
+    Raises:
+        DatasetSchemaError: a file does not match ``schema`` (when given).
+    """
+    if schema is not None:
+        schemas.check_dataset(out_dir / EPISODES, schema)
     frame = pd.read_parquet(out_dir / EPISODES)
     return frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
 
@@ -237,7 +261,15 @@ def episode_forces(frame: pd.DataFrame) -> np.ndarray:
 
 
 def read_traces(out_dir: Path, columns: list[str] | None = None) -> pd.DataFrame:
-    """Every recorded sample of a campaign, sorted by episode then time."""
+    """Every recorded sample of a campaign, sorted by episode then time (``columns``, or all).
+
+    Raises:
+        DatasetSchemaError: a file lacks a column read, or holds it with another type than
+            :func:`harness.campaign.schemas.traces_schema` declares.
+    """
+    declared = schemas.traces_schema()
+    wanted = declared.names if columns is None else [c for c in columns if c in declared.names]
+    schemas.check_dataset(out_dir / TRACES, pa.schema([declared.field(c) for c in wanted]))
     frame = pd.read_parquet(out_dir / TRACES, columns=columns)
     return frame.sort_values(["episode_id", "t"], kind="stable").reset_index(drop=True)
 

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness.campaign import statistics, store
+from harness.campaign import schemas, statistics, store
 from harness.campaign.runner import plan_campaign, prepare_output, shard_tasks
 from harness.campaign.scenario import Scenario
 from harness.campaign.sweep_scenario import SweepPoint
@@ -124,7 +124,7 @@ def run_sweep(
             point_scenario(scenario, point), point_dir, overwrite=overwrite, log=log, **campaign_options
         )
     table = sweep_table(out_dir, manifest)
-    store.write_parquet(pa.Table.from_pandas(table, preserve_index=False), out_dir / SWEEP_TABLE)
+    store.write_parquet(schemas.table_from_frame(table, schemas.sweep_schema()), out_dir / SWEEP_TABLE)
     manifest["complete"] = True
     manifest["wall_time_s"] = time.perf_counter() - start
     store.write_json(manifest, manifest_path)

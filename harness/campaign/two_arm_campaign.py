@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from harness.campaign import statistics, store, two_arm_statistics
+from harness.campaign import schemas, statistics, store, two_arm_statistics
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
@@ -55,12 +55,15 @@ def finalize(scenario: TwoArmScenario, out_dir: Path) -> dict[str, Any]:
         measures = conditioning(PinocchioDynamics(scene.arms[arm - 1]), q)
         for column, values in vars(measures).items():
             configs[f"{column}_{arm}"] = pa.array(values, pa.float64())
-    store.write_parquet(pa.table(configs), out_dir / store.CONFIGS)
+    configs_schema = schemas.chain_configs_schema([q_1.shape[1], q_2.shape[1]], "interface_pose")
+    store.write_parquet(schemas.table(configs, configs_schema), out_dir / store.CONFIGS)
     as_controllers = two_arm_statistics.variants_as_controllers(episodes)
     blocks = store.trace_error_blocks(out_dir, statistics.profile_episode_ids(as_controllers))
     profile = statistics.error_profile(as_controllers, blocks).rename(columns={"controller": "variant"})
     profile = profile.drop(columns=["axis", "sign"])
-    store.write_parquet(pa.Table.from_pandas(profile, preserve_index=False), out_dir / store.PROFILE)
+    store.write_parquet(
+        schemas.table_from_frame(profile, schemas.variants_profile_schema()), out_dir / store.PROFILE
+    )
     summary = two_arm_statistics.summarize(episodes, scenario)
     store.write_json(summary, out_dir / store.SUMMARY)
     return summary

@@ -22,7 +22,7 @@ import pyarrow as pa
 
 from controllers import CONTROLLERS, CartesianComputedTorque, Controller
 from controllers.base import TASK_DIM, critical_damping_full
-from harness.campaign import store
+from harness.campaign import schemas, store
 from harness.campaign.shard import ShardOutput, timeline_of
 from harness.campaign.shard_columns import trace_samples
 from harness.campaign.two_arm_scenario import TwoArmScenario
@@ -70,6 +70,12 @@ class TwoArmShardTask:
         n_variants = len(self.scenario.variants())
         return range(self.first_config * n_variants, self.stop_config * n_variants)
 
+    @property
+    def declared_schemas(self) -> tuple[pa.Schema, pa.Schema]:
+        """The schemas of the shard's (episodes, traces) tables."""
+        nv = len(self.scenario.configurations[0].q_1)
+        return schemas.two_arm_episodes_schema(nv), schemas.traces_schema()
+
     def run(self, nthread: int = 1) -> ShardOutput:
         """Simulate and predict the shard's episodes."""
         return run_two_arm_shard(self, nthread)
@@ -92,12 +98,7 @@ class ArmLaws:
     """
 
     def __init__(
-        self,
-        name: str,
-        nv: int,
-        common: dict[str, tuple[float, ...]],
-        kp: np.ndarray,
-        K: np.ndarray | None,
+        self, name: str, nv: int, common: dict[str, tuple[float, ...]], kp: np.ndarray, K: np.ndarray | None
     ) -> None:
         self.name, self.nv, self.common, self.kp, self.K = name, nv, common, kp, K
 
@@ -279,7 +280,7 @@ def run_two_arm_shard(task: TwoArmShardTask, nthread: int = 1) -> ShardOutput:
     nv = scene.nv_arm
     ids = (config_ids * n_variants + variant_index).astype(np.int64)
     weld_lever = np.linalg.norm(star.r_hook_tcp, axis=2).max(axis=0)
-    episodes = pa.table(
+    episodes = schemas.table(
         {
             "episode_id": pa.array(ids, pa.int64()),
             "config_id": pa.array(config_ids, pa.int32()),
@@ -336,7 +337,8 @@ def run_two_arm_shard(task: TwoArmShardTask, nthread: int = 1) -> ShardOutput:
             "settle_spread": pa.array(e.settle_spread, pa.float64()),
             "hold_spread": pa.array(e.hold_spread, pa.float64()),
             "force_s": pa.array(e.force_s, pa.float64()),
-        }
+        },
+        schemas.two_arm_episodes_schema(nv),
     )
     traces = _trace_table(predictor, ids, star, wrench, timeline, e, compliance6)
     counts = {s.name: int((status == s).sum()) for s in Status}

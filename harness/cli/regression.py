@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
-        campaign = read_campaign(args.dir, kind_of_output(args.dir).regression_figures)
+        kind = kind_of_output(args.dir)
+        campaign = read_campaign(args.dir, kind.regression_figures, kind.dataset_schemas)
         path = args.baseline if args.baseline is not None else BASELINE_DIR / f"{campaign.scenario}.json"
         return update_baseline(campaign, path) if args.update else check_baseline(campaign, path)
     except HarnessError as exc:

@@ -5,11 +5,14 @@ no replay and no regression figures yet. Its manifests record ``scenario.kind = 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+
 from harness.analysis.report_arms import render_arms_report, summary_table
-from harness.campaign import arms_campaign, store
+from harness.campaign import arms_campaign, dataset_schemas, store
 from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.arms_scenario_parser import is_arms_document, parse_arms_scenario
 from harness.campaign.shard import AnyTask
@@ -62,6 +65,9 @@ class Arms(CampaignRun):
         self, out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
     ) -> Path:
         return render_arms_report(out_dir, report_dir)
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
+        return dataset_schemas.arms(out_dir, manifest)
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         raise RegressionInputError(f"{path.parent / store.MANIFEST}: no baseline figures for kind arms")

@@ -11,9 +11,11 @@ that kind's methods, never a test of their own.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
+
+import pyarrow as pa
 
 from harness.campaign import store
 from harness.campaign.runner import run_campaign
@@ -97,6 +99,12 @@ class ExperimentKind(Protocol):
         self, out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
     ) -> Path:
         """Write the report page into ``report_dir``; the path of its ``index.html``."""
+        ...
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
+        """The declared schema (:mod:`harness.campaign.schemas`) of each dataset of a finished
+        output directory (file or folder name relative to it), from its manifest; the readers
+        refuse a dataset that does not match (:func:`harness.campaign.dataset_schemas.check`)."""
         ...
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:

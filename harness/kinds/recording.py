@@ -6,9 +6,13 @@ Its output's manifest records ``kind = "recording"`` at its top level."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+
+from harness.campaign import schemas, store
 from harness.recording import kind
 from harness.recording.config import RecordingSpec, load_recording_spec
 
@@ -58,6 +62,9 @@ class Recording:
         self, out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
     ) -> Path:
         return kind.render_report(out_dir, report_dir)
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
+        return {store.TABLE1: schemas.table1_schema()}  # its episodes: docs/recordings.md
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         return kind.regression_figures(summary, path)

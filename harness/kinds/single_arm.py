@@ -7,12 +7,16 @@ reads every campaign directory that no other kind claims (the committed baseline
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+import pyarrow as pa
 
 from harness.analysis.regression import summary_figures
 from harness.analysis.report import load_campaign, render_report
 from harness.analysis.report_robots import ONE_ARM_REPLAY
+from harness.campaign import dataset_schemas
 from harness.campaign.loading import parse_scenario
 from harness.campaign.runner import (
     DEFAULT_SHARD_EPISODES,
@@ -165,6 +169,9 @@ class SingleArm(CampaignRun):
         self, out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
     ) -> Path:
         return render_report(load_campaign(out_dir), report_dir, videos=videos, scenario_path=scenario_path)
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
+        return dataset_schemas.single_arm(out_dir, manifest)
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         return summary_figures(summary, path)

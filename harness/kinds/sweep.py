@@ -12,16 +12,19 @@ kind's, point by point; the registry lists it so that no command tests for a swe
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+
 from harness.analysis.report_sweep import render_sweep_report
-from harness.campaign import store
+from harness.campaign import schemas, store
 from harness.campaign.loading import parse_scenario
 from harness.campaign.runner import SINGLE_ARM_CAMPAIGN, CampaignPlan, run_campaign
 from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask
-from harness.campaign.sweep import SWEEP_MANIFEST, point_scenario, run_sweep
+from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE, point_scenario, run_sweep
 from harness.errors import RegressionInputError
 from harness.kinds import single_arm
 
@@ -109,6 +112,9 @@ class Sweep:
         self, out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
     ) -> Path:
         return render_sweep_report(out_dir)
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
+        return {SWEEP_TABLE: schemas.sweep_schema()}
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         raise RegressionInputError(

@@ -6,12 +6,15 @@ it. Its manifests record ``scenario.kind = "two_arms"``."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+
 from harness.analysis.report_robots import TWO_ARM_REPLAY
 from harness.analysis.report_two_arms import render_two_arm_report, summary_table
-from harness.campaign import store, two_arm_campaign
+from harness.campaign import dataset_schemas, store, two_arm_campaign
 from harness.campaign.scenario import TWO_ARMS
 from harness.campaign.shard import AnyTask
 from harness.campaign.two_arm_scenario import TwoArmScenario
@@ -67,6 +70,9 @@ class TwoArms(CampaignRun):
         self, out_dir: Path, report_dir: Path, *, videos: bool = False, scenario_path: Path | None = None
     ) -> Path:
         return render_two_arm_report(out_dir, report_dir, videos=videos, scenario_path=scenario_path)
+
+    def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
+        return dataset_schemas.two_arms(out_dir, manifest)
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         raise RegressionInputError(

@@ -29,7 +29,7 @@ import pandas as pd
 import pyarrow as pa
 
 from harness.analysis.regression import summary_figures
-from harness.campaign import statistics, store, table1
+from harness.campaign import schemas, statistics, store, table1
 from harness.campaign.runner import prepare_output
 from harness.campaign.scenario import AXES, Scenario, Timing
 from harness.campaign.shard import (
@@ -294,7 +294,7 @@ def finalize(recording: RecordingPlan, out_dir: Path) -> dict[str, Any]:
     if len(axes_ok):
         cells = table1.table1_frame(episodes.assign(force_n=episodes["nominal_n"]), 1)
         cells = cells[cells["n"] > 0].reset_index(drop=True)
-        store.write_parquet(pa.Table.from_pandas(cells, preserve_index=False), out_dir / store.TABLE1)
+        store.write_parquet(schemas.table_from_frame(cells, schemas.table1_schema()), out_dir / store.TABLE1)
         summary["table1"] = table1.overall(cells, episodes)
     store.write_json(summary, out_dir / store.SUMMARY)
     write_segmentation(recording, out_dir)

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from harness.campaign import statistics, store
+from harness.campaign import dataset_schemas, statistics, store
 from harness.errors import HarnessError
 
 _MANIFEST_FIELDS = (
@@ -172,6 +172,7 @@ def load_campaign(out_dir: Path) -> Campaign:
 
     Raises:
         ReportInputError: the directory, or one of its files, is missing or unreadable.
+        DatasetSchemaError: a dataset lacks a declared column or holds it with another type.
     """
     if not out_dir.is_dir():
         raise ReportInputError(f"{out_dir}: no such campaign directory")
@@ -185,6 +186,7 @@ def load_campaign(out_dir: Path) -> Campaign:
             _check_fields(
                 stats, out_dir / store.SUMMARY, _STAT_FIELDS, f"controllers.{controller}.axes.{axis}."
             )
+    dataset_schemas.check(out_dir, dataset_schemas.single_arm(out_dir, manifest))
     configs = _read_table(out_dir / store.CONFIGS, lambda: pd.read_parquet(out_dir / store.CONFIGS))
     missing = [f"status_{c}" for c in manifest["scenario"]["controllers"] if f"status_{c}" not in configs]
     if missing:
