@@ -96,7 +96,8 @@ def test_readme_documents_exactly_the_declared_columns():
 def test_every_field_has_a_unit_and_a_description():
     """Each declared column carries its unit (empty for labels and counts) and a description in
     the field's metadata, where a reader of the Parquet file finds them."""
-    for schema, _ in DECLARED.values():
+    recordings = [schemas.recording_episodes_schema(7, twin) for twin in (False, True)]
+    for schema in [s for s, _ in DECLARED.values()] + recordings:
         for field in schema:
             metadata = field.metadata or {}
             assert b"unit" in metadata and metadata.get(b"description"), field.name
@@ -170,3 +171,30 @@ def test_the_manifest_decides_the_declared_datasets(tmp_path):
     declared = dataset_schemas.arms(tmp_path, {"scenario": {"arms": [{}, {}, {}]}})
     assert declared[store.EPISODES] == episodes
     dataset_schemas.check(tmp_path, declared)
+
+
+def test_the_store_readers_refuse_a_file_off_its_schema(tmp_path):
+    """store.read_episodes given the schema, and read_traces always, refuse a file whose
+    column they read is missing or of another type, naming the file and the column; an older
+    episodes file without ``force`` still reads, its force rebuilt from ``axis`` and
+    ``force_n``; read_traces checks only the columns it is asked for."""
+    schema = schemas.episodes_schema(7)
+    arrays = [pa.nulls(1).cast(f.type) for f in schema]
+    table = pa.Table.from_arrays(arrays, schema=schema).drop_columns(["force"])
+    table = table.set_column(3, "axis", pa.array(["y"])).set_column(4, "force_n", pa.array([-2.0]))
+    table = table.set_column(0, "episode_id", pa.array([0], pa.int64()))
+    (tmp_path / store.EPISODES).mkdir()
+    path = tmp_path / store.EPISODES / "a.parquet"
+    pq.write_table(table, path)
+    assert list(store.read_episodes(tmp_path, schema)["force"][0]) == [0.0, -2.0, 0.0]
+    pq.write_table(table.drop_columns(["status"]), path)
+    with pytest.raises(DatasetSchemaError, match=re.escape(f"{path}: lacks column 'status'")):
+        store.read_episodes(tmp_path, schema)
+    traces = schemas.traces_schema()
+    columns = {f.name: pa.array([0], f.type) for f in traces} | {"err": pa.array([0.0], pa.float64())}
+    (tmp_path / store.TRACES).mkdir()
+    path = tmp_path / store.TRACES / "a.parquet"
+    pq.write_table(pa.table(columns), path)
+    assert len(store.read_traces(tmp_path, columns=["episode_id", "t"])) == 1
+    with pytest.raises(DatasetSchemaError, match=re.escape(f"{path}: column 'err' is double, not float")):
+        store.read_traces(tmp_path)

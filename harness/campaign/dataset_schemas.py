@@ -84,6 +84,16 @@ def single_arm(out_dir: Path, manifest: dict[str, Any]) -> Declared:
     return declared
 
 
+def recording(out_dir: Path, manifest: dict[str, Any]) -> Declared:
+    """A recording's datasets: its episodes (the twin's columns, there with a replay, are not
+    required) and, when written, table1."""
+    n = _robot_joints(manifest, out_dir, "q_star")
+    return {
+        store.EPISODES: schemas.recording_episodes_schema(n, twin=False),
+        store.TABLE1: schemas.table1_schema(),
+    }
+
+
 def two_arms(out_dir: Path, manifest: dict[str, Any]) -> Declared:
     """A two-arm campaign's datasets: episodes, traces, configs, profile."""
     nv = _robot_joints(manifest, out_dir, "q_star_1")

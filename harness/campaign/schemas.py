@@ -184,6 +184,20 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "weld_hook_shift_m": ("m", "a bound on what the welds' give moves the hook"),
     "max_pole_real": ("1/s", "the largest real part of the closed chain's poles at q*"),
     "hold_spread": ("m", "the hook's spread over the settle window before the load"),
+    # a recording's own (docs/recordings.md)
+    "t_onset": ("s", "the step's onset"),
+    "t_release": ("s", "the step's release"),
+    "nominal_n": ("N", "the step's nominal force"),
+    "q_before": ("rad", "the rest's mean configuration"),
+    "dev_se": ("m", "the standard error of the measured deviation from the windows' noise"),
+    "dev_after": ("m", "the release window's mean minus the rest's"),
+    "force_std": ("N", "the force's standard deviation over the plateau"),
+    "rest_drift": ("m", "the tool's drift over the rest window"),
+    "bias": ("N, N·m", "the sensor's bias, sensor frame"),
+    "dev_twin": ("m", "the digital twin's deviation"),
+    "twin_status": ("", "the twin's episode status"),
+    "err_twin": ("m", "the twin's deviation norm minus the measured one"),
+    "twin_gap": ("m", "norm of the twin's deviation minus the measured one"),
 }
 COLUMNS |= {f"{c}_<i>": (COLUMNS[c][0], f"arm i's {COLUMNS[c][1][4:]}") for c in CONDITIONING}
 # Columns a reader rebuilds where an older dataset lacks them (see store.read_episodes), and
@@ -240,6 +254,15 @@ def episodes_schema(n: int) -> pa.Schema:
             for c, t in ((f"dev_pred_limits{s}", v3), (f"err_limits{s}", F64))
         ]
     )
+
+
+def recording_episodes_schema(n: int, twin: bool) -> pa.Schema:
+    """A recording's ``episodes/``: a single-arm campaign's columns, then the recording's own,
+    and with a replay (``twin``) the digital twin's (docs/recordings.md)."""
+    own = [("t_onset", F64), ("t_release", F64), ("nominal_n", F64), ("q_before", vec(n))]
+    own += [("dev_se", F64), ("dev_after", vec(3)), ("force_std", F64), ("rest_drift", F64), ("bias", vec(6))]
+    replay = [("dev_twin", vec(3)), ("twin_status", STR), ("err_twin", F64), ("twin_gap", F64)]
+    return pa.schema([*episodes_schema(n), *_schema(own + (replay if twin else []))])
 
 
 def traces_schema() -> pa.Schema:

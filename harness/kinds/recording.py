@@ -12,7 +12,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from harness.campaign import schemas, store
+from harness.campaign import dataset_schemas
 from harness.recording import kind
 from harness.recording.config import RecordingSpec, load_recording_spec
 
@@ -64,7 +64,7 @@ class Recording:
         return kind.render_report(out_dir, report_dir)
 
     def dataset_schemas(self, out_dir: Path, manifest: dict[str, Any]) -> Mapping[str, pa.Schema]:
-        return {store.TABLE1: schemas.table1_schema()}  # its episodes: docs/recordings.md
+        return dataset_schemas.recording(out_dir, manifest)
 
     def regression_figures(self, summary: dict[str, Any], path: Path) -> dict[str, float | None]:
         return kind.regression_figures(summary, path)

@@ -246,7 +246,9 @@ def run_shard(task: RecordingTask) -> ShardOutput:
     counts = {s: int((m.status == s).sum()) for s in STATUSES}
     return ShardOutput(
         name=SHARD,
-        episodes=pa.table(columns),
+        episodes=schemas.table(
+            columns, schemas.recording_episodes_schema(q_star.shape[1], task.replay is not None)
+        ),
         traces=pa.table({"episode_id": pa.array([], pa.int64())}),
         status_counts=counts,
         wall_s=time.perf_counter() - start,

@@ -22,7 +22,7 @@ from harness.analysis import figures
 from harness.analysis.figures import si_length
 from harness.analysis.html_page import PAGE_CSS, escape, html_table
 from harness.analysis.report_table1 import table1_section
-from harness.campaign import store
+from harness.campaign import dataset_schemas, store
 from harness.errors import HarnessError, OutputError
 from harness.recording.segmentation import SEGMENTATION
 
@@ -65,6 +65,7 @@ def _read(out_dir: Path) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame]:
         summary = store.read_json_object(
             out_dir / store.SUMMARY, RecordingReportError, "a recording's summary"
         )
+        dataset_schemas.check(out_dir, dataset_schemas.recording(out_dir, manifest))
         episodes = store.read_episodes(out_dir)
     except (OSError, ValueError, KeyError) as exc:
         raise RecordingReportError(f"{out_dir}: cannot be read as a recording's output ({exc})") from None
