@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -198,3 +199,15 @@ def test_the_store_readers_refuse_a_file_off_its_schema(tmp_path):
     assert len(store.read_traces(tmp_path, columns=["episode_id", "t"])) == 1
     with pytest.raises(DatasetSchemaError, match=re.escape(f"{path}: column 'err' is double, not float")):
         store.read_traces(tmp_path)
+
+
+def test_a_frame_is_built_with_the_declared_string_width():
+    """A pandas frame whose labels are ``object`` (Arrow ``string``) or ``str`` (``large_string``)
+    gives the declared width either way; its numbers keep their checks."""
+    schema = schemas.variants_profile_schema()
+    frame = pd.DataFrame({"variant": np.array(["a"], dtype=object), "t": np.zeros(1, np.float32)})
+    frame = frame.assign(n=np.ones(1, np.int64), **{q: np.zeros(1) for q in schemas.QUANTILES})
+    for variant in (frame["variant"].astype(object), frame["variant"].astype(str)):
+        assert schemas.table_from_frame(frame.assign(variant=variant), schema).schema.equals(schema)
+    with pytest.raises(ValueError, match="column t is double"):
+        schemas.table_from_frame(frame.assign(t=np.zeros(1)), schema)

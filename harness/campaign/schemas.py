@@ -29,6 +29,7 @@ from harness.errors import DatasetSchemaError
 F64, F32, I32, I64, BOOL = pa.float64(), pa.float32(), pa.int32(), pa.int64(), pa.bool_()
 STR = pa.string()
 LSTR = pa.large_string()  # the string columns of the tables made from pandas frames
+_STRINGS = (STR, LSTR)
 AXES = ("x", "y", "z")
 QUANTILES = ("p05", "q25", "median", "q75", "p95")
 # What the robot's conditioning at a configuration adds to configs.parquet
@@ -425,17 +426,22 @@ def table(columns: Mapping[str, pa.Array], schema: pa.Schema) -> pa.Table:
 
 def table_from_frame(frame: pd.DataFrame, schema: pa.Schema) -> pa.Table:
     """A pandas frame as a table under ``schema`` (:func:`table`'s checks), its pandas metadata
-    kept."""
+    kept. A string column takes the declared width: pandas, not the builder, chooses between
+    ``string`` and ``large_string`` (by the column's dtype, ``object`` or ``str``)."""
     converted = pa.Table.from_pandas(frame, preserve_index=False)
-    built = table(dict(zip(converted.column_names, converted.columns, strict=True)), schema)
+    columns = dict(zip(converted.column_names, converted.columns, strict=True))
+    for name, column in columns.items():
+        declared = schema.field(name).type if name in schema.names else None
+        if declared in _STRINGS and column.type in _STRINGS:
+            columns[name] = column.cast(declared)
+    built = table(columns, schema)
     return built.replace_schema_metadata(converted.schema.metadata)
 
 
 def _same_kind(actual: pa.DataType, declared: pa.DataType) -> bool:
     """Whether a column of type ``actual`` reads as ``declared``: the same type (list element
     names aside), either string width, or null (a column of nulls only)."""
-    strings = (pa.string(), pa.large_string())
-    return actual.equals(declared) or (actual in strings and declared in strings) or actual == pa.null()
+    return actual.equals(declared) or (actual in _STRINGS and declared in _STRINGS) or actual == pa.null()
 
 
 def mismatch(actual: pa.Schema, declared: pa.Schema) -> str | None:
