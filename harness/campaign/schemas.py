@@ -2,9 +2,10 @@
 
 A schema is a function of what varies between campaigns: the robot's joint count ``n``, the
 controllers' names (``status_<controller>``), the arms' joint counts (one ``_<i>`` column per
-arm). Its fields carry, in their metadata, a ``unit`` (empty for labels and counts, ``1`` for
-ratios) and a short ``description``, the words of ``results/README.md``, whose column tables a
-test checks against these schemas.
+arm). Its fields carry, in their metadata (written into every file), a ``unit`` (empty for
+labels and counts, ``1`` for ratios) and a short ``description`` in the words of
+``results/README.md``, whose column tables ``tests/test_schemas.py`` checks against the declared
+names both ways.
 
 The builders make their tables with :func:`table` or :func:`table_from_frame`: a missing, extra,
 reordered or mistyped column is then an error when the table is made, in the test suite, rather
@@ -200,7 +201,10 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "err_twin": ("m", "the twin's deviation norm minus the measured one"),
     "twin_gap": ("m", "norm of the twin's deviation minus the measured one"),
 }
-COLUMNS |= {f"{c}_<i>": (COLUMNS[c][0], f"arm i's {COLUMNS[c][1][4:]}") for c in CONDITIONING}
+# Each arm's conditioning, as a single arm's.
+COLUMNS |= {
+    f"{c}_<i>": (COLUMNS[c][0], "arm i's " + COLUMNS[c][1].removeprefix("the ")) for c in CONDITIONING
+}
 # Columns a reader rebuilds where an older dataset lacks them (see store.read_episodes), and
 # from what: their absence is not a mismatch.
 REBUILT_ON_READ = {"force": "axis and force_n"}
