@@ -33,17 +33,6 @@ _MANIFEST_FIELDS = (
     "complete",
     "wall_time_s",
 )
-_EPISODE_COLUMNS = {
-    "episode_id",
-    "config_id",
-    "controller",
-    "axis",
-    "force_n",
-    "status",
-    "dev_sim",
-    "err_online",
-    "err_apriori",
-}
 PREDICTED_FLAGS = ("pred_joint_limit", "pred_stable")
 _Block = tuple[np.ndarray, np.ndarray]
 _STAT_FIELDS = tuple(
@@ -186,15 +175,10 @@ def load_campaign(out_dir: Path) -> Campaign:
             _check_fields(
                 stats, out_dir / store.SUMMARY, _STAT_FIELDS, f"controllers.{controller}.axes.{axis}."
             )
+    # Every column read below is declared: a file that lacks one is refused here, named.
     dataset_schemas.check(out_dir, dataset_schemas.single_arm(out_dir, manifest))
     configs = _read_table(out_dir / store.CONFIGS, lambda: pd.read_parquet(out_dir / store.CONFIGS))
-    missing = [f"status_{c}" for c in manifest["scenario"]["controllers"] if f"status_{c}" not in configs]
-    if missing:
-        raise ReportInputError(f"{out_dir / store.CONFIGS}: missing columns {missing}")
     episodes = _read_table(out_dir / store.EPISODES, lambda: store.read_episodes(out_dir))
-    missing = sorted(_EPISODE_COLUMNS - set(episodes.columns))
-    if missing:
-        raise ReportInputError(f"{out_dir / store.EPISODES}: missing columns {missing}")
     kept = statistics.kept_episodes(episodes)
     errors = ["err_online", "err_apriori"] + [c for c in ("err_exact",) if c in episodes.columns]
     static = episodes.loc[kept, ["controller", "axis", "force_n", *errors]]
