@@ -4,12 +4,14 @@ benchmark, and every bad scenario refused with one line naming the file and the 
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from harness.campaign import store
@@ -17,10 +19,11 @@ from harness.campaign.loading import load_scenario
 from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.cli.campaign import run_campaign_main
+from harness.cli.regression import main as regression_main
 from harness.cli.report import main as report_main
 from harness.errors import ScenarioError
 from harness.kinds.registry import load_campaign_scenario, run_campaign
-from tests.conftest import write_scenario
+from tests.conftest import rewrite_column, write_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -183,6 +186,24 @@ def assert_same_dataset_two_arms(a: Path, b: Path) -> None:
         store.read_episodes_table(a), store.read_episodes_table(b), check_exact=True
     )
     pd.testing.assert_frame_equal(store.read_traces(a), store.read_traces(b), check_exact=True)
+
+
+def test_a_two_arm_dataset_off_its_schema_is_refused_in_one_line(campaign, tmp_path, capsys):
+    """A two-arm campaign whose configs lack arm 2's ``q_star_2``, or whose episodes hold
+    ``kp_1`` as int64, is refused by campaign-report and check-regression: exit 2, one line
+    naming the file and the column."""
+    _, out = campaign
+    for dataset, column, dtype in ((store.CONFIGS, "q_star_2", None), (store.EPISODES, "kp_1", pa.int64())):
+        copy = tmp_path / f"copy-{column}"
+        shutil.copytree(out, copy, ignore=shutil.ignore_patterns("report"))
+        path = copy / dataset if dataset == store.CONFIGS else sorted((copy / dataset).glob("*.parquet"))[0]
+        rewrite_column(path, column, dtype)
+        for command, main in (("campaign-report", report_main), ("check-regression", regression_main)):
+            capsys.readouterr()
+            assert main([str(copy)]) == 2
+            err = capsys.readouterr().err
+            assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+            assert err.startswith(f"{command}: error: {path}: ") and f"'{column}'" in err
 
 
 def test_campaign_report_recognises_a_two_arm_campaign(campaign, capsys):
