@@ -140,7 +140,7 @@ def test_the_compact_episodes_give_the_statistics_of_the_whole_table(tiny_campai
     whole = store.read_episodes(out)
     compact = store.read_episodes_compact(out, statistics.measures, statistics.VECTORS_READ)
     assert "dev_sim" not in compact and "q_final" in compact and len(compact) == len(whole)
-    assert statistics.summarize(compact, 3) == statistics.summarize(statistics.with_measures(whole), 3)
+    assert statistics.summarize(compact, 3) == statistics.summarize(whole, 3)
     ids = statistics.profile_episode_ids(compact)
     (times, err), *_ = store.trace_error_blocks(out, ids)
     traces = store.read_traces(out, ["episode_id", "t", "err"])

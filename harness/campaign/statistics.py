@@ -47,13 +47,16 @@ def summarize(
     """Static-phase statistics per controller x axis, online and a priori, and the counts.
 
     Args:
-        episodes: the episodes table with its measures (:func:`with_measures`; its vector
-            columns but ``q_final`` are not read).
+        episodes: the episodes table, or its compact form, with the :func:`measures` in
+            place of the vectors but ``q_final``
+            (:func:`harness.campaign.store.read_episodes_compact`).
         n_configs: the configurations sampled.
         reductions: controller -> the campaign's controller whose law it is when none of its
             constraints is active (``Controller.reduces_to``: ``cartesian_qp`` -> ``cartesian_ct``);
             each pair is compared in ``reductions`` (:func:`against_reduction`).
     """
+    if "deviation_norm" not in episodes:
+        episodes = with_measures(episodes)
     kept = kept_episodes(episodes)
     configs = episodes.groupby("config_id")["status"].agg(lambda s: (s == "self_collision").all())
     summary: dict[str, Any] = {

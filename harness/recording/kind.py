@@ -29,7 +29,7 @@ import pandas as pd
 import pyarrow as pa
 
 from harness.analysis.regression import summary_figures
-from harness.campaign import statistics, store, table1
+from harness.campaign import schemas, statistics, store, table1
 from harness.campaign.runner import prepare_output
 from harness.campaign.scenario import AXES, Scenario, Timing
 from harness.campaign.shard import (
@@ -246,7 +246,9 @@ def run_shard(task: RecordingTask) -> ShardOutput:
     counts = {s: int((m.status == s).sum()) for s in STATUSES}
     return ShardOutput(
         name=SHARD,
-        episodes=pa.table(columns),
+        episodes=schemas.table(
+            columns, schemas.recording_episodes_schema(q_star.shape[1], task.replay is not None)
+        ),
         traces=pa.table({"episode_id": pa.array([], pa.int64())}),
         status_counts=counts,
         wall_s=time.perf_counter() - start,
@@ -256,7 +258,7 @@ def run_shard(task: RecordingTask) -> ShardOutput:
 def summarize(episodes: pd.DataFrame, n_steps: int) -> dict[str, Any]:
     """The campaign's static statistics over the ``ok`` steps (each step its own
     configuration: a recording keeps every step that is ``ok``), and the recording's own."""
-    per_step = statistics.with_measures(episodes.assign(config_id=episodes["episode_id"]))
+    per_step = episodes.assign(config_id=episodes["episode_id"])
     summary = statistics.summarize(per_step, n_steps)
     summary["kind"] = KIND
     summary["steps"] = {
@@ -294,7 +296,7 @@ def finalize(recording: RecordingPlan, out_dir: Path) -> dict[str, Any]:
     if len(axes_ok):
         cells = table1.table1_frame(episodes.assign(force_n=episodes["nominal_n"]), 1)
         cells = cells[cells["n"] > 0].reset_index(drop=True)
-        store.write_parquet(pa.Table.from_pandas(cells, preserve_index=False), out_dir / store.TABLE1)
+        store.write_parquet(schemas.table_from_frame(cells, schemas.table1_schema()), out_dir / store.TABLE1)
         summary["table1"] = table1.overall(cells, episodes)
     store.write_json(summary, out_dir / store.SUMMARY)
     write_segmentation(recording, out_dir)
