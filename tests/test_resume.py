@@ -23,9 +23,9 @@ import pyarrow as pa
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import Progress, run_campaign
 from harness.errors import HarnessError, OutputError
+from harness.scenario.loader import load_scenario
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, rewrite_column, write_scenario
 
 # The tiny scenario on 6 configurations, one per shard: 12 shards of 4 episodes.
