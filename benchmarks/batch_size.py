@@ -23,7 +23,7 @@ from typing import Any
 
 from floor import bare_step_times
 
-from harness.campaign.loading import load_scenario
+from harness.scenario.loader import load_scenario
 
 
 def _measure(scenario_path: str, nsim: int, repeat: int, barrier: Any, out: Any) -> None:

@@ -36,8 +36,8 @@ from pathlib import Path
 from floor import bare_step_times, floor_s, shard_nsim, simulated_steps
 
 from harness.campaign.runner import default_shard_configs
-from harness.campaign.scenario import Scenario
 from harness.kinds.registry import load_campaign_scenario
+from harness.scenario.model import Scenario
 
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 

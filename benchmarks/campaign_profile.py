@@ -55,7 +55,6 @@ from pathlib import Path  # noqa: E402
 from floor import bare_step_times, floor_s, shard_nsim, simulated_steps  # noqa: E402
 
 from harness.campaign import store  # noqa: E402
-from harness.campaign.loading import load_scenario  # noqa: E402
 from harness.campaign.runner import (  # noqa: E402
     Progress,
     default_shard_configs,
@@ -63,6 +62,7 @@ from harness.campaign.runner import (  # noqa: E402
     run_campaign,
 )
 from harness.campaign.shard import ShardOutput  # noqa: E402
+from harness.scenario.loader import load_scenario  # noqa: E402
 
 IMPORTED = time.time()
 

@@ -24,8 +24,8 @@ import numpy as np
 import pandas as pd
 
 from harness.campaign import store
-from harness.campaign.scenario import Scenario
 from harness.robot.model import load_robot
+from harness.scenario.model import Scenario
 
 BARE_STEPS = 300  # steps per measurement of the bare step
 

@@ -24,8 +24,8 @@ import time
 import mujoco
 import numpy as np
 
-from harness.campaign.loading import load_scenario
 from harness.robot.model import load_robot
+from harness.scenario.loader import load_scenario
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.lockstep import Timeline

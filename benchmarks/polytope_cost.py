@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 
 from controllers import CONTROLLERS
-from harness.campaign.loading import load_scenario
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import zonotopes
 from harness.robot.model import load_robot
+from harness.scenario.loader import load_scenario
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Timeline
 

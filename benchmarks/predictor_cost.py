@@ -22,8 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import Progress, default_workers, run_campaign
+from harness.scenario.loader import load_scenario
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,10 +40,10 @@ import numpy as np
 
 from controllers import CartesianComputedTorque
 from controllers.registry import resolve
-from harness.campaign.loading import load_scenario
-from harness.campaign.scenario import ControllerSpec, Scenario
 from harness.robot.kinematics import pose_error
 from harness.robot.model import TCP_SITE, load_robot
+from harness.scenario.loader import load_scenario
+from harness.scenario.model import ControllerSpec, Scenario
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Timeline
 

@@ -38,10 +38,10 @@ import mujoco.batch
 import numpy as np
 
 from controllers import CartesianComputedTorque
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
 from harness.robot.model import load_robot
 from harness.robot.two_arms import load_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Timeline
 from harness.simulation.two_arms import simulate_two_arm_episodes

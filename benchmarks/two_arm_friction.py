@@ -29,10 +29,10 @@ import numpy as np
 from chain_experiment import Experiment, exact_check, run, summary
 
 from harness.campaign.shard import timeline_of
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
 from harness.robot.chain_configurations import ChainConfiguration
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters, load_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.plant import Plant
 

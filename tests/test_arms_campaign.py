@@ -13,11 +13,11 @@ import pytest
 
 from harness.analysis.report_arms import render_arms_report, summary_table
 from harness.campaign import store
-from harness.campaign.arms_scenario import ArmsScenario
 from harness.cli.regression import main as check_regression_main
 from harness.cli.report import main as campaign_report_main
 from harness.errors import ScenarioError
 from harness.kinds.registry import load_campaign_scenario, run_campaign
+from harness.scenario.arms import ArmsScenario
 from tests.shipped_scenarios import SCENARIOS, dumps
 
 THREE_ARMS = tomllib.loads((SCENARIOS / "three-arms.toml").read_text())

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.campaign.sweep import run_sweep, sweep_table
 from harness.cli.campaign import run_campaign_main
 from harness.cli.polytope import main as polytope_main
 from harness.errors import OutputError
 from harness.robot.catalog import shipped_files
+from harness.scenario.loader import load_scenario
 from tests.conftest import write_scenario
 
 # Two configurations, one controller, the shortest timeline that settles.

@@ -18,8 +18,8 @@ from typing import Any
 
 import pytest
 
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import default_shard_configs
+from harness.scenario.loader import load_scenario
 from tests.conftest import write_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -203,8 +203,8 @@ def test_read_datasets_three_libraries_agree_on_a_campaign(bench_script, tmp_pat
     counts and medians from a campaign's Parquet folders (the ``bench`` extra)."""
     pytest.importorskip("duckdb")
     pytest.importorskip("polars")
-    from harness.campaign.loading import load_scenario
     from harness.campaign.runner import run_campaign
+    from harness.scenario.loader import load_scenario
 
     out = tmp_path / "out"
     run_campaign(load_scenario(write_scenario(tmp_path, FIXED_STEP_SCENARIO)), out, workers=1)

@@ -12,10 +12,10 @@ import pytest
 
 from harness.analysis.report import load_campaign, render_report
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import plan_campaign, run_campaign
 from harness.errors import ScenarioError
-from harness.prediction.box import Box
+from harness.numerics.box import Box
+from harness.scenario.loader import load_scenario
 from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario
 
 BOX_SCENARIO = """

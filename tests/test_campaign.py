@@ -11,9 +11,9 @@ import pandas as pd
 import pytest
 
 from harness.campaign import statistics, store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli.campaign import run_campaign_main
+from harness.scenario.loader import load_scenario
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, read_dataset, write_scenario
 
 

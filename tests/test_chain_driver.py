@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque, JointComputedTorque
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
 from harness.prediction.chain import (
     ChainPredictor,
@@ -28,6 +27,7 @@ from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
 from harness.robot.scene import SceneDescription, load_scene
 from harness.robot.two_arms import load_scene as load_two_arm_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_plant import ChainPlantError
 from harness.simulation.episodes import simulate_episodes

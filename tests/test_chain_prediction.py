@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.kinds.registry import load_campaign_scenario
+from harness.numerics.box import Box
 from harness.prediction import multi_arm
-from harness.prediction.box import Box
 from harness.prediction.chain import ChainPredictor
 from harness.prediction.chain_episodes import chain_max_pole_real, compensate, predict_chain_episodes
 from harness.prediction.chain_laws import (
@@ -36,6 +35,7 @@ from harness.prediction.two_arm import ChainPredictor as TwoArmPredictor
 from harness.robot.chain_configurations import solve_configuration
 from harness.robot.scene import load_scene
 from harness.robot.two_arms import load_scene as load_two_arm_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_results import merge_results
 from harness.simulation.lockstep import Timeline

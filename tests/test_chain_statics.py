@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
 from harness.prediction.chain import ChainPredictor
 from harness.prediction.chain_episodes import predict_chain_episodes
 from harness.prediction.chain_statics import ClosedChainStatics, predict_chain_exact
 from harness.robot.chain_configurations import holding_qpos, solve_configuration
 from harness.robot.scene import load_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.lockstep import Status, Timeline
 from tests.chain_fixtures import LOAD, THREE_PANDAS, neutral, scene_of

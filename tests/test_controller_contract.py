@@ -16,14 +16,14 @@ import pytest
 
 from controllers.registry import registered
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import ControllerSpec
 from harness.prediction.compliance import FORCE, POSE, WRENCH, numerical_compliance
 from harness.prediction.exact import predict_exact
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE
+from harness.scenario.loader import load_scenario
+from harness.scenario.model import ControllerSpec
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Status, Timeline
 from tests.conftest import EXAMPLE_CLASS, ROOT, random_configurations

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
-from harness.campaign.scenario import FORCE_MAX_DEFAULT
 from harness.campaign.shard import timeline_of
+from harness.scenario.loader import load_scenario
+from harness.scenario.model import FORCE_MAX_DEFAULT
 from tests.conftest import write_scenario
 
 # jacobian_transpose at 2000 N/m: near-singular configurations settle in seconds, not in the

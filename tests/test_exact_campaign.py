@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 from harness.campaign import statistics, store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
+from harness.scenario.loader import load_scenario
 from tests.conftest import SMALL_SCENARIO, write_scenario
 
 PREDICTED = ["q_pred", "dev_pred_exact", "rot_pred_exact", "pred_status", "pred_joint_limit", "pred_stable"]

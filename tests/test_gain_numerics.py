@@ -271,11 +271,11 @@ def test_the_two_arm_scenarios_compensated_gains_are_damped():
     variants, its three configurations; repeated eigenvalues 500 ×3 for the paper variant's
     untouched rotation block) has a critical damping, one batch for all as the controller
     computes it, and the closed chain it gives is stable."""
-    from harness.campaign.two_arm_scenario import TwoArmScenario
     from harness.campaign.two_arm_shard import compensate, episode_gains
     from harness.kinds.registry import load_campaign_scenario
     from harness.prediction.two_arm import ChainPredictor
     from harness.robot.two_arms import load_scene
+    from harness.scenario.two_arms import TwoArmScenario
 
     scenario = load_campaign_scenario("scenarios/paper-two-arms.toml")
     assert isinstance(scenario, TwoArmScenario)
@@ -415,7 +415,7 @@ def test_a_deviation_polytopes_dimension_is_its_maps_rank(seed, rank, m):
     """H = U Vᵀ of rank r (a short or locked arm gives such compliances) has a polytope of full
     dimension exactly when r = 3: decided at the module's tolerance, not by comparing
     round-off singular values (near 1e-17) with numpy's default threshold (near 7e-16)."""
-    from harness.prediction.box import Box
+    from harness.numerics.box import Box
     from harness.prediction.polytopes import zonotopes
 
     rng = np.random.default_rng(seed)

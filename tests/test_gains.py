@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import LinearConstraint, minimize, nnls
 
 from controllers import CONTROLLERS, CartesianComputedTorque, JacobianTranspose, JointComputedTorque
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.gains import GainsError, _vertex_constraints, gains_for_tolerance
 from harness.robot.model import TCP_SITE
 from harness.simulation.episodes import simulate_episodes

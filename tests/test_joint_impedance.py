@@ -24,14 +24,14 @@ from scipy.optimize import root
 from controllers import Controller
 from controllers.registry import import_path
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli.campaign import run_campaign_main
 from harness.cli.polytope import main as polytope_main
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.compliance import numerical_compliance
 from harness.prediction.exact import predict_exact
 from harness.prediction.gains import gains_for_tolerance, joint_gains
+from harness.scenario.loader import load_scenario
 from tests.conftest import EXAMPLE_CLASS, EXAMPLE_DIR, ROOT, assert_same_dataset, random_configurations
 
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]

@@ -9,10 +9,10 @@ import pytest
 
 from harness.analysis.report import load_campaign, render_report
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli.campaign import run_campaign_main
 from harness.errors import ScenarioError
+from harness.scenario.loader import load_scenario
 from tests.conftest import write_scenario
 
 # One configuration, the elbow (joint 4) 15 mrad below its upper limit: the downward push bends

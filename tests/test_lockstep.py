@@ -80,7 +80,7 @@ import json
 import controllers.cartesian_ct, controllers.cartesian_qp
 import controllers.jacobian_transpose, controllers.joint_ct
 from harness.campaign.runner import plan_campaign, shard_tasks
-from harness.campaign.loading import load_scenario
+from harness.scenario.loader import load_scenario
 from harness.campaign.shard import run_shard, warm_up_tasks
 from harness.robot import kinematics
 scenario = load_scenario("scenarios/smoke.toml")

@@ -8,7 +8,6 @@ import pandas as pd
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE, point_scenario, run_sweep
 from harness.campaign.table1 import TABLE1_COLUMNS, paper_table1
@@ -17,6 +16,7 @@ from harness.cli.campaign import run_campaign_main
 from harness.errors import OutputError, ScenarioError
 from harness.paper import PAPER_OVERALL
 from harness.robot.iso_cube import Cube, ToolDownIK
+from harness.scenario.loader import load_scenario
 from tests.conftest import SMALL_SCENARIO, write_scenario
 
 BAD = {

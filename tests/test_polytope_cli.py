@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from harness.analysis.fig1 import fig1_panels
-from harness.campaign.loading import load_scenario
 from harness.cli import fig1
 from harness.cli.polytope import main
-from harness.prediction.box import Box
+from harness.numerics.box import Box
+from harness.scenario.loader import load_scenario
 from tests.conftest import paper_compliance, pinocchio_mass_and_jacobian, write_scenario
 
 Q1 = "1.91,1.08,-0.13,-1.18,0.03,2.19,1.87"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.compliance_polytopes import admissible_forces, combined_compliance, eroded_tolerance
 from harness.prediction.polytopes import SingularComplianceError, zonotopes
 

@@ -12,10 +12,10 @@ import pytest
 
 from harness.analysis import regression
 from harness.campaign import statistics, store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli import regression as regression_cli
 from harness.cli.campaign import SCENARIOS_DIR
+from harness.scenario.loader import load_scenario
 from tests.conftest import write_scenario
 
 

@@ -25,7 +25,6 @@ from PIL import Image
 
 from harness.analysis.report_robots import choose_episodes
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.cli.render import main as render_main
 from harness.kinds.registry import kind_of_output, load_campaign_scenario, run_campaign
 from harness.render import backend, camera, video
@@ -33,6 +32,7 @@ from harness.render.film import EpisodeFilm, View, frame_samples, magnification,
 from harness.render.kinds import Replayer, replay_episodes
 from harness.render.renderer import Renderer
 from harness.render.replay import RenderInputError, Scenarios, open_campaign
+from harness.scenario.loader import load_scenario
 from tests.conftest import write_scenario
 
 SIZE = (160, 120)

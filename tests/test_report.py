@@ -16,10 +16,10 @@ from PIL import Image
 from harness.analysis import report
 from harness.analysis.figures import si_length
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import run_campaign
 from harness.cli import report as report_cli
 from harness.paper import PAPER_STATIC
+from harness.scenario.loader import load_scenario
 from tests.conftest import write_scenario
 
 SECTIONS = (

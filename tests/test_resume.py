@@ -22,9 +22,9 @@ import psutil
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import Progress, run_campaign
 from harness.errors import HarnessError, OutputError
+from harness.scenario.loader import load_scenario
 from tests.conftest import SMALL_SCENARIO, assert_same_dataset, write_scenario
 
 # The tiny scenario on 6 configurations, one per shard: 12 shards of 4 episodes.

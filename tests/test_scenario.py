@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from harness.campaign.loading import load_scenario
 from harness.errors import ScenarioError
+from harness.scenario.loader import load_scenario
 from tests.conftest import SMALL_SCENARIO, write_scenario
 
 

@@ -14,7 +14,6 @@ import mujoco.batch
 import numpy as np
 import pytest
 
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
 from harness.robot.chain_configurations import (
     ChainChecker,
@@ -28,6 +27,7 @@ from harness.robot.kinematics import KinematicsReader
 from harness.robot.model import TCP_SITE, load_robot
 from harness.robot.scene import SceneArm, SceneDescription, SceneError, SharedObject, load_scene, ring_of_arms
 from harness.robot.two_arms import load_scene as load_two_arm_scene
+from harness.scenario.two_arms import TwoArmScenario
 from tests.chain_fixtures import THREE_PANDAS, neutral, scene_of
 
 

@@ -11,7 +11,6 @@ import math
 import numpy as np
 
 from harness.campaign.executors import Schedule
-from harness.campaign.loading import load_scenario
 from harness.campaign.runner import DEFAULT_SHARD_EPISODES, default_shard_configs, plan_campaign, shard_tasks
 from harness.campaign.shard import (
     AnyTask,
@@ -22,6 +21,7 @@ from harness.campaign.shard import (
     timeline_of,
     warm_up_tasks,
 )
+from harness.scenario.loader import load_scenario
 from harness.simulation.lockstep import Status
 from tests.conftest import SMALL_SCENARIO, write_scenario
 

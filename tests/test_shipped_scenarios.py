@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 
 from harness.campaign import store
-from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.sweep import SWEEP_MANIFEST, SWEEP_TABLE
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
+from harness.scenario.arms import ArmsScenario
+from harness.scenario.two_arms import TwoArmScenario
 from tests import shipped_scenarios
 from tests.shipped_scenarios import campaign_folders, promised_outputs, shipped, shrink
 

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.cli.campaign import run_campaign_main
 from harness.cli.report import main as report_main
 from harness.errors import ScenarioError
 from harness.kinds.registry import load_campaign_scenario, run_campaign
+from harness.scenario.loader import load_scenario
+from harness.scenario.two_arms import TwoArmScenario
 from tests.conftest import write_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -16,7 +16,6 @@ import pinocchio
 import pytest
 
 from controllers import CartesianComputedTorque
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.kinds.registry import load_campaign_scenario
 from harness.prediction.multi_arm import (
     closed_loop_poles,
@@ -29,6 +28,7 @@ from harness.prediction.multi_arm import (
 from harness.prediction.two_arm import ChainPredictor, gravity_torques, tool_wrench_from_torques
 from harness.robot.kinematics import KinematicsReader
 from harness.robot.two_arms import TOOL_SITES, load_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.lockstep import Status, Timeline
 from harness.simulation.two_arms import simulate_two_arm_episodes
 

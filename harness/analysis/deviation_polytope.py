@@ -33,7 +33,7 @@ import numpy as np
 
 from controllers import Controller
 from harness.errors import CommandLineError
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.compliance import FORCE, WRENCH, compliance
 from harness.prediction.compliance_polytopes import admissible_forces, eroded_tolerance
 from harness.prediction.dynamics import PinocchioDynamics

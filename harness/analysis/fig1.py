@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import CONTROLLERS
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Zonotopes, zonotopes
 from harness.robot.model import load_robot

@@ -17,7 +17,7 @@ from harness.analysis import figures
 from harness.analysis.html_page import escape, html_table
 from harness.analysis.polytope_figures import Panel, polytope_grid_figure, signed_distance_figure
 from harness.campaign import store
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.polytopes import zonotopes
 
 

@@ -25,9 +25,9 @@ import pandas as pd
 
 from harness.analysis.figures import si_length
 from harness.campaign import statistics, store
-from harness.campaign.loading import parse_scenario, read_toml
 from harness.campaign.sweep import point_scenario
-from harness.campaign.two_arm_scenario_parser import parse_two_arm_scenario
+from harness.scenario.loader import parse_scenario, read_toml
+from harness.scenario.two_arms_parser import parse_two_arm_scenario
 
 if TYPE_CHECKING:
     from harness.render.kinds import Replayer

@@ -16,10 +16,10 @@ import numpy as np
 import pyarrow as pa
 
 from harness.campaign import arms_statistics, statistics, store
-from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.arms_shard import ArmsShardTask
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.scene import load_scene
+from harness.scenario.arms import ArmsScenario
 
 # Configurations per shard by default: each has an episode per gain variant and plant (12 in
 # the three-arm scenario), so that 8 make batches of about 100 simulations.

@@ -26,7 +26,6 @@ import pyarrow as pa
 from controllers import CartesianComputedTorque
 from controllers.base import TASK_DIM
 from harness.campaign import store
-from harness.campaign.arms_scenario import IDEAL, ArmsScenario
 from harness.campaign.shard import ShardOutput, timeline_of
 from harness.campaign.shard_columns import trace_samples
 from harness.campaign.two_arm_shard import ArmLaws
@@ -39,6 +38,7 @@ from harness.prediction.chain_episodes import (
 )
 from harness.robot.chain_configurations import holding_qpos
 from harness.robot.scene import Scene, SceneDescription, load_scene
+from harness.scenario.arms import IDEAL, ArmsScenario
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_results import ChainResults, merge_results
 from harness.simulation.lockstep import Status, Timeline

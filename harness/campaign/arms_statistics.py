@@ -26,11 +26,11 @@ import numpy as np
 import pandas as pd
 
 from harness.campaign import store
-from harness.campaign.arms_scenario import ArmsScenario
 from harness.campaign.store import column_matrix
-from harness.campaign.two_arm_scenario import NONE
 from harness.campaign.two_arm_statistics import described
 from harness.paper import PAPER_EQ22_ERROR
+from harness.scenario.arms import ArmsScenario
+from harness.scenario.two_arms import NONE
 
 ERRORS = ("err_6d", "err_6d_vector", "err_6d_first_order", "err_6d_apriori", "err_eq22", "err_eq22_apriori")
 # The targets: name -> (limit, what it measures).

@@ -31,11 +31,11 @@ import pandas as pd
 import pyarrow as pa
 
 from harness.campaign import statistics, store
-from harness.campaign.scenario import INTERIOR, VERTEX, Scenario
 from harness.prediction.compliance import compliance
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import zonotopes
 from harness.robot.model import load_robot
+from harness.scenario.model import INTERIOR, VERTEX, Scenario
 
 BOX_AXES = (VERTEX, INTERIOR)
 

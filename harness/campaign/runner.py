@@ -26,12 +26,12 @@ import pyarrow as pa
 
 from harness.campaign import containment, statistics, store, table1
 from harness.campaign.executors import run_dask, run_local
-from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask, Shard, ShardOutput, ShardTask
 from harness.errors import CampaignInterruptedError, OutputError
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.collision import SelfCollisionChecker
 from harness.robot.model import load_robot
+from harness.scenario.model import Scenario
 from harness.stopwatch import Stopwatch
 
 DEFAULT_SHARD_CONFIGS = 128

@@ -22,7 +22,6 @@ import pyarrow as pa
 
 from controllers import Controller
 from harness.campaign import store
-from harness.campaign.scenario import Criteria, Scenario, Timing
 from harness.campaign.shard_columns import episode_limit_columns, exact_columns, trace_table
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.exact import ExactPrediction, predict_exact
@@ -30,6 +29,7 @@ from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
+from harness.scenario.model import Criteria, Scenario, Timing
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import LOOP_PARTS, SETTLE_CHECK_PERIOD, Status, Timeline
 from harness.simulation.plant import PLANT_NOISE_STREAM

@@ -8,12 +8,12 @@ import pyarrow as pa
 
 from controllers import Controller
 from harness.campaign import store
-from harness.campaign.scenario import AXES
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.exact import ExactPrediction
 from harness.prediction.limits import locked_deviation, predict_with_limits, solve_locked_equilibrium
 from harness.prediction.linear import predict_deviation
 from harness.prediction.pinocchio_kinematics import PinocchioKinematics
+from harness.scenario.model import AXES
 from harness.simulation.lockstep import Timeline
 from harness.stopwatch import Stopwatch
 

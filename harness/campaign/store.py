@@ -41,7 +41,7 @@ POLYTOPES = "polytopes.parquet"
 TABLE1 = "table1.parquet"
 # The "kind" that a two-arm campaign's manifest scenario and summary carry.
 TWO_ARM_KIND = "two_arms"
-ARMS_KIND = "arms"  # N arms holding one object (harness.campaign.arms_scenario)
+ARMS_KIND = "arms"  # N arms holding one object (harness.scenario.arms)
 
 
 def _umask() -> int:

@@ -16,7 +16,7 @@ Each point is a campaign of its own under ``<out>/<point>/`` (manifest, shards, 
 resumable and Dask-able as any campaign); ``<out>/sweep.json`` records the sweep (its
 scenario's digest, the points) and ``<out>/sweep.parquet`` the static errors of every point
 and controller (see ``results/README.md``). Every value is checked when the scenario is read,
-with the message naming the sweep key (:mod:`harness.campaign.sweep_scenario`).
+with the message naming the sweep key (:mod:`harness.scenario.sweep`).
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ import pyarrow as pa
 
 from harness.campaign import statistics, store
 from harness.campaign.runner import plan_campaign, prepare_output, shard_tasks
-from harness.campaign.scenario import Scenario
-from harness.campaign.sweep_scenario import SweepPoint
 from harness.errors import OutputError
+from harness.scenario.model import Scenario
+from harness.scenario.sweep import SweepPoint
 
 SWEEP_MANIFEST = "sweep.json"
 SWEEP_TABLE = "sweep.parquet"

@@ -16,10 +16,10 @@ import numpy as np
 import pyarrow as pa
 
 from harness.campaign import statistics, store, two_arm_statistics
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import TwoArmShardTask
 from harness.prediction.dynamics import PinocchioDynamics, conditioning
 from harness.robot.two_arms import load_scene
+from harness.scenario.two_arms import TwoArmScenario
 
 # Configurations per shard by default: each has an episode per gain variant (ten in the paper's
 # scenario), so that 16 make batches of about 160 simulations, and a few shards for the workers.

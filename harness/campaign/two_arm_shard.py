@@ -25,7 +25,6 @@ from controllers.base import TASK_DIM, critical_damping_full
 from harness.campaign import store
 from harness.campaign.shard import ShardOutput, timeline_of
 from harness.campaign.shard_columns import trace_samples
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.prediction.multi_arm import closed_loop_poles, compensation_adjoint, compensation_paper
 from harness.prediction.two_arm import (
     ChainPredictor,
@@ -35,6 +34,7 @@ from harness.prediction.two_arm import (
     tool_wrench_from_torques,
 )
 from harness.robot.two_arms import TwoArmScene, load_scene
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.lockstep import EpisodeResults, Status, Timeline
 from harness.simulation.two_arms import TwoArmResults, simulate_two_arm_episodes
 

@@ -18,8 +18,8 @@ import pandas as pd
 from harness.campaign import store
 from harness.campaign.statistics import describe
 from harness.campaign.store import column_matrix
-from harness.campaign.two_arm_scenario import NONE, TwoArmScenario
 from harness.paper import PAPER_COMPENSATION, PAPER_EQ22_ERROR
+from harness.scenario.two_arms import NONE, TwoArmScenario
 
 ERRORS = ("err_6d", "err_6d_vector", "err_6d_first_order", "err_6d_apriori", "err_eq22", "err_eq22_apriori")
 

@@ -44,7 +44,7 @@ from harness.analysis.deviation_polytope import PolytopeInputError, Request, ana
 from harness.analysis.deviation_polytope_text import to_json, to_text
 from harness.cli.command_line import ArgumentParser, parse_numbers
 from harness.errors import HarnessError
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 
 PROG = "deviation-polytope"
 
@@ -62,8 +62,8 @@ def _positive_box(text: str, option: str, unit: str) -> Box:
 
 def parse_request(argv: list[str] | None) -> tuple[Request, argparse.Namespace]:
     """Read and check the command line (exits 2 on a usage error)."""
-    from harness.campaign.loading import load_scenario
     from harness.cli.campaign import DEFAULT_SCENARIO
+    from harness.scenario.loader import load_scenario
 
     parser = ArgumentParser(
         prog=PROG,

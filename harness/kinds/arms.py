@@ -1,5 +1,5 @@
 """The N-arm campaign (``[[arms]]`` tables: N arms holding one object) as an experiment kind:
-its scenario (:mod:`harness.campaign.arms_scenario`), shards and finaliser
+its scenario (:mod:`harness.scenario.arms`), shards and finaliser
 (:mod:`harness.campaign.arms_campaign`) and page (:mod:`harness.analysis.report_arms`). It has
 no replay and no regression figures yet. Its manifests record ``scenario.kind = "arms"``."""
 
@@ -10,11 +10,11 @@ from typing import Any
 
 from harness.analysis.report_arms import render_arms_report, summary_table
 from harness.campaign import arms_campaign, store
-from harness.campaign.arms_scenario import ArmsScenario
-from harness.campaign.arms_scenario_parser import is_arms_document, parse_arms_scenario
 from harness.campaign.shard import AnyTask
 from harness.errors import RegressionInputError
 from harness.kinds.base import CampaignRun, manifest_scenario_kind
+from harness.scenario.arms import ArmsScenario
+from harness.scenario.arms_parser import is_arms_document, parse_arms_scenario
 
 
 class Arms(CampaignRun):

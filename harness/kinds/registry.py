@@ -13,10 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from harness.campaign.loading import read_toml
 from harness.errors import HarnessError
 from harness.kinds import arms, recording, single_arm, sweep, two_arms
 from harness.kinds.base import ExperimentKind, read_manifest
+from harness.scenario.loader import read_toml
 
 KINDS: list[ExperimentKind] = [
     two_arms.KIND,

@@ -1,5 +1,5 @@
 """The single-arm force-step campaign as an experiment kind: the scenario of
-:mod:`harness.campaign.scenario`, the runner's plan, shards and finaliser
+:mod:`harness.scenario.model`, the runner's plan, shards and finaliser
 (:mod:`harness.campaign.runner`), the page of :mod:`harness.analysis.report` and the figures
 of :func:`harness.analysis.regression.summary_figures`. Its manifests record no kind, so it
 reads every campaign directory that no other kind claims (the committed baselines' too)."""
@@ -13,7 +13,6 @@ from typing import Any
 from harness.analysis.regression import summary_figures
 from harness.analysis.report import load_campaign, render_report
 from harness.analysis.report_robots import ONE_ARM_REPLAY
-from harness.campaign.loading import parse_scenario
 from harness.campaign.runner import (
     DEFAULT_SHARD_EPISODES,
     MIN_SHARDS_PER_WORKER,
@@ -21,10 +20,11 @@ from harness.campaign.runner import (
     CampaignPlan,
     default_shard_configs,
 )
-from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask
 from harness.kinds.base import CampaignRun
 from harness.paper import PAPER_CONTROLLER, PAPER_STATIC
+from harness.scenario.loader import parse_scenario
+from harness.scenario.model import Scenario
 
 
 def _name_width(names: Any) -> int:

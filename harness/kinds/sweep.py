@@ -17,13 +17,13 @@ from typing import Any
 
 from harness.analysis.report_sweep import render_sweep_report
 from harness.campaign import store
-from harness.campaign.loading import parse_scenario
 from harness.campaign.runner import SINGLE_ARM_CAMPAIGN, CampaignPlan, run_campaign
-from harness.campaign.scenario import Scenario
 from harness.campaign.shard import AnyTask
 from harness.campaign.sweep import SWEEP_MANIFEST, point_scenario, run_sweep
 from harness.errors import RegressionInputError
 from harness.kinds import single_arm
+from harness.scenario.loader import parse_scenario
+from harness.scenario.model import Scenario
 
 
 def sweep_summary_table(table: Any) -> str:

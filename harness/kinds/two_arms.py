@@ -1,5 +1,5 @@
 """The two-arm campaign (two Pandas holding one load) as an experiment kind: the ``[two_arms]``
-scenario (:mod:`harness.campaign.two_arm_scenario`), its shards and finaliser
+scenario (:mod:`harness.scenario.two_arms`), its shards and finaliser
 (:mod:`harness.campaign.two_arm_campaign`), its page (:mod:`harness.analysis.report_two_arms`)
 and its replay (:mod:`harness.render.replay_two_arms`). The regression gate has no figures for
 it. Its manifests record ``scenario.kind = "two_arms"``."""
@@ -12,12 +12,12 @@ from typing import Any
 from harness.analysis.report_robots import TWO_ARM_REPLAY
 from harness.analysis.report_two_arms import render_two_arm_report, summary_table
 from harness.campaign import store, two_arm_campaign
-from harness.campaign.scenario import TWO_ARMS
 from harness.campaign.shard import AnyTask
-from harness.campaign.two_arm_scenario import TwoArmScenario
-from harness.campaign.two_arm_scenario_parser import parse_two_arm_scenario
 from harness.errors import RegressionInputError
 from harness.kinds.base import CampaignRun, manifest_scenario_kind
+from harness.scenario.model import TWO_ARMS
+from harness.scenario.two_arms import TwoArmScenario
+from harness.scenario.two_arms_parser import parse_two_arm_scenario
 
 
 class TwoArms(CampaignRun):

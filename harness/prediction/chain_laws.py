@@ -59,7 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.compliance_polytopes import combined_compliance
 from harness.prediction.polytopes import Zonotopes, zonotopes
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.polytopes import SINGULAR_COND, SingularComplianceError, Zonotopes, zonotopes
 
 

@@ -46,7 +46,7 @@ import numpy as np
 from controllers import Controller
 from controllers.base import TASK_DIM
 from harness.errors import HarnessError
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.compliance import FORCE, WRENCH, compliance
 from harness.prediction.dynamics import PinocchioDynamics
 from harness.prediction.polytopes import Zonotopes, zonotopes

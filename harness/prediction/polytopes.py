@@ -31,7 +31,7 @@ bounded-variable least squares min_{lo ≤ x ≤ hi} ‖H x - y‖ (scipy), one 
 Eq. 20 (:func:`harness.prediction.compliance_polytopes.admissible_forces`) is the same
 construction with the stiffness K = H⁻¹ and the tolerance box; eq. 21
 (:func:`harness.prediction.compliance_polytopes.combined_compliance`) gives the compliance of
-several arms holding one point. The boxes are :class:`harness.prediction.box.Box`.
+several arms holding one point. The boxes are :class:`harness.numerics.box.Box`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.errors import HarnessError
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.prediction.polytope_vertices import vertex_mask
 
 # Relative tolerances: a generator shorter than this fraction of the longest is zero; a pair

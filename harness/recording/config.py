@@ -3,7 +3,7 @@
 It names the robot (``[robot]``, any shipped model or URDF), the controller that ran and its
 gains (one ``[controllers.<name>]`` table, built-in or plugin), optionally the plant of the
 simulation twin (``[plant]``): the same keys, checks and one-line messages as a scenario's
-(:func:`harness.campaign.loading.parse_robot_sections`). Then the recording's own tables
+(:func:`harness.scenario.loader.parse_robot_sections`). Then the recording's own tables
 (documented in ``docs/recordings.md``); every path is relative to the TOML file.
 
 Unknown keys, wrong types and out-of-range values are refused with a
@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from harness.campaign.loading import load_scenario, parse_robot_sections, read_toml
-from harness.campaign.scenario import ControllerSpec
 from harness.errors import RobotModelError, ScenarioError
 from harness.recording.schema import JOINTS, POSE, WRENCH
 from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
+from harness.scenario.loader import load_scenario, parse_robot_sections, read_toml
+from harness.scenario.model import ControllerSpec
 from harness.simulation.plant import IDEAL_PLANT, Plant, parse_plant
 
 _TOP = (

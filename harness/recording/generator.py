@@ -30,14 +30,14 @@ import numpy as np
 import pyarrow as pa
 
 from harness.campaign import store
-from harness.campaign.loading import load_scenario
-from harness.campaign.scenario import Scenario
 from harness.campaign.shard import start_configurations
 from harness.errors import RecordingError
 from harness.recording.measurement import ToolKinematics
 from harness.recording.schema import JOINTS, WRENCH
 from harness.recording.writers import TOPICS, RecordingWriter
 from harness.robot.model import load_robot
+from harness.scenario.loader import load_scenario
+from harness.scenario.model import Scenario
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.lockstep import Timeline

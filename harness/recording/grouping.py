@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.campaign.scenario import AXES
 from harness.recording.config import RecordingSpec
+from harness.scenario.model import AXES
 
 AXIS_COS = float(np.cos(np.radians(10.0)))  # a force within 10° of a world axis is along it
 VECTOR = "vector"  # the axis of a step whose force is along no world axis

@@ -31,7 +31,6 @@ import pyarrow as pa
 from harness.analysis.regression import summary_figures
 from harness.campaign import statistics, store, table1
 from harness.campaign.runner import prepare_output
-from harness.campaign.scenario import AXES, Scenario, Timing
 from harness.campaign.shard import (
     ShardOutput,
     predict_shard_exact,
@@ -50,6 +49,7 @@ from harness.recording.schema import WRENCH
 from harness.recording.segmentation import SEGMENTATION, Step, departure, find_steps
 from harness.recording.twin import TwinResults, TwinSteps, simulate_twin
 from harness.robot.model import Robot, load_robot
+from harness.scenario.model import AXES, Scenario, Timing
 from harness.simulation.plant import Plant
 
 KIND = "recording"

@@ -13,11 +13,11 @@ import mujoco
 import numpy as np
 import pandas as pd
 
-from harness.campaign.two_arm_scenario import TwoArmScenario
 from harness.campaign.two_arm_shard import ArmLaws
 from harness.render import scene_model
 from harness.render.replay import CampaignSource, Replay, peak_sample
 from harness.robot.two_arms import HOOK_SITE, TOOL_SITES, TwoArmScene, load_scene, quat_wxyz
+from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.lockstep import Status
 from harness.simulation.two_arms import TwoArmResults, simulate_two_arm_episodes
 

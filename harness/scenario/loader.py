@@ -8,17 +8,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.campaign.arms_scenario import ARMS
-from harness.campaign.scenario import (
+from harness.errors import RobotModelError, ScenarioError
+from harness.robot.description import RobotDescription
+from harness.robot.model import load_robot
+from harness.scenario.arms import ARMS
+from harness.scenario.model import (
     ROBOT_KEYS,
     TWO_ARMS,
     ControllerSpec,
     Scenario,
 )
-from harness.campaign.scenario_parser import ScenarioParser
-from harness.errors import RobotModelError, ScenarioError
-from harness.robot.description import RobotDescription
-from harness.robot.model import load_robot
+from harness.scenario.single_arm import ScenarioParser
 from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
 
 

@@ -7,7 +7,7 @@ chain are (``[weld]``), the configurations (``[[configurations]]``, each an inte
 run (``[controller]``) with the gain pairs to try (``[gains]``), the compensation of arm 1's loss
 of stiffness by arm 2 (``[compensation]``, eq. 23–24), and the timeline and criteria of a
 single-arm scenario. Every key is checked as in a single-arm scenario, by a parser that extends
-its parser (:mod:`harness.campaign.two_arm_scenario_parser`); every configuration is solved by
+its parser (:mod:`harness.scenario.two_arms_parser`); every configuration is solved by
 inverse kinematics when the file is read, so that an unreachable interface pose or a collision
 is refused at once, naming the key.
 ``scenarios/README.md`` documents every key.
@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from harness.campaign import store
-from harness.campaign.scenario import TWO_ARMS, Criteria, Timing
 from harness.robot.closed_chain import (
     ClosedChainConfiguration,
 )
 from harness.robot.description import RobotDescription
 from harness.robot.two_arms import TwoArmDescription
+from harness.scenario.model import TWO_ARMS, Criteria, Timing
 
 STANDARD_GRAVITY = 9.81  # [m/s²], MuJoCo's default gravity, for a load given as a mass
 COMPENSATIONS = ("paper", "adjoint")

@@ -4,7 +4,7 @@ A scenario file names the campaign, its seed, the robot, how many random configu
 sample, the episode timeline, the force steps and the controllers to run with their gains.
 Unknown keys, wrong types, out-of-range values and unknown controllers are refused with a
 :class:`~harness.errors.ScenarioError` naming the file, the key and what is allowed
-(:mod:`harness.campaign.scenario_parser`; :mod:`harness.campaign.loading` reads the files).
+(:mod:`harness.scenario.single_arm`; :mod:`harness.scenario.loader` reads the files).
 ``scenarios/README.md`` documents every key.
 
 A section left at its defaults stays out of the resolved scenario, so that a capability added
@@ -30,9 +30,9 @@ import numpy as np
 
 from controllers import Controller
 from controllers.registry import load_class, resolve
-from harness.campaign.sweep_scenario import Sweep
-from harness.prediction.box import Box
+from harness.numerics.box import Box
 from harness.robot.description import DEFAULT_ROBOT, JointLimits, RobotDescription
+from harness.scenario.sweep import Sweep
 from harness.simulation.plant import IDEAL_PLANT, Plant
 
 AXES = ("x", "y", "z")
@@ -121,7 +121,7 @@ class Forces:
     def vectors(self) -> np.ndarray:
         """The force of each episode of a configuration, in :meth:`steps` order [N], (n, 3)
         (world frame): axis steps, the box's vertices (in
-        :meth:`harness.prediction.box.Box.vertices` order), then the interior forces."""
+        :meth:`harness.numerics.box.Box.vertices` order), then the interior forces."""
         axis_steps = [(axis, magnitude) for axis in self.axes for magnitude in self.magnitudes_n]
         forces = np.zeros((len(axis_steps), 3))
         for i, (axis, magnitude) in enumerate(axis_steps):
@@ -357,5 +357,5 @@ class Scenario:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-# The table that makes a scenario a two-arm one (see harness.campaign.two_arm_scenario).
+# The table that makes a scenario a two-arm one (see harness.scenario.two_arms).
 TWO_ARMS = "two_arms"

@@ -11,7 +11,7 @@ one arm's loss of stiffness made up by the others (``[compensation]``, eq. 23-24
 split as :func:`harness.prediction.chain_laws.split_weights` says), the plant (``[plant]``,
 spelt as a single-arm one's, every arm's; ``beside_ideal`` runs every episode on the ideal
 plant too), the timeline and the criteria. Every key is checked as in
-:mod:`harness.campaign.two_arm_scenario`, whose parser this one extends; every configuration
+:mod:`harness.scenario.two_arms`, whose parser this one extends; every configuration
 is solved when the file is read, so that an unreachable pose or a collision is refused at once,
 naming the key. ``scenarios/README.md`` documents every key.
 """
@@ -24,16 +24,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from harness.campaign import store
-from harness.campaign.scenario import Criteria, Timing
-from harness.campaign.two_arm_scenario import (
-    NONE,
-    RandomConfigurations,
-)
 from harness.robot.chain_configurations import (
     ChainConfiguration,
 )
 from harness.robot.model import RobotDescription
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters
+from harness.scenario.model import Criteria, Timing
+from harness.scenario.two_arms import (
+    NONE,
+    RandomConfigurations,
+)
 from harness.simulation.plant import IDEAL_PLANT, Plant
 
 # The table that makes a scenario an N-arm one.

@@ -1,6 +1,6 @@
 """The two-arm scenario parser: a ``[two_arms]`` scenario file's tables into a
-:class:`~harness.campaign.two_arm_scenario.TwoArmScenario`, every key checked as in the
-single-arm parser it extends (:mod:`harness.campaign.scenario_parser`), every configuration
+:class:`~harness.scenario.two_arms.TwoArmScenario`, every key checked as in the
+single-arm parser it extends (:mod:`harness.scenario.single_arm`), every configuration
 solved by inverse kinematics when the file is read."""
 
 from __future__ import annotations
@@ -14,18 +14,6 @@ import numpy as np
 from controllers import CONTROLLERS, CartesianComputedTorque
 from controllers.base import TASK
 from controllers.registry import builtin_names
-from harness.campaign.scenario import NAME_PATTERN, TWO_ARMS, Criteria, Timing
-from harness.campaign.scenario_parser import ScenarioParser
-from harness.campaign.two_arm_scenario import (
-    COMPENSATION_POINTS,
-    COMPENSATIONS,
-    RANDOM_CONFIGS_STREAM,
-    STANDARD_GRAVITY,
-    Compensation,
-    NamedPose,
-    RandomConfigurations,
-    TwoArmScenario,
-)
 from harness.errors import RobotModelError, ScenarioError
 from harness.robot.closed_chain import (
     ClosedChainChecker,
@@ -35,6 +23,18 @@ from harness.robot.closed_chain import (
     solve_configuration,
 )
 from harness.robot.two_arms import InterfaceGeometry, TwoArmDescription, WeldParameters, load_scene
+from harness.scenario.model import NAME_PATTERN, TWO_ARMS, Criteria, Timing
+from harness.scenario.single_arm import ScenarioParser
+from harness.scenario.two_arms import (
+    COMPENSATION_POINTS,
+    COMPENSATIONS,
+    RANDOM_CONFIGS_STREAM,
+    STANDARD_GRAVITY,
+    Compensation,
+    NamedPose,
+    RandomConfigurations,
+    TwoArmScenario,
+)
 
 _TOP_KEYS = (
     "name",

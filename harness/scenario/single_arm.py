@@ -1,7 +1,7 @@
 """The scenario parser: a scenario file's TOML tables into the dataclasses of
-:mod:`harness.campaign.scenario`, every key checked, every problem one
+:mod:`harness.scenario.model`, every key checked, every problem one
 :class:`~harness.errors.ScenarioError` naming the file and the key (``scenarios/README.md``
-documents them). The two-arm parser extends it (:mod:`harness.campaign.two_arm_scenario`)."""
+documents them). The two-arm parser extends it (:mod:`harness.scenario.two_arms`)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,11 @@ import numpy as np
 from controllers import Controller
 from controllers.base import JOINT, SCALAR, TASK
 from controllers.registry import builtin_names, registered, resolve
-from harness.campaign.scenario import (
+from harness.errors import ControllerClassError, RobotModelError, ScenarioError
+from harness.robot import catalog
+from harness.robot.description import JointLimits, RobotDescription
+from harness.robot.model import load_robot
+from harness.scenario.model import (
     AXES,
     CLASS_KEY,
     FORCE_MAX_DEFAULT,
@@ -30,11 +34,7 @@ from harness.campaign.scenario import (
     Trajectory,
     interior_forces,
 )
-from harness.campaign.sweep_scenario import parse_sweep
-from harness.errors import ControllerClassError, RobotModelError, ScenarioError
-from harness.robot import catalog
-from harness.robot.description import JointLimits, RobotDescription
-from harness.robot.model import load_robot
+from harness.scenario.sweep import parse_sweep
 from harness.simulation.plant import PLANT_KEYS, parse_plant
 
 # A controller's name in the data (file names, columns): a registered name, any other name with

@@ -1,5 +1,5 @@
-"""The parser of N-arm scenarios (:mod:`harness.campaign.arms_scenario`): the two-arm parser's
-checks (:class:`harness.campaign.two_arm_scenario_parser.TwoArmParser`), and the N-arm tables;
+"""The parser of N-arm scenarios (:mod:`harness.scenario.arms`): the two-arm parser's
+checks (:class:`harness.scenario.two_arms_parser.TwoArmParser`), and the N-arm tables;
 every configuration solved when the file is read."""
 
 from __future__ import annotations
@@ -12,22 +12,6 @@ from typing import Any
 import numpy as np
 
 from controllers import CartesianComputedTorque
-from harness.campaign.arms_scenario import (
-    ARMS,
-    MAX_ARMS,
-    ArmsCompensation,
-    ArmSpec,
-    ArmsScenario,
-    NamedObjectPose,
-)
-from harness.campaign.scenario import NAME_PATTERN, Criteria, Timing
-from harness.campaign.two_arm_scenario import (
-    COMPENSATION_POINTS,
-    COMPENSATIONS,
-    RANDOM_CONFIGS_STREAM,
-    RandomConfigurations,
-)
-from harness.campaign.two_arm_scenario_parser import TwoArmParser
 from harness.errors import HarnessError, RobotModelError, ScenarioError
 from harness.prediction.chain_laws import SPLITS
 from harness.robot.chain_configurations import (
@@ -39,6 +23,22 @@ from harness.robot.chain_configurations import (
 )
 from harness.robot.model import load_robot
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters, load_scene
+from harness.scenario.arms import (
+    ARMS,
+    MAX_ARMS,
+    ArmsCompensation,
+    ArmSpec,
+    ArmsScenario,
+    NamedObjectPose,
+)
+from harness.scenario.model import NAME_PATTERN, Criteria, Timing
+from harness.scenario.two_arms import (
+    COMPENSATION_POINTS,
+    COMPENSATIONS,
+    RANDOM_CONFIGS_STREAM,
+    RandomConfigurations,
+)
+from harness.scenario.two_arms_parser import TwoArmParser
 from harness.simulation.chain_plant import check_chain_plant
 from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
 

@@ -1,0 +1,1 @@
+"""Scenarios: the frozen dataclasses a scenario file describes, their validation and the loader."""
