@@ -27,10 +27,10 @@ from harness.prediction.chain_episodes import (
 from harness.prediction.chain_statics import predict_chain_exact
 from harness.robot.chain_configurations import ChainConfiguration, holding_qpos
 from harness.robot.scene import Scene
+from harness.scenario.plant import Plant
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_results import ChainResults, merge_results
 from harness.simulation.lockstep import Timeline
-from harness.simulation.plant import Plant
 
 # The paper's timing (section VI-B): a 1.5 s pause, the load for at least 2 s and until still.
 TIMELINE = Timeline.from_seconds(

@@ -26,10 +26,10 @@ import numpy as np
 
 from harness.robot.model import load_robot
 from harness.scenario.loader import load_scenario
+from harness.scenario.plant import Plant
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.lockstep import Timeline
-from harness.simulation.plant import Plant
 
 # Each effect alone, at the size of the shipped scenarios.
 EFFECTS: dict[str, Plant] = {

@@ -32,9 +32,9 @@ from harness.campaign.shard import timeline_of
 from harness.kinds.registry import load_campaign_scenario
 from harness.robot.chain_configurations import ChainConfiguration
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters, load_scene
+from harness.scenario.plant import Plant
 from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.friction import GAZ2019_COULOMB_NM
-from harness.simulation.plant import Plant
 
 COULOMB = Plant(friction="coulomb", coulomb_nm=GAZ2019_COULOMB_NM)
 

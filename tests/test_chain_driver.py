@@ -27,13 +27,12 @@ from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
 from harness.robot.scene import SceneDescription, load_scene
 from harness.robot.two_arms import load_scene as load_two_arm_scene
+from harness.scenario.plant import ChainPlantError, Plant
 from harness.scenario.two_arms import TwoArmScenario
 from harness.simulation.chain_driver import simulate_chain_episodes
-from harness.simulation.chain_plant import ChainPlantError
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM
 from harness.simulation.lockstep import Status, Timeline
-from harness.simulation.plant import Plant
 from harness.simulation.two_arms import simulate_two_arm_episodes
 from tests.chain_fixtures import scene_of
 

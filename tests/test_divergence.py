@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from controllers import JointComputedTorque
+from harness.scenario.plant import Plant
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Status, Timeline
-from harness.simulation.plant import Plant
 
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 CONFIGS = np.array([READY, [0.5, 0.2, -0.3, -1.8, 0.4, 2.0, -0.5]])

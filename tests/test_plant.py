@@ -17,10 +17,11 @@ from harness.prediction.linear import predict_deviation
 from harness.robot.kinematics import BatchKinematics, KinematicsReader
 from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
+from harness.scenario.plant import Plant
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.friction import GAZ2019_COULOMB_NM, coulomb_kernel, gaz2019_torque
 from harness.simulation.lockstep import Status, Timeline
-from harness.simulation.plant import Plant, plant_model
+from harness.simulation.plant import plant_model
 from harness.simulation.plant_loop import EpisodeNoise
 from harness.simulation.settling import window_drift
 from tests.conftest import random_configurations

@@ -39,10 +39,10 @@ from harness.prediction.chain_episodes import (
 from harness.robot.chain_configurations import holding_qpos
 from harness.robot.scene import Scene, SceneDescription, load_scene
 from harness.scenario.arms import IDEAL, ArmsScenario
+from harness.scenario.plant import Plant
 from harness.simulation.chain_driver import simulate_chain_episodes
 from harness.simulation.chain_results import ChainResults, merge_results
 from harness.simulation.lockstep import Status, Timeline
-from harness.simulation.plant import Plant
 
 # The noise of a noisy plant is drawn from this stream of the scenario's seed, then the episode id.
 PLANT_NOISE_STREAM = 3

@@ -30,9 +30,9 @@ from harness.prediction.pinocchio_kinematics import PinocchioKinematics
 from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
 from harness.scenario.model import Criteria, Scenario, Timing
+from harness.scenario.plant import PLANT_NOISE_STREAM
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import LOOP_PARTS, SETTLE_CHECK_PERIOD, Status, Timeline
-from harness.simulation.plant import PLANT_NOISE_STREAM
 from harness.stopwatch import Stopwatch
 
 

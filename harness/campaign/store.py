@@ -31,6 +31,10 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
+# The kinds' names, which the manifests and summaries carry (store's own vocabulary).
+from harness.scenario.names import ARMS_KIND as ARMS_KIND
+from harness.scenario.names import TWO_ARM_KIND as TWO_ARM_KIND
+
 MANIFEST = "manifest.json"
 CONFIGS = "configs.parquet"
 EPISODES = "episodes"
@@ -39,9 +43,6 @@ PROFILE = "profile.parquet"
 SUMMARY = "summary.json"
 POLYTOPES = "polytopes.parquet"
 TABLE1 = "table1.parquet"
-# The "kind" that a two-arm campaign's manifest scenario and summary carry.
-TWO_ARM_KIND = "two_arms"
-ARMS_KIND = "arms"  # N arms holding one object (harness.scenario.arms)
 
 
 def _umask() -> int:

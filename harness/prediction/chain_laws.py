@@ -62,8 +62,7 @@ import numpy as np
 from harness.numerics.box import Box
 from harness.prediction.compliance_polytopes import combined_compliance
 from harness.prediction.polytopes import Zonotopes, zonotopes
-
-SPLITS = ("stiffness", "equal")
+from harness.scenario.arms import SPLITS
 
 
 def cross_matrix(r: np.ndarray) -> np.ndarray:

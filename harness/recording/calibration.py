@@ -41,8 +41,8 @@ from harness.errors import RecordingError
 from harness.prediction.linear import predict_deviation
 from harness.recording.kind import RecordingPlan, prediction_scenario, replay
 from harness.recording.measurement import OK
+from harness.scenario.plant import Plant
 from harness.simulation.friction import GAZ2019_COULOMB_NM
-from harness.simulation.plant import Plant
 
 SECANT_STEPS = 8  # Gauss-Newton steps at most before the grid and Brent take over
 GRID = (0.0, 0.125, 0.25, 0.5, 1.0)  # fractions of max_scale: the fallback's coarse bracket

@@ -27,7 +27,7 @@ from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
 from harness.scenario.loader import load_scenario, parse_robot_sections, read_toml
 from harness.scenario.model import ControllerSpec
-from harness.simulation.plant import IDEAL_PLANT, Plant, parse_plant
+from harness.scenario.plant import IDEAL_PLANT, Plant, parse_plant
 
 _TOP = (
     "name",

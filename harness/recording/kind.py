@@ -50,7 +50,7 @@ from harness.recording.segmentation import SEGMENTATION, Step, departure, find_s
 from harness.recording.twin import TwinResults, TwinSteps, simulate_twin
 from harness.robot.model import Robot, load_robot
 from harness.scenario.model import AXES, Scenario, Timing
-from harness.simulation.plant import Plant
+from harness.scenario.plant import Plant
 
 KIND = "recording"
 SHARD = "recording"

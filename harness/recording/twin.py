@@ -22,9 +22,9 @@ import numpy as np
 
 from controllers import Controller
 from harness.robot.model import Robot
+from harness.scenario.plant import PLANT_NOISE_STREAM, Plant
 from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import Status, Timeline
-from harness.simulation.plant import PLANT_NOISE_STREAM, Plant
 
 HOLD_S = 0.1  # [s] at rest before the force
 SETTLE_WINDOW_S = 0.1  # [s] the window over which the twin's tool must be still

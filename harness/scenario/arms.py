@@ -23,18 +23,18 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from harness.campaign import store
 from harness.robot.chain_configurations import (
     ChainConfiguration,
 )
 from harness.robot.model import RobotDescription
 from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldParameters
 from harness.scenario.model import Criteria, Timing
+from harness.scenario.names import ARMS_KIND
+from harness.scenario.plant import IDEAL_PLANT, Plant
 from harness.scenario.two_arms import (
     NONE,
     RandomConfigurations,
 )
-from harness.simulation.plant import IDEAL_PLANT, Plant
 
 # The table that makes a scenario an N-arm one.
 ARMS = "arms"
@@ -42,6 +42,8 @@ ARMS = "arms"
 IDEAL = "ideal"
 SCENARIO_PLANT = "scenario"
 MAX_ARMS = 8  # a bound on what can be meant: the scene's weld count, the report's columns
+# How the other arms share one arm's loss of stiffness (harness.prediction.chain_laws.split_weights).
+SPLITS = ("stiffness", "equal")
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ class ArmsCompensation:
         to: its gain after the loss [1/s²].
         variants: the forms, ``paper`` (position blocks at the tool points) and/or ``adjoint``
             (6-D stiffnesses at the hook).
-        splits: how the others share the loss, each of :data:`~harness.prediction.chain_laws.SPLITS`.
+        splits: how the others share the loss, each of :data:`SPLITS`.
         at: where the apparent masses and lever arms are evaluated, ``q_star`` and/or
             ``loaded`` (where the reference tuple settles under the load).
     """
@@ -232,7 +234,7 @@ class ArmsScenario:
     def resolved(self) -> dict[str, Any]:
         """Every setting in force (JSON-ready); the solved configurations are not settings."""
         out: dict[str, Any] = {
-            "kind": store.ARMS_KIND,
+            "kind": ARMS_KIND,
             "name": self.name,
             "seed": self.seed,
             "robot": self.robot.resolved(),

@@ -13,7 +13,6 @@ import numpy as np
 
 from controllers import CartesianComputedTorque
 from harness.errors import HarnessError, RobotModelError, ScenarioError
-from harness.prediction.chain_laws import SPLITS
 from harness.robot.chain_configurations import (
     ChainChecker,
     ChainConfiguration,
@@ -26,12 +25,14 @@ from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldPa
 from harness.scenario.arms import (
     ARMS,
     MAX_ARMS,
+    SPLITS,
     ArmsCompensation,
     ArmSpec,
     ArmsScenario,
     NamedObjectPose,
 )
 from harness.scenario.model import NAME_PATTERN, Criteria, Timing
+from harness.scenario.plant import PLANT_KEYS, Plant, check_chain_plant, parse_plant
 from harness.scenario.two_arms import (
     COMPENSATION_POINTS,
     COMPENSATIONS,
@@ -39,8 +40,6 @@ from harness.scenario.two_arms import (
     RandomConfigurations,
 )
 from harness.scenario.two_arms_parser import TwoArmParser
-from harness.simulation.chain_plant import check_chain_plant
-from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
 
 _TOP_KEYS = (
     "name",

@@ -18,8 +18,8 @@ from harness.scenario.model import (
     ControllerSpec,
     Scenario,
 )
+from harness.scenario.plant import PLANT_KEYS, Plant, parse_plant
 from harness.scenario.single_arm import ScenarioParser
-from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
 
 
 def load_scenario(path: str | Path) -> Scenario:

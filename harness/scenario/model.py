@@ -14,7 +14,7 @@ Beyond the random campaign: ``[sampling] configurations`` and ``repetitions`` gi
 configurations, each repeated; ``[trajectory]`` makes every episode start elsewhere (the
 paper's Table I protocol starts at the middle of the joint ranges) and move to its
 configuration first; ``[plant]`` makes the simulated robot differ from the model
-(:mod:`harness.simulation.plant`); ``[sweep]`` runs the scenario once per value of plant keys
+(:mod:`harness.scenario.plant`); ``[sweep]`` runs the scenario once per value of plant keys
 (:mod:`harness.campaign.sweep`).
 """
 
@@ -32,8 +32,8 @@ from controllers import Controller
 from controllers.registry import load_class, resolve
 from harness.numerics.box import Box
 from harness.robot.description import DEFAULT_ROBOT, JointLimits, RobotDescription
+from harness.scenario.plant import IDEAL_PLANT, Plant
 from harness.scenario.sweep import Sweep
-from harness.simulation.plant import IDEAL_PLANT, Plant
 
 AXES = ("x", "y", "z")
 ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints", "base_pose")

@@ -34,8 +34,8 @@ from harness.scenario.model import (
     Trajectory,
     interior_forces,
 )
+from harness.scenario.plant import PLANT_KEYS, parse_plant
 from harness.scenario.sweep import parse_sweep
-from harness.simulation.plant import PLANT_KEYS, parse_plant
 
 # A controller's name in the data (file names, columns): a registered name, any other name with
 # its ``class``, or an import path itself.

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
+from harness.scenario.plant import PLANT_KEYS, Plant, parse_plant
 
 _PREFIX = "plant."
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.+-]")

@@ -20,13 +20,13 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from harness.campaign import store
 from harness.robot.closed_chain import (
     ClosedChainConfiguration,
 )
 from harness.robot.description import RobotDescription
 from harness.robot.two_arms import TwoArmDescription
 from harness.scenario.model import TWO_ARMS, Criteria, Timing
+from harness.scenario.names import TWO_ARM_KIND
 
 STANDARD_GRAVITY = 9.81  # [m/s²], MuJoCo's default gravity, for a load given as a mass
 COMPENSATIONS = ("paper", "adjoint")
@@ -182,7 +182,7 @@ class TwoArmScenario:
     def resolved(self) -> dict[str, Any]:
         """Every setting in force (JSON-ready); the solved configurations are not settings."""
         out: dict[str, Any] = {
-            "kind": store.TWO_ARM_KIND,
+            "kind": TWO_ARM_KIND,
             "name": self.name,
             "seed": self.seed,
             "robot": self.robot.resolved(),

@@ -55,10 +55,11 @@ from harness.robot.kinematics import BatchKinematics, KinematicsReader, rotation
 from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
 from harness.robot.scene import OBJECT, Scene, end_site
+from harness.scenario.plant import Plant
 from harness.simulation.chain_plant import ChainPlant, chain_plant_model
 from harness.simulation.chain_results import ChainResults
 from harness.simulation.lockstep import Status, Timeline, run_lockstep, step_batch
-from harness.simulation.plant import Plant, plant_model
+from harness.simulation.plant import plant_model
 from harness.simulation.plant_loop import PlantLoop
 from harness.simulation.trajectory import JointMove
 

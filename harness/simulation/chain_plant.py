@@ -3,7 +3,7 @@
 One arm alone is :class:`~harness.simulation.plant_loop.PlantLoop`'s. In a closed chain the arms
 share one MuJoCo model and one step, so the effects are split: what acts on an arm's torques
 (the delay line, bias and noise) and on its joints (friction) is computed arm by arm on its own
-dofs, each arm from its own :class:`~harness.simulation.plant.Plant`; the physics substeps are
+dofs, each arm from its own :class:`~harness.scenario.plant.Plant`; the physics substeps are
 the scene's (every arm's plant must give the same number).
 
 **Dry friction in a closed chain.** The exact box problem of :mod:`harness.simulation.friction`
@@ -17,10 +17,10 @@ the welds; while the chain moves, friction lags the weld by one step (1 ms, agai
 of tens of milliseconds). A test checks the physical consequence: from rest, friction makes the
 hook's static deviation under a load step smaller than the ideal plant's, never larger.
 
-What a closed chain's plant does not have yet (each refused by :func:`check_chain_plant` in one
-line): effects on what the controller measures (joint noise, a velocity filter) or on its
-model (armature, payload, mass errors), which the single arm's loop evaluates on its own
-rigid-body model of the arm.
+What a closed chain's plant does not have yet (each refused by
+:func:`harness.scenario.plant.check_chain_plant` in one line): effects on what the controller
+measures (joint noise, a velocity filter) or on its model (armature, payload, mass errors),
+which the single arm's loop evaluates on its own rigid-body model of the arm.
 """
 
 from __future__ import annotations
@@ -32,49 +32,10 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from harness.errors import HarnessError
 from harness.robot.scene import Scene
+from harness.scenario.plant import Plant, check_chain_plant
 from harness.simulation.friction import GAZ2019_PHI, coulomb_kernel, sigmoid_kernel
-from harness.simulation.plant import Plant
 from harness.simulation.plant_loop import EpisodeNoise
-
-# The [plant] keys a closed chain's arms may set.
-CHAIN_PLANT_KEYS = (
-    "friction",
-    "coulomb_nm",
-    "viscous_nms",
-    "friction_scale",
-    "torque_noise_nm",
-    "torque_bias_nm",
-    "control_delay_steps",
-    "physics_substeps",
-    "joint_limits",
-)
-
-
-class ChainPlantError(HarnessError):
-    """A plant a scene of several arms cannot run yet: the message names the arm and the key."""
-
-
-def check_chain_plant(plants: Sequence[Plant]) -> None:
-    """Refuse what a closed chain's plant does not have (see the module), and substeps that
-    differ between arms.
-
-    Raises:
-        ChainPlantError: naming the arm (``arms[i].plant.<key>``) and why.
-    """
-    for i, plant in enumerate(plants):
-        for key in plant.resolved():
-            if key not in CHAIN_PLANT_KEYS:
-                raise ChainPlantError(
-                    f"arms[{i}].plant.{key}: not available for arms holding an object yet "
-                    f"(available: {', '.join(CHAIN_PLANT_KEYS)})"
-                )
-    substeps = {plant.physics_substeps for plant in plants}
-    if len(substeps) > 1:
-        raise ChainPlantError(
-            f"arms[*].plant.physics_substeps: the arms share one physics step, got {sorted(substeps)}"
-        )
 
 
 def chain_plant_model(model: mujoco.MjModel, scene: Scene, plants: tuple[Plant, ...]) -> mujoco.MjModel:

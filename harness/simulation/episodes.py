@@ -30,8 +30,9 @@ from harness.numerics.small_linalg import jit
 from harness.robot.kinematics import KinematicsReader, rotation_log
 from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
+from harness.scenario.plant import Plant
 from harness.simulation.lockstep import EpisodeResults, Timeline, run_lockstep, shared_batch, step_batch
-from harness.simulation.plant import Plant, plant_model
+from harness.simulation.plant import plant_model
 from harness.simulation.plant_loop import PlantLoop
 from harness.simulation.trajectory import JointMove
 from harness.stopwatch import Stopwatch

@@ -35,8 +35,8 @@ import numpy as np
 from harness.robot.kinematics import NEEDS, BatchKinematics
 from harness.robot.model import TCP_SITE
 from harness.robot.rigid_body import RigidBodyModel
+from harness.scenario.plant import Plant
 from harness.simulation.friction import GAZ2019_PHI, coulomb_kernel, sigmoid_kernel
-from harness.simulation.plant import Plant
 
 NOISE_BLOCK = 250  # control steps of noise drawn at once per episode
 
