@@ -59,6 +59,10 @@ def _short_three_arms() -> dict[str, Any]:
             "configurations[0].object_pose",
         ),
         (lambda d: d.update(arms=d["arms"][:1]), "arms"),
+        (lambda d: d.update(limit_margin=-0.1), "limit_margin"),
+        (lambda d: d.update(object={"size_m": [0.3, -0.1, 0.06]}), "object.size_m"),
+        (lambda d: d["compensation"].pop("to"), "compensation.to"),
+        (lambda d: d["gains"].update(tuples=[[500] * 3, [500] * 3]), "gains.tuples"),
     ],
 )
 def test_a_bad_key_is_refused_in_one_line_naming_it(tmp_path: Path, change, key: str):

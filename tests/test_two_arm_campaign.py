@@ -264,6 +264,20 @@ def test_an_arm_arm_collision_is_refused(tmp_path, capsys):
         ("mass_kg = 2.0", "mass_kg = 2.0\nwrench = [0, 0, -1, 0, 0, 0]", "load", "either mass_kg"),
         ('at = ["loaded"]', 'at = ["later"]', "compensation.at", "q_star"),
         ("hold = 1.0", "hold = 1.0\nkd = 3", "timing.kd", "allowed here"),
+        ("size_m = [0.3, 0.06, 0.06]", "size_m = [0.3, 0.0, 0.06]", "interface.size_m", "3 lengths > 0 [m]"),
+        ("mass_kg = 0.5", "mass_kg = 0.5\nhook_m = [0, 0]", "interface.hook_m", "a list of 3 numbers"),
+        ("center_pose = [0.0, 0.0, 0.45, 0.0, 0.0, 0.0]\n", "", "random.center_pose", "is required"),
+        ("n_configs = 1", "n_configs = 2\nmax_tries = 1", "random.max_tries", "must be >= 2"),
+        ("[load]", "[weld]\nsolimp = [0.9, 0.9]\n\n[load]", "weld.solimp", "a list of 5 numbers"),
+        (
+            "pairs = [[500, 500], [250, 500]]",
+            "pairs = [[500, 500], [500, 500]]",
+            "gains.pairs",
+            "repeat a pair",
+        ),
+        ("reference = [500, 500]", "reference = [500, 0]", "compensation.reference", "two gains > 0"),
+        ("mass_kg = 2.0", "mass_kg = -2.0", "load.mass_kg", "must be > 0 [kg], got -2.0"),
+        ("hold = 1.0", "hold = true", "timing.hold", "must be a number [s], got True"),
     ],
 )
 def test_bad_two_arm_scenarios_are_refused_naming_the_key(tmp_path, capsys, old, new, key, says):

@@ -5,7 +5,6 @@ every configuration solved when the file is read."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +30,6 @@ from harness.scenario.arms import (
     ArmsScenario,
     NamedObjectPose,
 )
-from harness.scenario.model import NAME_PATTERN, Criteria, Timing
 from harness.scenario.plant import PLANT_KEYS, Plant, check_chain_plant, parse_plant
 from harness.scenario.two_arms import (
     COMPENSATION_POINTS,
@@ -39,7 +37,8 @@ from harness.scenario.two_arms import (
     RANDOM_CONFIGS_STREAM,
     RandomConfigurations,
 )
-from harness.scenario.two_arms_parser import TwoArmParser
+from harness.scenario.two_arms_parser import GAIN, INTERFACE, LIMIT_MARGIN, REFERENCE, WELD, TwoArmParser
+from harness.scenario.validator import Key, Spec, is_number
 
 _TOP_KEYS = (
     "name",
@@ -61,6 +60,9 @@ _TOP_KEYS = (
 )
 _ARM_KEYS = ("robot", "base_pose", "grasp", "controller", "q_preferred")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints")
+# The object: the two-arm interface's keys but its tool frames (each arm's grasp).
+OBJECT: Spec = {key: INTERFACE[key] for key in ("mass_kg", "size_m", "hook_m")}
+ARM = Key("integer", minimum=1, required=True)
 
 
 def is_arms_document(data: dict[str, Any]) -> bool:
@@ -89,20 +91,8 @@ class _ArmsParser(TwoArmParser):
         return ScenarioError(self.path, f"{self.prefix}.{key}" if self.prefix else key, problem)
 
     def scenario(self, data: dict[str, Any]) -> ArmsScenario:  # type: ignore[override]
-        self.only(data, "", _TOP_KEYS)
-        name = data.get("name")
-        if not isinstance(name, str) or not NAME_PATTERN.match(name):
-            raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
-        description = data.get("description", "")
-        if not isinstance(description, str):
-            raise self.error("description", f"must be a string, got {description!r}")
-        seed = self.integer(data, "seed", "seed", minimum=0)
-        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
-        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
-        if criteria.settle_window >= timing.force:
-            raise self.error(
-                "criteria.settle_window", f"must be shorter than the load step ({timing.force:g} s)"
-            )
+        name, description, seed = self.header(data, _TOP_KEYS)
+        timing, criteria = self.timeline(data, "load step")
         tables = data[ARMS]
         if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
             raise self.error(ARMS, "must be [[arms]] tables")
@@ -111,8 +101,8 @@ class _ArmsParser(TwoArmParser):
                 ARMS, f"must be 2 to {MAX_ARMS} [[arms]] tables (one arm is a [robot]), got {len(tables)}"
             )
         arms = tuple(_ArmsParser(self.path, f"{ARMS}[{i}]").arm(t) for i, t in enumerate(tables))
-        shared_object = self.shared_object(self.table(data, "object", ("mass_kg", "size_m", "hook_m")))
-        two_arm_weld = self.weld(self.table(data, "weld", ("solref", "solimp")))
+        shared_object = SharedObject(**self.section(data, "object", OBJECT))
+        two_arm_weld = self.weld(self.section(data, "weld", WELD))
         weld = WeldParameters(two_arm_weld.solref, two_arm_weld.solimp)
         description_scene = SceneDescription(
             arms=tuple(SceneArm(a.robot, a.grasp) for a in arms), shared_object=shared_object, weld=weld
@@ -133,9 +123,7 @@ class _ArmsParser(TwoArmParser):
             )
             for a, m in zip(arms, scene.arms, strict=True)
         )
-        limit_margin = self.number(data, "limit_margin", "limit_margin", 0.1, positive=False)
-        if limit_margin < 0:
-            raise self.error("limit_margin", f"must be >= 0 [rad], got {limit_margin!r}")
+        limit_margin = self.get(data, "limit_margin", "limit_margin", LIMIT_MARGIN)
         named = self.named_poses(data.get("configurations"))
         random = self.random(data)
         if not named and random is None:
@@ -204,24 +192,10 @@ class _ArmsParser(TwoArmParser):
         q_preferred: tuple[float, ...] = ()
         if "q_preferred" in table:
             value = table["q_preferred"]
-            if not isinstance(value, list) or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
-            ):
+            if not isinstance(value, list) or not all(is_number(v) for v in value):
                 raise self.error("q_preferred", f"must be a list of numbers [rad], got {value!r}")
             q_preferred = tuple(float(v) for v in value)
         return ArmSpec(robot, grasp, controller, gains, q_preferred)
-
-    def shared_object(self, data: dict[str, Any]) -> SharedObject:
-        d = SharedObject()
-        size = self.numbers(data, "size_m", "object.size_m", 3, list(d.size_m))
-        if min(size) <= 0:
-            raise self.error("object.size_m", f"must be 3 lengths > 0 [m], got {list(size)}")
-        hook = self.numbers(data, "hook_m", "object.hook_m", 3, list(d.hook_m))
-        return SharedObject(
-            mass_kg=self.number(data, "mass_kg", "object.mass_kg", d.mass_kg),
-            size_m=(size[0], size[1], size[2]),
-            hook_m=(hook[0], hook[1], hook[2]),
-        )
 
     def named_poses(self, tables: Any) -> tuple[NamedObjectPose, ...]:
         if tables is None:
@@ -241,36 +215,21 @@ class _ArmsParser(TwoArmParser):
         return tuple(out)
 
     def gain_tuples(self, table: dict[str, Any], r: int) -> tuple[tuple[float, ...], ...]:
-        tuples = table.get("tuples")
-        if (
-            not isinstance(tuples, list)
-            or not tuples
-            or any(
-                not isinstance(t, list)
-                or len(t) != r
-                or any(
-                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
-                    for v in t
-                )
-                for t in tuples
-            )
-        ):
-            raise self.error(
-                "gains.tuples", f"must be a non-empty list of gain tuples, {r} gains > 0 each, got {tuples!r}"
-            )
-        out = tuple(tuple(float(v) for v in t) for t in tuples)
-        if len(set(out)) != len(out):
-            raise self.error("gains.tuples", "must not repeat a tuple")
-        return out
+        return self.gain_lists(
+            table.get("tuples"), "gains.tuples", r, f"gain tuples, {r} gains > 0 each", "tuple"
+        )
 
     def arms_compensation(self, table: dict[str, Any], r: int) -> ArmsCompensation:
-        reference = self.numbers(table, "reference", "compensation.reference", r)
-        if min(reference) <= 0:
-            raise self.error("compensation.reference", f"must be {r} gains > 0, got {list(reference)}")
-        arm = self.integer(table, "arm", "compensation.arm", minimum=1)
+        reference = self.get(
+            table,
+            "reference",
+            "compensation.reference",
+            dataclasses.replace(REFERENCE, length=r, wrong=f"must be {r} gains > 0, got {{value!r}}"),
+        )
+        arm = self.get(table, "arm", "compensation.arm", ARM)
         if arm > r:
             raise self.error("compensation.arm", f"must be an arm's number, 1 to {r}, got {arm}")
-        to = self.number(table, "to", "compensation.to", 0.0)
+        to = self.get(table, "to", "compensation.to", GAIN)
 
         def choices(key: str, allowed: tuple[str, ...], default: list[str]) -> tuple[str, ...]:
             value = table.get(key, default)

@@ -5,7 +5,6 @@ documents them). The two-arm parser extends it (:mod:`harness.scenario.two_arms`
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from harness.errors import ControllerClassError, RobotModelError, ScenarioError
 from harness.robot import catalog
 from harness.robot.description import JointLimits, RobotDescription
 from harness.robot.model import load_robot
+from harness.scenario import validator
 from harness.scenario.model import (
     AXES,
     CLASS_KEY,
@@ -36,10 +36,62 @@ from harness.scenario.model import (
 )
 from harness.scenario.plant import PLANT_KEYS, parse_plant
 from harness.scenario.sweep import parse_sweep
+from harness.scenario.validator import Key, Spec, is_number
 
 # A controller's name in the data (file names, columns): a registered name, any other name with
 # its ``class``, or an import path itself.
 _CONTROLLER_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.:-]*$")
+
+TOP_KEYS = (
+    "name",
+    "seed",
+    "description",
+    "robot",
+    "sampling",
+    "timing",
+    "forces",
+    "criteria",
+    "controllers",
+    "trajectory",
+    "plant",
+    "sweep",
+)
+SEED = Key("integer", minimum=0, required=True)
+DESCRIPTION = Key("string", "")
+# Every scenario's timeline and exclusion criteria (the defaults are the dataclasses').
+TIMING: Spec = {
+    "dt": Key("number", Timing.dt, minimum=0.0, strict=True, unit="s"),
+    "hold": Key("number", Timing.hold, minimum=0.0, strict=True, unit="s"),
+    "force": Key("number", Timing.force, minimum=0.0, strict=True, unit="s"),
+    "release": Key("number", Timing.release, minimum=0.0, strict=True, unit="s"),
+    "record_rate_hz": Key("number", Timing.record_rate_hz, minimum=0.0, strict=True, unit="Hz"),
+    "force_max": Key("number", FORCE_MAX_DEFAULT, minimum=0.0, strict=True, unit="s"),
+}
+CRITERIA: Spec = {
+    "settle_window": Key("number", Criteria.settle_window, minimum=0.0, strict=True, unit="s"),
+    "settle_tol": Key("number", Criteria.settle_tol, minimum=0.0, strict=True, unit="m"),
+    "max_joint_speed": Key("number", Criteria.max_joint_speed, minimum=0.0, strict=True, unit="rad/s"),
+    "settle_tol_rad": Key("optional", None, minimum=0.0, strict=True, unit="rad or m"),
+}
+SAMPLING_KEYS = ("n_configs", "configurations", "repetitions")
+N_CONFIGS = Key("integer", minimum=1, required=True)
+REPETITIONS = Key("integer", 1, minimum=1)
+FORCES_KEYS = ("magnitudes_n", "axes", "box_n", "box_interior", "box_inside_tol")
+BOX_N = Key(
+    "vector",
+    length=3,
+    minimum=0.0,
+    strict=True,
+    unit="N",
+    wrong="must be 3 numbers > 0, the box's half-widths [N], got {value!r}",
+)
+BOX_INTERIOR = Key("integer", 0, minimum=0)
+BOX_INSIDE_TOL = Key("number", Forces.box_inside_tol, minimum=0.0, strict=True, unit="m")
+DURATION = Key("number", minimum=0.0, strict=True, unit="s")
+ROBOT_STRING = Key("string")
+LOCKED_VALUE = Key("number", unit="rad or m")
+POSE = Key("vector", length=6, wrong="must be 6 numbers: x, y, z [m], roll, pitch, yaw [rad]")
+BASE_POSE = Key("vector", (0.0,) * 6, length=6, wrong=POSE.wrong)
 
 
 class ScenarioParser:
@@ -51,72 +103,46 @@ class ScenarioParser:
     def error(self, key: str, problem: str) -> ScenarioError:
         return ScenarioError(self.path, key, problem)
 
-    def table(self, data: dict[str, Any], key: str, allowed: tuple[str, ...]) -> dict[str, Any]:
-        value = data.get(key.rsplit(".", 1)[-1], {})
-        if not isinstance(value, dict):
-            raise self.error(key, f"must be a table, got {type(value).__name__}")
-        self.only(value, key, allowed)
-        return value
+    def table(self, data: dict[str, Any], key: str, allowed: tuple[str, ...] | Spec) -> dict[str, Any]:
+        """The table ``key`` of ``data`` ({} when absent), with no key outside ``allowed``."""
+        return validator.table(data, key, allowed, self.error)
 
     def only(self, data: dict[str, Any], prefix: str, allowed: tuple[str, ...]) -> None:
-        for key in data:
-            if key not in allowed:
-                full = f"{prefix}.{key}" if prefix else key
-                raise self.error(full, f"unknown key; allowed here: {', '.join(allowed)}")
+        """Refuse a key of ``data`` outside ``allowed``."""
+        validator.only(data, prefix, allowed, self.error)
 
-    def number(
-        self, data: dict[str, Any], key: str, full: str, default: float, *, positive: bool = True
-    ) -> float:
-        value = data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise self.error(full, f"must be a number, got {value!r}")
-        if positive and value <= 0:
-            raise self.error(full, f"must be > 0, got {value!r}")
-        return float(value)
+    def get(self, data: dict[str, Any], key: str, full: str, spec: Key) -> Any:
+        """The value of ``key`` checked by ``spec`` (see :func:`harness.scenario.validator.get`)."""
+        return validator.get(data, key, full, spec, self.error)
 
-    def integer(self, data: dict[str, Any], key: str, full: str, *, minimum: int) -> int:
-        if key not in data:
-            raise self.error(full, "is required")
-        value = data[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(full, f"must be an integer, got {value!r}")
-        if value < minimum:
-            raise self.error(full, f"must be >= {minimum}, got {value!r}")
-        return value
-
-    def scenario(self, data: dict[str, Any]) -> Scenario:
-        self.only(
-            data,
-            "",
-            (
-                "name",
-                "seed",
-                "description",
-                "robot",
-                "sampling",
-                "timing",
-                "forces",
-                "criteria",
-                "controllers",
-                "trajectory",
-                "plant",
-                "sweep",
-            ),
-        )
+    def header(self, data: dict[str, Any], top_keys: tuple[str, ...]) -> tuple[str, str, int]:
+        """A scenario's own keys, the same for every kind: no key outside ``top_keys``, and its
+        name, description and seed."""
+        self.only(data, "", top_keys)
         name = data.get("name")
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
-        description = data.get("description", "")
-        if not isinstance(description, str):
-            raise self.error("description", f"must be a string, got {description!r}")
-        seed = self.integer(data, "seed", "seed", minimum=0)
-        sampling = self.table(data, "sampling", ("n_configs", "configurations", "repetitions"))
-        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
-        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
+        return (
+            name,
+            self.get(data, "description", "description", DESCRIPTION),
+            self.get(data, "seed", "seed", SEED),
+        )
+
+    def timeline(self, data: dict[str, Any], step: str) -> tuple[Timing, Criteria]:
+        """``[timing]`` and ``[criteria]``, the settling window shorter than the ``step`` (the
+        force or the load step)."""
+        timing = self.timing(self.table(data, "timing", TIMING))
+        criteria = self.criteria(self.table(data, "criteria", CRITERIA))
         if criteria.settle_window >= timing.force:
             raise self.error(
-                "criteria.settle_window", f"must be shorter than the force step ({timing.force:g} s)"
+                "criteria.settle_window", f"must be shorter than the {step} ({timing.force:g} s)"
             )
+        return timing, criteria
+
+    def scenario(self, data: dict[str, Any]) -> Scenario:
+        name, description, seed = self.header(data, TOP_KEYS)
+        sampling = self.table(data, "sampling", SAMPLING_KEYS)
+        timing, criteria = self.timeline(data, "force step")
         robot = self.robot(self.table(data, "robot", ROBOT_KEYS))
         try:
             arm = load_robot(robot)
@@ -125,7 +151,7 @@ class ScenarioParser:
             raise self.error(f"robot.{exc.key}" if exc.key else "robot", str(exc)) from None
         configurations, repetitions = self.configurations(sampling, arm.nv, arm.q_lower, arm.q_upper)
         if configurations is None:
-            n_configs = self.integer(sampling, "n_configs", "sampling.n_configs", minimum=1)
+            n_configs = self.get(sampling, "n_configs", "sampling.n_configs", N_CONFIGS)
         else:
             n_configs = len(configurations) * repetitions
         trajectory = None
@@ -147,12 +173,7 @@ class ScenarioParser:
             seed=seed,
             n_configs=n_configs,
             timing=timing,
-            forces=self.forces(
-                self.table(
-                    data, "forces", ("magnitudes_n", "axes", "box_n", "box_interior", "box_inside_tol")
-                ),
-                seed,
-            ),
+            forces=self.forces(self.table(data, "forces", FORCES_KEYS), seed),
             criteria=criteria,
             controllers=controllers,
             description=description,
@@ -182,22 +203,12 @@ class ScenarioParser:
         configurations = []
         for i, q in enumerate(value):
             full = f"sampling.configurations[{i}]"
-            if (
-                not isinstance(q, list)
-                or len(q) != nv
-                or any(
-                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in q
-                )
-            ):
+            if not isinstance(q, list) or len(q) != nv or not all(is_number(v) for v in q):
                 raise self.error(full, f"must be {nv} numbers [rad], got {q!r}")
             if np.any(np.asarray(q) < q_lower) or np.any(np.asarray(q) > q_upper):
                 raise self.error(full, "is outside the joint limits")
             configurations.append(tuple(float(v) for v in q))
-        repetitions = (
-            self.integer(sampling, "repetitions", "sampling.repetitions", minimum=1)
-            if "repetitions" in sampling
-            else 1
-        )
+        repetitions = self.get(sampling, "repetitions", "sampling.repetitions", REPETITIONS)
         return tuple(configurations), repetitions
 
     def trajectory(
@@ -205,12 +216,10 @@ class ScenarioParser:
     ) -> Trajectory:
         if "duration" not in data:
             raise self.error("trajectory.duration", "is required: the move's duration [s]")
-        duration = self.number(data, "duration", "trajectory.duration", 0.0)
+        duration = self.get(data, "duration", "trajectory.duration", DURATION)
         start = data.get("start", MID_RANGE)
         if isinstance(start, list):
-            if len(start) != nv or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in start
-            ):
+            if len(start) != nv or not all(is_number(v) for v in start):
                 raise self.error(
                     "trajectory.start", f"must be '{MID_RANGE}' or {nv} numbers [rad], got {start!r}"
                 )
@@ -233,27 +242,15 @@ class ScenarioParser:
         if "model" in data and "urdf" in data:
             raise self.error("robot", "give either 'model' (a shipped robot) or 'urdf' (your own), not both")
         for key in ("model", "urdf", "srdf", "tcp_frame"):
-            if key in data and not isinstance(data[key], str):
-                raise self.error(f"robot.{key}", f"must be a string, got {data[key]!r}")
+            self.get(data, key, f"robot.{key}", ROBOT_STRING)
         if "srdf" in data and "urdf" not in data:
             raise self.error("robot.srdf", "goes with 'urdf': a shipped robot has its own SRDF")
         locked = data.get("locked_joints", {})
         if not isinstance(locked, dict):
             raise self.error("robot.locked_joints", "must be a table of joint = value [rad or m]")
-        for joint, value in locked.items():
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise self.error(
-                    f"robot.locked_joints.{joint}", f"must be a number [rad or m], got {value!r}"
-                )
-        pose = data.get("base_pose", [0.0] * 6)
-        if (
-            not isinstance(pose, list)
-            or len(pose) != 6
-            or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in pose
-            )
-        ):
-            raise self.error("robot.base_pose", "must be 6 numbers: x, y, z [m], roll, pitch, yaw [rad]")
+        for joint in locked:
+            self.get(locked, joint, f"robot.locked_joints.{joint}", LOCKED_VALUE)
+        pose = self.get(data, "base_pose", "robot.base_pose", BASE_POSE)
         locked_values = {str(k): float(v) for k, v in locked.items()}
         if "urdf" not in data:
             model = data.get("model", catalog.DEFAULT_MODEL)
@@ -284,18 +281,13 @@ class ScenarioParser:
         )
 
     def timing(self, data: dict[str, Any]) -> Timing:
-        defaults = Timing()
-        values: dict[str, Any] = {
-            key: self.number(data, key, f"timing.{key}", getattr(defaults, key))
-            for key in vars(defaults)
-            if key != "force_max"
-        }
-        if "force_max" in data:
-            values["force_max"] = self.number(data, "force_max", "timing.force_max", 0.0)
-            if values["force_max"] < values["force"]:
-                raise self.error("timing.force_max", f"must be at least timing.force = {values['force']:g} s")
+        values = validator.read(data, "timing", TIMING, self.error)
+        force = values.get("force", Timing.force)
+        if "force_max" in values:
+            if values["force_max"] < force:
+                raise self.error("timing.force_max", f"must be at least timing.force = {force:g} s")
         else:
-            values["force_max"] = max(values["force"], FORCE_MAX_DEFAULT)
+            values["force_max"] = max(force, FORCE_MAX_DEFAULT)
         timing = Timing(**values)
         if timing.dt > 0.01:
             raise self.error("timing.dt", f"must be at most 0.01 s for a stable simulation, got {timing.dt}")
@@ -311,25 +303,10 @@ class ScenarioParser:
         for key in ("box_interior", "box_inside_tol"):
             if key in data and "box_n" not in data:
                 raise self.error(f"forces.{key}", "goes with 'box_n', the force box")
-        box_n = None
-        if "box_n" in data:
-            box = data["box_n"]
-            if (
-                not isinstance(box, list)
-                or len(box) != 3
-                or any(
-                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
-                    for v in box
-                )
-            ):
-                raise self.error(
-                    "forces.box_n", f"must be 3 numbers > 0, the box's half-widths [N], got {box!r}"
-                )
-            box_n = (float(box[0]), float(box[1]), float(box[2]))
-        n_interior = 0
-        if "box_interior" in data:
-            n_interior = self.integer(data, "box_interior", "forces.box_interior", minimum=0)
-        inside_tol = self.number(data, "box_inside_tol", "forces.box_inside_tol", Forces().box_inside_tol)
+        box = self.get(data, "box_n", "forces.box_n", BOX_N)
+        box_n = None if box is None else (box[0], box[1], box[2])
+        n_interior = self.get(data, "box_interior", "forces.box_interior", BOX_INTERIOR)
+        inside_tol = self.get(data, "box_inside_tol", "forces.box_inside_tol", BOX_INSIDE_TOL)
         if box_only:
             magnitudes, axes = [], []
         else:
@@ -337,12 +314,7 @@ class ScenarioParser:
             if not isinstance(magnitudes, list) or not magnitudes:
                 raise self.error("forces.magnitudes_n", "must be a non-empty list of forces [N]")
             for value in magnitudes:
-                if (
-                    isinstance(value, bool)
-                    or not isinstance(value, int | float)
-                    or value == 0
-                    or not math.isfinite(value)
-                ):
+                if not is_number(value) or value == 0:
                     raise self.error("forces.magnitudes_n", f"must hold non-zero numbers [N], got {value!r}")
             axes = data.get("axes", list(AXES))
             if not isinstance(axes, list) or not axes:
@@ -362,15 +334,7 @@ class ScenarioParser:
         )
 
     def criteria(self, data: dict[str, Any]) -> Criteria:
-        defaults = Criteria()
-        values: dict[str, Any] = {
-            key: self.number(data, key, f"criteria.{key}", getattr(defaults, key))
-            for key in vars(defaults)
-            if key != "settle_tol_rad"
-        }
-        if "settle_tol_rad" in data:
-            values["settle_tol_rad"] = self.number(data, "settle_tol_rad", "criteria.settle_tol_rad", 0.0)
-        return Criteria(**values)
+        return Criteria(**validator.read(data, "criteria", CRITERIA, self.error))
 
     def controllers(
         self, data: dict[str, Any], robot: str, n_joints: int, limits: JointLimits, dt: float
@@ -474,7 +438,7 @@ class ScenarioParser:
                 full, f"must be a number or a list of {length} numbers ({note}), got {len(values)} values"
             )
         for v in values:
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            if not is_number(v):
                 raise self.error(full, f"must hold numbers, got {v!r}")
             if v < 0 or (v == 0 and positive):
                 raise self.error(full, f"must be {'> 0' if positive else '>= 0'}, got {v!r}")

@@ -5,7 +5,7 @@ solved by inverse kinematics when the file is read."""
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +14,7 @@ import numpy as np
 from controllers import CONTROLLERS, CartesianComputedTorque
 from controllers.base import TASK
 from controllers.registry import builtin_names
-from harness.errors import RobotModelError, ScenarioError
+from harness.errors import RobotModelError
 from harness.robot.closed_chain import (
     ClosedChainChecker,
     ClosedChainConfiguration,
@@ -23,8 +23,9 @@ from harness.robot.closed_chain import (
     solve_configuration,
 )
 from harness.robot.two_arms import InterfaceGeometry, TwoArmDescription, WeldParameters, load_scene
-from harness.scenario.model import NAME_PATTERN, TWO_ARMS, Criteria, Timing
-from harness.scenario.single_arm import ScenarioParser
+from harness.scenario import validator
+from harness.scenario.model import TWO_ARMS
+from harness.scenario.single_arm import POSE, ScenarioParser
 from harness.scenario.two_arms import (
     COMPENSATION_POINTS,
     COMPENSATIONS,
@@ -35,6 +36,7 @@ from harness.scenario.two_arms import (
     RandomConfigurations,
     TwoArmScenario,
 )
+from harness.scenario.validator import Key, Spec, is_number
 
 _TOP_KEYS = (
     "name",
@@ -53,6 +55,42 @@ _TOP_KEYS = (
     "timing",
     "criteria",
 )
+LIMIT_MARGIN = Key("number", 0.1, minimum=0.0, unit="rad")
+# The object the arms hold; the N-arm [object] is the same without the tool frames.
+INTERFACE: Spec = {
+    "mass_kg": Key("number", InterfaceGeometry.mass_kg, minimum=0.0, strict=True, unit="kg"),
+    "size_m": Key(
+        "vector",
+        InterfaceGeometry.size_m,
+        length=3,
+        minimum=0.0,
+        strict=True,
+        unit="m",
+        wrong="must be 3 lengths > 0 [m], got {value!r}",
+    ),
+    "tcp_1": Key("vector", InterfaceGeometry.tcp_1, length=6, wrong=POSE.wrong),
+    "tcp_2": Key("vector", InterfaceGeometry.tcp_2, length=6, wrong=POSE.wrong),
+    "hook_m": Key("vector", InterfaceGeometry.hook_m, length=3, unit="m"),
+}
+WELD: Spec = {
+    "solref": Key("vector", WeldParameters.solref, length=2),
+    "solimp": Key("vector", WeldParameters.solimp, length=5),
+}
+RANDOM: Spec = {
+    "n_configs": Key("integer", minimum=1, required=True),
+    "center_pose": Key("vector", length=6, required=True, wrong=POSE.wrong),
+    "half_ranges": Key("vector", length=6, minimum=0.0, required=True),
+    "max_tries": Key("integer"),  # at least n_configs: checked below
+}
+# A compensation's gains [1/s²].
+REFERENCE = Key(
+    "vector", length=2, minimum=0.0, strict=True, required=True, wrong="must be two gains > 0, got {value!r}"
+)
+GAIN = Key("number", minimum=0.0, strict=True, required=True)
+LOAD: Spec = {
+    "mass_kg": Key("number", minimum=0.0, strict=True, unit="kg"),
+    "wrench": Key("vector", length=6),
+}
 
 
 def parse_two_arm_scenario(path: Path, data: dict[str, Any]) -> TwoArmScenario:
@@ -71,40 +109,21 @@ class TwoArmParser(ScenarioParser):
     def numbers(
         self, data: dict[str, Any], key: str, full: str, length: int, default: Any = None
     ) -> tuple[float, ...]:
-        value = data.get(key, default)
-        if value is None:
-            raise self.error(full, "is required")
-        if (
-            not isinstance(value, list)
-            or len(value) != length
-            or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
-            )
-        ):
-            raise self.error(full, f"must be a list of {length} numbers, got {value!r}")
-        return tuple(float(v) for v in value)
+        """``length`` numbers, required unless there is a ``default``."""
+        default = None if default is None else tuple(default)
+        spec = Key("vector", default, length=length, required=default is None)
+        return tuple(self.get(data, key, full, spec))
 
     def pose(self, data: dict[str, Any], key: str, full: str, default: Any = None) -> tuple[float, ...]:
-        try:
-            return self.numbers(data, key, full, 6, default)
-        except ScenarioError:
-            raise self.error(full, "must be 6 numbers: x, y, z [m], roll, pitch, yaw [rad]") from None
+        """A pose, (x, y, z [m], roll, pitch, yaw [rad]), required unless there is a ``default``."""
+        spec = dataclasses.replace(
+            POSE, default=None if default is None else tuple(default), required=default is None
+        )
+        return tuple(self.get(data, key, full, spec))
 
     def scenario(self, data: dict[str, Any]) -> TwoArmScenario:  # type: ignore[override]
-        self.only(data, "", _TOP_KEYS)
-        name = data.get("name")
-        if not isinstance(name, str) or not NAME_PATTERN.match(name):
-            raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
-        description = data.get("description", "")
-        if not isinstance(description, str):
-            raise self.error("description", f"must be a string, got {description!r}")
-        seed = self.integer(data, "seed", "seed", minimum=0)
-        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
-        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
-        if criteria.settle_window >= timing.force:
-            raise self.error(
-                "criteria.settle_window", f"must be shorter than the load step ({timing.force:g} s)"
-            )
+        name, description, seed = self.header(data, _TOP_KEYS)
+        timing, criteria = self.timeline(data, "load step")
         robot_table = self.table(data, "robot", ("model", "urdf", "srdf", "tcp_frame", "locked_joints"))
         arm = self.robot(robot_table)
         arms = self.table(data, TWO_ARMS, ("base_pose_1", "base_pose_2", "limit_margin", "q_preferred"))
@@ -113,8 +132,8 @@ class TwoArmParser(ScenarioParser):
             arm=arm,
             base_pose_1=self.pose(arms, "base_pose_1", f"{TWO_ARMS}.base_pose_1", list(defaults.base_pose_1)),
             base_pose_2=self.pose(arms, "base_pose_2", f"{TWO_ARMS}.base_pose_2", list(defaults.base_pose_2)),
-            interface=self.interface(self.table(data, "interface", tuple(vars(InterfaceGeometry())))),
-            weld=self.weld(self.table(data, "weld", ("solref", "solimp"))),
+            interface=InterfaceGeometry(**self.section(data, "interface", INTERFACE)),
+            weld=self.weld(self.section(data, "weld", WELD)),
         )
         try:
             scene = load_scene(scene_description)
@@ -124,9 +143,7 @@ class TwoArmParser(ScenarioParser):
         except ValueError as exc:
             raise self.error("interface", f"MuJoCo cannot build the two-arm scene: {exc}") from None
         nv = scene.nv_arm
-        limit_margin = self.number(arms, "limit_margin", f"{TWO_ARMS}.limit_margin", 0.1, positive=False)
-        if limit_margin < 0:
-            raise self.error(f"{TWO_ARMS}.limit_margin", f"must be >= 0 [rad], got {limit_margin!r}")
+        limit_margin = self.get(arms, "limit_margin", f"{TWO_ARMS}.limit_margin", LIMIT_MARGIN)
         robot = scene.arms[0]
         neutral = np.where(robot.limited, 0.5 * (robot.q_lower + robot.q_upper), 0.0)
         q_preferred = self.numbers(arms, "q_preferred", f"{TWO_ARMS}.q_preferred", nv, neutral.tolist())
@@ -134,7 +151,7 @@ class TwoArmParser(ScenarioParser):
         random = self.random(data)
         if not named and random is None:
             raise self.error("configurations", "needs at least one [[configurations]] table, or [random]")
-        wrench, mass = self.load(self.table(data, "load", ("mass_kg", "wrench")))
+        wrench, mass = self.load(self.table(data, "load", LOAD))
         controller_table = data.get("controller", {})
         if not isinstance(controller_table, dict):
             raise self.error("controller", f"must be a table, got {type(controller_table).__name__}")
@@ -182,23 +199,15 @@ class TwoArmParser(ScenarioParser):
             random_tries=configurations[1],
         )
 
-    def interface(self, data: dict[str, Any]) -> InterfaceGeometry:
-        d = InterfaceGeometry()
-        size = self.numbers(data, "size_m", "interface.size_m", 3, list(d.size_m))
-        if min(size) <= 0:
-            raise self.error("interface.size_m", f"must be 3 lengths > 0 [m], got {list(size)}")
-        return InterfaceGeometry(
-            mass_kg=self.number(data, "mass_kg", "interface.mass_kg", d.mass_kg),
-            size_m=(size[0], size[1], size[2]),
-            tcp_1=self.pose(data, "tcp_1", "interface.tcp_1", list(d.tcp_1)),
-            tcp_2=self.pose(data, "tcp_2", "interface.tcp_2", list(d.tcp_2)),
-            hook_m=tuple(self.numbers(data, "hook_m", "interface.hook_m", 3, list(d.hook_m))),  # type: ignore[arg-type]
-        )
+    def section(self, data: dict[str, Any], key: str, spec: Spec) -> dict[str, Any]:
+        """The keys the table ``key`` sets, checked by ``spec``
+        (:func:`harness.scenario.validator.section`)."""
+        return validator.section(data, key, spec, self.error)
 
-    def weld(self, data: dict[str, Any]) -> WeldParameters:
-        d = WeldParameters()
-        solref = self.numbers(data, "solref", "weld.solref", 2, list(d.solref))
-        solimp = self.numbers(data, "solimp", "weld.solimp", 5, list(d.solimp))
+    def weld(self, values: dict[str, Any]) -> WeldParameters:
+        """The welds' softness, from the keys ``[weld]`` sets, each a MuJoCo solref or solimp."""
+        solref = values.get("solref", WeldParameters.solref)
+        solimp = values.get("solimp", WeldParameters.solimp)
         if not (0 < solimp[0] < 1 and 0 < solimp[1] < 1 and solimp[2] > 0):
             raise self.error("weld.solimp", f"needs 0 < d0, dwidth < 1 and width > 0, got {list(solimp)}")
         if (solref[0] > 0) != (solref[1] > 0) or solref[0] == 0:
@@ -206,7 +215,7 @@ class TwoArmParser(ScenarioParser):
                 "weld.solref",
                 "must be (time constant [s], damping ratio), both > 0, or (-stiffness, -damping), both < 0",
             )
-        return WeldParameters(solref=(solref[0], solref[1]), solimp=solimp)  # type: ignore[arg-type]
+        return WeldParameters(solref=solref, solimp=solimp)
 
     def named(self, tables: Any, nv: int) -> tuple[NamedPose, ...]:
         if tables is None:
@@ -236,25 +245,23 @@ class TwoArmParser(ScenarioParser):
     def random(self, data: dict[str, Any]) -> RandomConfigurations | None:
         if "random" not in data:
             return None
-        table = self.table(data, "random", ("n_configs", "center_pose", "half_ranges", "max_tries"))
-        n = self.integer(table, "n_configs", "random.n_configs", minimum=1)
-        half = self.numbers(table, "half_ranges", "random.half_ranges", 6)
-        if min(half) < 0:
-            raise self.error("random.half_ranges", f"must be >= 0, got {list(half)}")
-        tries = self.integer(
-            table | {"max_tries": table.get("max_tries", 100 * n)}, "max_tries", "random.max_tries", minimum=n
-        )
-        return RandomConfigurations(n, self.pose(table, "center_pose", "random.center_pose"), half, tries)
+        values = self.section(data, "random", RANDOM)
+        n = values["n_configs"]
+        tries = values.get("max_tries", 100 * n)
+        if tries < n:
+            raise self.error("random.max_tries", f"must be >= {n}, got {tries!r}")
+        return RandomConfigurations(n, values["center_pose"], values["half_ranges"], tries)
 
     def load(self, data: dict[str, Any]) -> tuple[tuple[float, ...], float | None]:
         if ("mass_kg" in data) == ("wrench" in data):
             raise self.error(
                 "load", "give either mass_kg (a weight at the hook) or wrench (6 numbers), one of them"
             )
-        if "mass_kg" in data:
-            mass = self.number(data, "mass_kg", "load.mass_kg", 0.0)
+        values = validator.read(data, "load", LOAD, self.error)
+        if "mass_kg" in values:
+            mass = values["mass_kg"]
             return (0.0, 0.0, -mass * STANDARD_GRAVITY, 0.0, 0.0, 0.0), mass
-        wrench = self.numbers(data, "wrench", "load.wrench", 6)
+        wrench = values["wrench"]
         if not any(wrench):
             raise self.error("load.wrench", "must not be zero")
         return wrench, None
@@ -292,33 +299,30 @@ class TwoArmParser(ScenarioParser):
         return name, gains
 
     def gain_pairs(self, table: dict[str, Any]) -> tuple[tuple[float, float], ...]:
-        pairs = table.get("pairs")
+        pairs = self.gain_lists(table.get("pairs"), "gains.pairs", 2, "[arm 1, arm 2] gains > 0", "pair")
+        return tuple((a, b) for a, b in pairs)
+
+    def gain_lists(
+        self, value: Any, full: str, r: int, what: str, item: str
+    ) -> tuple[tuple[float, ...], ...]:
+        """A non-empty list of gain lists (each an ``item``), ``r`` gains > 0 each [1/s²], none
+        repeated."""
         if (
-            not isinstance(pairs, list)
-            or not pairs
-            or any(
-                not isinstance(p, list)
-                or len(p) != 2
-                or any(
-                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
-                    for v in p
-                )
-                for p in pairs
+            not isinstance(value, list)
+            or not value
+            or not all(
+                isinstance(t, list) and len(t) == r and all(is_number(v) and v > 0 for v in t) for t in value
             )
         ):
-            raise self.error(
-                "gains.pairs", f"must be a non-empty list of [arm 1, arm 2] gains > 0, got {pairs!r}"
-            )
-        out = tuple((float(a), float(b)) for a, b in pairs)
+            raise self.error(full, f"must be a non-empty list of {what}, got {value!r}")
+        out = tuple(tuple(float(v) for v in t) for t in value)
         if len(set(out)) != len(out):
-            raise self.error("gains.pairs", "must not repeat a pair")
+            raise self.error(full, f"must not repeat a {item}")
         return out
 
     def compensation(self, table: dict[str, Any]) -> Compensation:
-        reference = self.numbers(table, "reference", "compensation.reference", 2)
-        if min(reference) <= 0:
-            raise self.error("compensation.reference", f"must be two gains > 0, got {list(reference)}")
-        to = self.number(table, "arm_1_to", "compensation.arm_1_to", 0.0)
+        reference = self.get(table, "reference", "compensation.reference", REFERENCE)
+        to = self.get(table, "arm_1_to", "compensation.arm_1_to", GAIN)
         variants = table.get("variants", list(COMPENSATIONS))
         if not isinstance(variants, list) or not variants or any(v not in COMPENSATIONS for v in variants):
             raise self.error(
