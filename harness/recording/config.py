@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,9 +24,11 @@ from harness.errors import RobotModelError, ScenarioError
 from harness.recording.schema import JOINTS, POSE, WRENCH
 from harness.robot.description import RobotDescription
 from harness.robot.model import load_robot
+from harness.scenario import validator
 from harness.scenario.loader import load_scenario, parse_robot_sections, read_toml
 from harness.scenario.model import ControllerSpec
 from harness.scenario.plant import IDEAL_PLANT, Plant, parse_plant
+from harness.scenario.validator import Key, is_number
 
 _TOP = (
     "name",
@@ -235,34 +236,17 @@ class _Reader:
         return ScenarioError(self.path, key, problem)
 
     def table(self, data: dict[str, Any], key: str, allowed: tuple[str, ...]) -> dict[str, Any]:
-        value = data.get(key, {})
-        if not isinstance(value, dict):
-            raise self.error(key, f"must be a table, got {type(value).__name__}")
-        for k in value:
-            if k not in allowed:
-                raise self.error(f"{key}.{k}", f"unknown key; allowed here: {', '.join(allowed)}")
-        return value
+        return validator.table(data, key, allowed, self.error)
 
     def number(
         self, table: dict[str, Any], key: str, full: str, default: float, minimum: float = 0.0
     ) -> float:
-        value = table.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise self.error(full, f"must be a number, got {value!r}")
-        if value <= minimum:
-            raise self.error(full, f"must be > {minimum:g}, got {value!r}")
-        return float(value)
+        spec = Key("number", default, minimum=minimum, strict=True)
+        return float(validator.get(table, key, full, spec, self.error))
 
     def numbers(self, value: Any, full: str, length: int, what: str) -> tuple[float, ...]:
-        if (
-            not isinstance(value, list)
-            or len(value) != length
-            or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
-            )
-        ):
-            raise self.error(full, f"must be {length} numbers ({what}), got {value!r}")
-        return tuple(float(v) for v in value)
+        spec = Key("vector", length=length, wrong=f"must be {length} numbers ({what}), got {{value!r}}")
+        return tuple(validator.value(value, full, spec, self.error))
 
     def spec(self, data: dict[str, Any]) -> RecordingSpec:
         for key in data:
@@ -317,7 +301,7 @@ class _Reader:
 
     def source(self, stream: str, table: dict[str, Any], recording: dict[str, Any], width: int) -> Source:
         offset = table.get("time_offset_s", 0.0)
-        if isinstance(offset, bool) or not isinstance(offset, int | float) or not math.isfinite(offset):
+        if not is_number(offset):
             raise self.error(f"{stream}.time_offset_s", f"must be a number [s], got {offset!r}")
         if "topic" in table and "columns" in table:
             raise self.error(f"{stream}.columns", "goes with 'file', a samples table")

@@ -1,7 +1,9 @@
 """The scenario parser: a scenario file's TOML tables into the dataclasses of
 :mod:`harness.scenario.model`, every key checked, every problem one
 :class:`~harness.errors.ScenarioError` naming the file and the key (``scenarios/README.md``
-documents them). The two-arm parser extends it (:mod:`harness.scenario.two_arms`)."""
+documents them). Its tables' leaf keys are declared as specs (:data:`TIMING`, :data:`CRITERIA`
+and single keys) that :mod:`harness.scenario.validator` walks; what depends on several keys or
+on the robot is code. The two-arm parser extends it (:mod:`harness.scenario.two_arms_parser`)."""
 
 from __future__ import annotations
 
