@@ -24,6 +24,7 @@ SPEC = {
     "flag": Key("bool", False),
     "label": Key("string", ""),
     "mode": Key("choice", "a", choices=("a", "b")),
+    "modes": Key("subset", ("a",), choices=("a", "b")),
     "bias": Key("joint", 0.0, minimum=0.0, unit="N·m"),
     "size": Key("vector", (1.0, 1.0), length=2, minimum=0.0, strict=True, wrong="must be 2 sizes > 0"),
     "hook": Key("vector", (0.0, 0.0, 0.0), length=3, unit="m"),
@@ -34,9 +35,20 @@ def test_a_table_is_read_as_declared_and_absent_keys_are_left_to_the_defaults() 
     """Given keys come back checked and typed (numbers as float, lists as tuples); absent ones
     are left out, so that the dataclass's defaults apply."""
     got = validator.read(
-        {"dt": 1, "n": 3, "bias": [0, 1, 2], "size": [1, 2], "hook": [0, 0, -1]}, "t", SPEC, error, nv=3
+        {"dt": 1, "n": 3, "bias": [0, 1, 2], "size": [1, 2], "hook": [0, 0, -1], "modes": ["b", "a"]},
+        "t",
+        SPEC,
+        error,
+        nv=3,
     )
-    assert got == {"dt": 1.0, "n": 3, "bias": (0.0, 1.0, 2.0), "size": (1.0, 2.0), "hook": (0.0, 0.0, -1.0)}
+    assert got == {
+        "dt": 1.0,
+        "n": 3,
+        "bias": (0.0, 1.0, 2.0),
+        "size": (1.0, 2.0),
+        "hook": (0.0, 0.0, -1.0),
+        "modes": ("b", "a"),
+    }
     assert all(isinstance(v, float) for v in (got["dt"], *got["bias"], *got["size"]))
     assert validator.read({"n": 1, "bias": 2}, "t", SPEC, error, nv=3) == {"n": 1, "bias": 2.0}
 
@@ -47,7 +59,7 @@ def test_a_table_is_read_as_declared_and_absent_keys_are_left_to_the_defaults() 
         (
             {"n": 1, "colour": 1},
             "t.colour",
-            "unknown key; allowed here: dt, n, flag, label, mode, bias, size, hook",
+            "unknown key; allowed here: dt, n, flag, label, mode, modes, bias, size, hook",
         ),
         ({}, "t.n", "is required"),
         ({"n": 1, "dt": "fast"}, "t.dt", "must be a number [s], got 'fast'"),
@@ -60,6 +72,14 @@ def test_a_table_is_read_as_declared_and_absent_keys_are_left_to_the_defaults() 
         ({"n": 1, "flag": 1}, "t.flag", "must be true or false, got 1"),
         ({"n": 1, "label": 3}, "t.label", "must be a string, got 3"),
         ({"n": 1, "mode": "c"}, "t.mode", "unknown value 'c'; allowed: a, b"),
+        (
+            {"n": 1, "modes": []},
+            "t.modes",
+            "must be a non-empty list among ['a', 'b'] without repeats, got []",
+        ),
+        ({"n": 1, "modes": ["a", "a"]}, "t.modes", "without repeats, got ['a', 'a']"),
+        ({"n": 1, "modes": ["c"]}, "t.modes", "among ['a', 'b']"),
+        ({"n": 1, "modes": [["a"]]}, "t.modes", "among ['a', 'b']"),
         (
             {"n": 1, "bias": [1, 2]},
             "t.bias",

@@ -32,12 +32,19 @@ from harness.scenario.arms import (
 )
 from harness.scenario.plant import PLANT_KEYS, Plant, check_chain_plant, parse_plant
 from harness.scenario.two_arms import (
-    COMPENSATION_POINTS,
-    COMPENSATIONS,
     RANDOM_CONFIGS_STREAM,
     RandomConfigurations,
 )
-from harness.scenario.two_arms_parser import GAIN, INTERFACE, LIMIT_MARGIN, REFERENCE, WELD, TwoArmParser
+from harness.scenario.two_arms_parser import (
+    AT,
+    GAIN,
+    INTERFACE,
+    LIMIT_MARGIN,
+    REFERENCE,
+    VARIANTS,
+    WELD,
+    TwoArmParser,
+)
 from harness.scenario.validator import Key, Spec, is_number
 
 _TOP_KEYS = (
@@ -63,6 +70,7 @@ _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints")
 # The object: the two-arm interface's keys but its tool frames (each arm's grasp).
 OBJECT: Spec = {key: INTERFACE[key] for key in ("mass_kg", "size_m", "hook_m")}
 ARM = Key("integer", minimum=1, required=True)
+SPLIT = Key("subset", ("stiffness",), choices=SPLITS)
 
 
 def is_arms_document(data: dict[str, Any]) -> bool:
@@ -132,10 +140,7 @@ class _ArmsParser(TwoArmParser):
         gain_tuples = self.gain_tuples(self.table(data, "gains", ("tuples",)), len(arms))
         compensation = None
         if "compensation" in data:
-            compensation = self.arms_compensation(
-                self.table(data, "compensation", ("reference", "arm", "to", "variants", "splits", "at")),
-                len(arms),
-            )
+            compensation = self.arms_compensation(data, len(arms))
             if any(a.controller != CartesianComputedTorque.name for a in arms):
                 raise self.error(
                     "compensation",
@@ -219,39 +224,27 @@ class _ArmsParser(TwoArmParser):
             table.get("tuples"), "gains.tuples", r, f"gain tuples, {r} gains > 0 each", "tuple"
         )
 
-    def arms_compensation(self, table: dict[str, Any], r: int) -> ArmsCompensation:
-        reference = self.get(
-            table,
-            "reference",
-            "compensation.reference",
-            dataclasses.replace(REFERENCE, length=r, wrong=f"must be {r} gains > 0, got {{value!r}}"),
-        )
-        arm = self.get(table, "arm", "compensation.arm", ARM)
-        if arm > r:
-            raise self.error("compensation.arm", f"must be an arm's number, 1 to {r}, got {arm}")
-        to = self.get(table, "to", "compensation.to", GAIN)
-
-        def choices(key: str, allowed: tuple[str, ...], default: list[str]) -> tuple[str, ...]:
-            value = table.get(key, default)
-            if (
-                not isinstance(value, list)
-                or not value
-                or any(v not in allowed for v in value)
-                or len(set(value)) != len(value)
-            ):
-                raise self.error(
-                    f"compensation.{key}",
-                    f"must be a non-empty list among {list(allowed)} without repeats, got {value!r}",
-                )
-            return tuple(value)
-
+    def arms_compensation(self, data: dict[str, Any], r: int) -> ArmsCompensation:
+        """``[compensation]`` for ``r`` arms."""
+        reference = dataclasses.replace(REFERENCE, length=r, wrong=f"must be {r} gains > 0, got {{value!r}}")
+        spec = {
+            "reference": reference,
+            "arm": ARM,
+            "to": GAIN,
+            "variants": VARIANTS,
+            "splits": SPLIT,
+            "at": AT,
+        }
+        values = self.section(data, "compensation", spec)
+        if values["arm"] > r:
+            raise self.error("compensation.arm", f"must be an arm's number, 1 to {r}, got {values['arm']}")
         return ArmsCompensation(
-            reference=reference,
-            arm=arm,
-            to=to,
-            variants=choices("variants", COMPENSATIONS, list(COMPENSATIONS)),
-            splits=choices("splits", SPLITS, ["stiffness"]),
-            at=choices("at", COMPENSATION_POINTS, ["loaded"]),
+            reference=values["reference"],
+            arm=values["arm"],
+            to=values["to"],
+            variants=values.get("variants", VARIANTS.default),
+            splits=values.get("splits", SPLIT.default),
+            at=values.get("at", AT.default),
         )
 
     def plants(self, data: dict[str, Any], arms: tuple[ArmSpec, ...], scene: Any) -> tuple[Plant, bool]:

@@ -87,6 +87,9 @@ REFERENCE = Key(
     "vector", length=2, minimum=0.0, strict=True, required=True, wrong="must be two gains > 0, got {value!r}"
 )
 GAIN = Key("number", minimum=0.0, strict=True, required=True)
+VARIANTS = Key("subset", COMPENSATIONS, choices=COMPENSATIONS)
+AT = Key("subset", ("loaded",), choices=COMPENSATION_POINTS)
+COMPENSATION: Spec = {"reference": REFERENCE, "arm_1_to": GAIN, "variants": VARIANTS, "at": AT}
 LOAD: Spec = {
     "mass_kg": Key("number", minimum=0.0, strict=True, unit="kg"),
     "wrench": Key("vector", length=6),
@@ -159,9 +162,7 @@ class TwoArmParser(ScenarioParser):
         gain_pairs = self.gain_pairs(self.table(data, "gains", ("pairs",)))
         compensation = None
         if "compensation" in data:
-            compensation = self.compensation(
-                self.table(data, "compensation", ("reference", "arm_1_to", "variants", "at"))
-            )
+            compensation = self.compensation(self.section(data, "compensation", COMPENSATION))
             if controller != CartesianComputedTorque.name:
                 raise self.error(
                     "compensation",
@@ -320,29 +321,14 @@ class TwoArmParser(ScenarioParser):
             raise self.error(full, f"must not repeat a {item}")
         return out
 
-    def compensation(self, table: dict[str, Any]) -> Compensation:
-        reference = self.get(table, "reference", "compensation.reference", REFERENCE)
-        to = self.get(table, "arm_1_to", "compensation.arm_1_to", GAIN)
-        variants = table.get("variants", list(COMPENSATIONS))
-        if not isinstance(variants, list) or not variants or any(v not in COMPENSATIONS for v in variants):
-            raise self.error(
-                "compensation.variants",
-                f"must be a non-empty list among {list(COMPENSATIONS)}, got {variants!r}",
-            )
-        if len(set(variants)) != len(variants):
-            raise self.error("compensation.variants", "must not repeat a variant")
-        at = table.get("at", ["loaded"])
-        if (
-            not isinstance(at, list)
-            or not at
-            or any(v not in COMPENSATION_POINTS for v in at)
-            or len(set(at)) != len(at)
-        ):
-            raise self.error(
-                "compensation.at", f"must be a non-empty list among {list(COMPENSATION_POINTS)}, got {at!r}"
-            )
+    def compensation(self, values: dict[str, Any]) -> Compensation:
+        """The compensated pair, from the keys ``[compensation]`` sets."""
+        reference = values["reference"]
         return Compensation(
-            reference=(reference[0], reference[1]), arm_1_to=to, variants=tuple(variants), at=tuple(at)
+            reference=(reference[0], reference[1]),
+            arm_1_to=values["arm_1_to"],
+            variants=values.get("variants", VARIANTS.default),
+            at=values.get("at", AT.default),
         )
 
     def solve(

@@ -18,7 +18,7 @@ from typing import Any
 # Makes the exception for a key (its full dotted name) and a problem.
 Error = Callable[[str, str], Exception]
 
-KINDS = ("number", "integer", "bool", "string", "choice", "joint", "vector", "optional")
+KINDS = ("number", "integer", "bool", "string", "choice", "subset", "joint", "vector", "optional")
 
 
 @dataclass(frozen=True)
@@ -27,8 +27,9 @@ class Key:
 
     Attributes:
         kind: ``number`` (a finite number), ``integer``, ``bool``, ``string``, ``choice`` (one
-            of ``choices``), ``joint`` (a number or one per joint), ``vector`` (``length``
-            numbers) or ``optional`` (a number, absent by default).
+            of ``choices``), ``subset`` (a non-empty list of ``choices``, none repeated),
+            ``joint`` (a number or one per joint), ``vector`` (``length`` numbers) or
+            ``optional`` (a number, absent by default).
         default: the value when the key is absent (a joint value as its scalar); the
             dataclass the table fills holds the same.
         minimum: the smallest value allowed (each element's, for a joint or vector), or None.
@@ -140,6 +141,17 @@ def value(raw: Any, full: str, key: Key, error: Error, *, nv: int = 0, robot: st
         if raw not in key.choices:
             raise error(full, f"unknown value {raw!r}; allowed: {', '.join(key.choices)}")
         return raw
+    if key.kind == "subset":
+        if (
+            not isinstance(raw, list)
+            or not raw
+            or any(v not in key.choices for v in raw)
+            or len(set(raw)) != len(raw)
+        ):
+            raise error(
+                full, f"must be a non-empty list among {list(key.choices)} without repeats, got {raw!r}"
+            )
+        return tuple(raw)
     if key.kind == "bool":
         if not isinstance(raw, bool):
             raise error(full, f"must be true or false, got {raw!r}")
