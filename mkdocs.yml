@@ -72,6 +72,7 @@ nav:
   - API reference:
       - Controllers: reference/controllers.md
       - Robot: reference/robot.md
+      - Scenarios: reference/scenario.md
       - Simulation: reference/simulation.md
       - Predictions: reference/prediction.md
       - Campaigns: reference/campaign.md
