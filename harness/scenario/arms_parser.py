@@ -71,6 +71,7 @@ _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints")
 OBJECT: Spec = {key: INTERFACE[key] for key in ("mass_kg", "size_m", "hook_m")}
 ARM = Key("integer", minimum=1, required=True)
 SPLIT = Key("subset", ("stiffness",), choices=SPLITS)
+BESIDE_IDEAL = Key("bool", False)
 
 
 def is_arms_document(data: dict[str, Any]) -> bool:
@@ -260,9 +261,7 @@ class _ArmsParser(TwoArmParser):
         except HarnessError as exc:
             key = str(exc).split(":", 1)[0].replace(f"{ARMS}[0].", "")
             raise self.error(key, str(exc).split(": ", 1)[-1]) from None
-        beside = data.get("beside_ideal", False)
-        if not isinstance(beside, bool):
-            raise self.error("beside_ideal", f"must be true or false, got {beside!r}")
+        beside = self.get(data, "beside_ideal", "beside_ideal", BESIDE_IDEAL)
         if beside and not plants[0].resolved():
             raise self.error(
                 "beside_ideal", "runs the episodes on the ideal plant too: give a [plant] that is not"
