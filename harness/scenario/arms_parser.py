@@ -5,7 +5,6 @@ every configuration solved when the file is read."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +12,6 @@ import numpy as np
 
 from controllers import CartesianComputedTorque
 from harness.errors import HarnessError, RobotModelError, ScenarioError
-from harness.prediction.chain_laws import SPLITS
 from harness.robot.chain_configurations import (
     ChainChecker,
     ChainConfiguration,
@@ -26,21 +24,28 @@ from harness.robot.scene import SceneArm, SceneDescription, SharedObject, WeldPa
 from harness.scenario.arms import (
     ARMS,
     MAX_ARMS,
+    SPLITS,
     ArmsCompensation,
     ArmSpec,
     ArmsScenario,
     NamedObjectPose,
 )
-from harness.scenario.model import NAME_PATTERN, Criteria, Timing
+from harness.scenario.plant import PLANT_KEYS, Plant, check_chain_plant, parse_plant
 from harness.scenario.two_arms import (
-    COMPENSATION_POINTS,
-    COMPENSATIONS,
     RANDOM_CONFIGS_STREAM,
     RandomConfigurations,
 )
-from harness.scenario.two_arms_parser import TwoArmParser
-from harness.simulation.chain_plant import check_chain_plant
-from harness.simulation.plant import PLANT_KEYS, Plant, parse_plant
+from harness.scenario.two_arms_parser import (
+    AT,
+    GAIN,
+    INTERFACE,
+    LIMIT_MARGIN,
+    REFERENCE,
+    VARIANTS,
+    WELD,
+    TwoArmParser,
+)
+from harness.scenario.validator import Key, Spec, is_number
 
 _TOP_KEYS = (
     "name",
@@ -62,6 +67,11 @@ _TOP_KEYS = (
 )
 _ARM_KEYS = ("robot", "base_pose", "grasp", "controller", "q_preferred")
 _ROBOT_KEYS = ("model", "urdf", "srdf", "tcp_frame", "locked_joints")
+# The object: the two-arm interface's keys but its tool frames (each arm's grasp).
+OBJECT: Spec = {key: INTERFACE[key] for key in ("mass_kg", "size_m", "hook_m")}
+ARM = Key("integer", minimum=1, required=True)
+SPLIT = Key("subset", ("stiffness",), choices=SPLITS)
+BESIDE_IDEAL = Key("bool", False)
 
 
 def is_arms_document(data: dict[str, Any]) -> bool:
@@ -90,20 +100,8 @@ class _ArmsParser(TwoArmParser):
         return ScenarioError(self.path, f"{self.prefix}.{key}" if self.prefix else key, problem)
 
     def scenario(self, data: dict[str, Any]) -> ArmsScenario:  # type: ignore[override]
-        self.only(data, "", _TOP_KEYS)
-        name = data.get("name")
-        if not isinstance(name, str) or not NAME_PATTERN.match(name):
-            raise self.error("name", f"must be a name of letters, digits, '_', '-' or '.', got {name!r}")
-        description = data.get("description", "")
-        if not isinstance(description, str):
-            raise self.error("description", f"must be a string, got {description!r}")
-        seed = self.integer(data, "seed", "seed", minimum=0)
-        timing = self.timing(self.table(data, "timing", tuple(vars(Timing()))))
-        criteria = self.criteria(self.table(data, "criteria", tuple(vars(Criteria()))))
-        if criteria.settle_window >= timing.force:
-            raise self.error(
-                "criteria.settle_window", f"must be shorter than the load step ({timing.force:g} s)"
-            )
+        name, description, seed = self.header(data, _TOP_KEYS)
+        timing, criteria = self.timeline(data, "load step")
         tables = data[ARMS]
         if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
             raise self.error(ARMS, "must be [[arms]] tables")
@@ -112,8 +110,8 @@ class _ArmsParser(TwoArmParser):
                 ARMS, f"must be 2 to {MAX_ARMS} [[arms]] tables (one arm is a [robot]), got {len(tables)}"
             )
         arms = tuple(_ArmsParser(self.path, f"{ARMS}[{i}]").arm(t) for i, t in enumerate(tables))
-        shared_object = self.shared_object(self.table(data, "object", ("mass_kg", "size_m", "hook_m")))
-        two_arm_weld = self.weld(self.table(data, "weld", ("solref", "solimp")))
+        shared_object = SharedObject(**self.section(data, "object", OBJECT))
+        two_arm_weld = self.weld(self.section(data, "weld", WELD))
         weld = WeldParameters(two_arm_weld.solref, two_arm_weld.solimp)
         description_scene = SceneDescription(
             arms=tuple(SceneArm(a.robot, a.grasp) for a in arms), shared_object=shared_object, weld=weld
@@ -134,9 +132,7 @@ class _ArmsParser(TwoArmParser):
             )
             for a, m in zip(arms, scene.arms, strict=True)
         )
-        limit_margin = self.number(data, "limit_margin", "limit_margin", 0.1, positive=False)
-        if limit_margin < 0:
-            raise self.error("limit_margin", f"must be >= 0 [rad], got {limit_margin!r}")
+        limit_margin = self.get(data, "limit_margin", "limit_margin", LIMIT_MARGIN)
         named = self.named_poses(data.get("configurations"))
         random = self.random(data)
         if not named and random is None:
@@ -145,10 +141,7 @@ class _ArmsParser(TwoArmParser):
         gain_tuples = self.gain_tuples(self.table(data, "gains", ("tuples",)), len(arms))
         compensation = None
         if "compensation" in data:
-            compensation = self.arms_compensation(
-                self.table(data, "compensation", ("reference", "arm", "to", "variants", "splits", "at")),
-                len(arms),
-            )
+            compensation = self.arms_compensation(data, len(arms))
             if any(a.controller != CartesianComputedTorque.name for a in arms):
                 raise self.error(
                     "compensation",
@@ -205,24 +198,10 @@ class _ArmsParser(TwoArmParser):
         q_preferred: tuple[float, ...] = ()
         if "q_preferred" in table:
             value = table["q_preferred"]
-            if not isinstance(value, list) or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in value
-            ):
+            if not isinstance(value, list) or not all(is_number(v) for v in value):
                 raise self.error("q_preferred", f"must be a list of numbers [rad], got {value!r}")
             q_preferred = tuple(float(v) for v in value)
         return ArmSpec(robot, grasp, controller, gains, q_preferred)
-
-    def shared_object(self, data: dict[str, Any]) -> SharedObject:
-        d = SharedObject()
-        size = self.numbers(data, "size_m", "object.size_m", 3, list(d.size_m))
-        if min(size) <= 0:
-            raise self.error("object.size_m", f"must be 3 lengths > 0 [m], got {list(size)}")
-        hook = self.numbers(data, "hook_m", "object.hook_m", 3, list(d.hook_m))
-        return SharedObject(
-            mass_kg=self.number(data, "mass_kg", "object.mass_kg", d.mass_kg),
-            size_m=(size[0], size[1], size[2]),
-            hook_m=(hook[0], hook[1], hook[2]),
-        )
 
     def named_poses(self, tables: Any) -> tuple[NamedObjectPose, ...]:
         if tables is None:
@@ -242,58 +221,31 @@ class _ArmsParser(TwoArmParser):
         return tuple(out)
 
     def gain_tuples(self, table: dict[str, Any], r: int) -> tuple[tuple[float, ...], ...]:
-        tuples = table.get("tuples")
-        if (
-            not isinstance(tuples, list)
-            or not tuples
-            or any(
-                not isinstance(t, list)
-                or len(t) != r
-                or any(
-                    isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0
-                    for v in t
-                )
-                for t in tuples
-            )
-        ):
-            raise self.error(
-                "gains.tuples", f"must be a non-empty list of gain tuples, {r} gains > 0 each, got {tuples!r}"
-            )
-        out = tuple(tuple(float(v) for v in t) for t in tuples)
-        if len(set(out)) != len(out):
-            raise self.error("gains.tuples", "must not repeat a tuple")
-        return out
+        return self.gain_lists(
+            table.get("tuples"), "gains.tuples", r, f"gain tuples, {r} gains > 0 each", "tuple"
+        )
 
-    def arms_compensation(self, table: dict[str, Any], r: int) -> ArmsCompensation:
-        reference = self.numbers(table, "reference", "compensation.reference", r)
-        if min(reference) <= 0:
-            raise self.error("compensation.reference", f"must be {r} gains > 0, got {list(reference)}")
-        arm = self.integer(table, "arm", "compensation.arm", minimum=1)
-        if arm > r:
-            raise self.error("compensation.arm", f"must be an arm's number, 1 to {r}, got {arm}")
-        to = self.number(table, "to", "compensation.to", 0.0)
-
-        def choices(key: str, allowed: tuple[str, ...], default: list[str]) -> tuple[str, ...]:
-            value = table.get(key, default)
-            if (
-                not isinstance(value, list)
-                or not value
-                or any(v not in allowed for v in value)
-                or len(set(value)) != len(value)
-            ):
-                raise self.error(
-                    f"compensation.{key}",
-                    f"must be a non-empty list among {list(allowed)} without repeats, got {value!r}",
-                )
-            return tuple(value)
-
+    def arms_compensation(self, data: dict[str, Any], r: int) -> ArmsCompensation:
+        """``[compensation]`` for ``r`` arms."""
+        reference = dataclasses.replace(REFERENCE, length=r, wrong=f"must be {r} gains > 0, got {{value!r}}")
+        spec = {
+            "reference": reference,
+            "arm": ARM,
+            "to": GAIN,
+            "variants": VARIANTS,
+            "splits": SPLIT,
+            "at": AT,
+        }
+        values = self.section(data, "compensation", spec)
+        if values["arm"] > r:
+            raise self.error("compensation.arm", f"must be an arm's number, 1 to {r}, got {values['arm']}")
         return ArmsCompensation(
-            reference=reference,
-            arm=arm,
-            to=to,
-            variants=choices("variants", COMPENSATIONS, list(COMPENSATIONS)),
-            splits=choices("splits", SPLITS, ["stiffness"]),
-            at=choices("at", COMPENSATION_POINTS, ["loaded"]),
+            reference=values["reference"],
+            arm=values["arm"],
+            to=values["to"],
+            variants=values.get("variants", VARIANTS.default),
+            splits=values.get("splits", SPLIT.default),
+            at=values.get("at", AT.default),
         )
 
     def plants(self, data: dict[str, Any], arms: tuple[ArmSpec, ...], scene: Any) -> tuple[Plant, bool]:
@@ -309,9 +261,7 @@ class _ArmsParser(TwoArmParser):
         except HarnessError as exc:
             key = str(exc).split(":", 1)[0].replace(f"{ARMS}[0].", "")
             raise self.error(key, str(exc).split(": ", 1)[-1]) from None
-        beside = data.get("beside_ideal", False)
-        if not isinstance(beside, bool):
-            raise self.error("beside_ideal", f"must be true or false, got {beside!r}")
+        beside = self.get(data, "beside_ideal", "beside_ideal", BESIDE_IDEAL)
         if beside and not plants[0].resolved():
             raise self.error(
                 "beside_ideal", "runs the episodes on the ideal plant too: give a [plant] that is not"
