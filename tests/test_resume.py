@@ -92,6 +92,17 @@ def _campaign_pool_workers(pid: int) -> list[psutil.Process]:
     ]
 
 
+def _stopped_workers(out: Path, process: subprocess.Popen) -> list[psutil.Process]:
+    """Once two shards of a two-worker campaign are on disk, its two pool workers, stopped
+    (SIGSTOP): the campaign cannot finish while they are (see :func:`_release`)."""
+    _wait_for_shards(out, 2, process)
+    workers = _campaign_pool_workers(process.pid)
+    assert len(workers) == 2
+    for worker in workers:
+        worker.suspend()
+    return workers
+
+
 @contextlib.contextmanager
 def _recorded_pools(
     monkeypatch: pytest.MonkeyPatch,
@@ -179,11 +190,7 @@ def test_ctrl_c_stops_cleanly_and_says_how_to_resume(reference, tmp_path):
     reader.start()
     workers: list[psutil.Process] = []
     try:
-        _wait_for_shards(out, 2, process)
-        workers = _campaign_pool_workers(process.pid)
-        assert len(workers) == 2
-        for worker in workers:
-            worker.suspend()
+        workers = _stopped_workers(out, process)
         os.killpg(process.pid, signal.SIGINT)
         seen: list[str] = []
         while not any("interrupted: stopping the workers" in line for line in seen):
@@ -217,11 +224,7 @@ def test_a_killed_campaign_leaves_no_worker_running(reference, tmp_path, signum)
     process = _start(_command(scenario, out, "--workers", "2"))
     workers: list[psutil.Process] = []
     try:
-        _wait_for_shards(out, 2, process)
-        workers = _campaign_pool_workers(process.pid)
-        assert len(workers) == 2
-        for worker in workers:
-            worker.suspend()
+        workers = _stopped_workers(out, process)
         os.kill(process.pid, signum)
         if signum == signal.SIGTERM:
             # Read in a thread: orphaned workers would hold the pipe open, and a read block.
