@@ -66,6 +66,8 @@ class CampaignKind(Protocol):
     and write the kind's datasets and summary once every shard is written. The caller passes
     the kind, so that the runner knows no kind but the single-arm default."""
 
+    def default_shard_configs(self, scenario: Any, workers: int) -> int: ...
+
     def plan(self, scenario: Any, shard_configs: int) -> Any: ...
 
     def shard_tasks(self, scenario: Any, plan: Any) -> list[AnyTask]: ...
@@ -134,6 +136,9 @@ def shard_tasks(scenario: Scenario, plan: CampaignPlan) -> list[ShardTask]:
 class SingleArmCampaign:
     """The single-arm force-step campaign as a :class:`CampaignKind`: :func:`plan_campaign`,
     :func:`shard_tasks` and :func:`finalize`; :func:`run_campaign`'s default."""
+
+    def default_shard_configs(self, scenario: Scenario, workers: int) -> int:
+        return default_shard_configs(scenario, workers)
 
     def plan(self, scenario: Scenario, shard_configs: int) -> CampaignPlan:
         return plan_campaign(scenario, shard_configs)
@@ -215,7 +220,7 @@ def run_campaign(
     executor: str = "local",
     workers: int = 1,
     scheduler: str | None = None,
-    shard_configs: int = DEFAULT_SHARD_CONFIGS,
+    shard_configs: int | None = None,
     overwrite: bool = False,
     progress: Callable[[Progress], None] | None = None,
     log: Callable[[str], None] = lambda message: None,
@@ -230,7 +235,9 @@ def run_campaign(
         executor: ``local`` (this machine's processes) or ``dask``.
         workers: worker processes (``local``, or ``dask`` without ``scheduler``).
         scheduler: address of a running Dask scheduler (``dask`` only).
-        shard_configs: configurations per shard, for a new output directory.
+        shard_configs: configurations per shard, for a new output directory; None for the
+            kind's default on ``workers`` workers (``kind.default_shard_configs``, the one
+            ``run-campaign`` uses). A resumed directory keeps its own.
         overwrite: delete what ``out_dir`` holds and start afresh.
         progress: called after each shard with its :class:`Progress`.
         log: called with a line for each notable event (resume, damaged shard).
@@ -252,6 +259,8 @@ def run_campaign(
     """
     start = time.perf_counter()
     watch = Stopwatch()
+    if shard_configs is None:
+        shard_configs = kind.default_shard_configs(scenario, workers)
     manifest = open_output(scenario, out_dir, shard_configs, overwrite, log, scenario_file)
     plan = kind.plan(scenario, manifest["shard_configs"])
     tasks = kind.shard_tasks(scenario, plan)
