@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.analysis.report_arms import render_arms_report, summary_table
+from harness.analysis.report.arms import render_arms_report, summary_table
 from harness.campaign import store
 from harness.cli.regression import main as check_regression_main
 from harness.cli.report import main as campaign_report_main

@@ -24,8 +24,8 @@ HARNESS = ROOT / "harness"
 KINDS_OWN = {
     "harness/campaign/shard.py",
     "harness/recording/kind.py",
-    "harness/analysis/report_two_arms.py",
-    "harness/analysis/report_arms.py",
+    "harness/analysis/report/two_arms.py",
+    "harness/analysis/report/arms.py",
 }
 _DISPATCHED = ("scenario", "task")
 _HOLDERS = ("manifest", "summary", "scenario", "source", "campaign")

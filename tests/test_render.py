@@ -23,7 +23,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from harness.analysis.report_robots import choose_episodes
+from harness.analysis.report.robot_sections import choose_episodes
 from harness.campaign import store
 from harness.cli.render import main as render_main
 from harness.kinds.registry import kind_of_output, load_campaign_scenario, run_campaign
@@ -311,7 +311,7 @@ def test_report_strips_link_their_videos(renderer_ok, arm_campaign, tmp_path):
     """With the scenario at hand, the report's robots section has a controller's strip (a
     picture per chosen episode, legible) and, with videos, a link per episode to a video that
     exists next to the page and holds a frame per 1/25 s of the timeline."""
-    from harness.analysis.report_robots import PANEL, robots_section
+    from harness.analysis.report.robot_sections import PANEL, robots_section
 
     out, scenario = arm_campaign
     text = robots_section(

@@ -1,6 +1,6 @@
 """The N-arm campaign (``[[arms]]`` tables: N arms holding one object) as an experiment kind:
 its scenario (:mod:`harness.scenario.arms`), shards and finaliser
-(:mod:`harness.campaign.arms_campaign`) and page (:mod:`harness.analysis.report_arms`). It has
+(:mod:`harness.campaign.arms_campaign`) and page (:mod:`harness.analysis.report.arms`). It has
 no replay and no regression figures yet. Its manifests record ``scenario.kind = "arms"``."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from harness.analysis.report_arms import render_arms_report, summary_table
+from harness.analysis.report.arms import render_arms_report, summary_table
 from harness.campaign import arms_campaign, dataset_schemas, store
 from harness.campaign.shard import AnyTask
 from harness.errors import RegressionInputError

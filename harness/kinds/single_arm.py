@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from harness.analysis.regression import summary_figures
 from harness.analysis.report import load_campaign, render_report
-from harness.analysis.report_robots import ONE_ARM_REPLAY
+from harness.analysis.report.robot_sections import ONE_ARM_REPLAY
 from harness.campaign import dataset_schemas
 from harness.campaign.runner import (
     DEFAULT_SHARD_EPISODES,

@@ -2,7 +2,7 @@
 with a ``[sweep]`` table, run as one single-arm campaign per point
 (:func:`harness.campaign.sweep.run_sweep` with the single-arm kind), each point's directory a
 single-arm campaign of its own (its manifest, report and baseline). The sweep itself has
-``sweep.json`` and ``sweep.parquet``, its table and its page (:mod:`harness.analysis.report_sweep`).
+``sweep.json`` and ``sweep.parquet``, its table and its page (:mod:`harness.analysis.report.sweep`).
 
 It stays a wrapper rather than a kind with shards of its own: its points are campaigns that
 resume, report and gate one by one, so its plan, shards and finaliser are the single-arm
@@ -18,7 +18,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from harness.analysis.report_sweep import render_sweep_report
+from harness.analysis.report.sweep import render_sweep_report
 from harness.campaign import schemas, store
 from harness.campaign.runner import SINGLE_ARM_CAMPAIGN, CampaignPlan, run_campaign
 from harness.campaign.shard import AnyTask

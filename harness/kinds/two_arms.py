@@ -1,6 +1,6 @@
 """The two-arm campaign (two Pandas holding one load) as an experiment kind: the ``[two_arms]``
 scenario (:mod:`harness.scenario.two_arms`), its shards and finaliser
-(:mod:`harness.campaign.two_arm_campaign`), its page (:mod:`harness.analysis.report_two_arms`)
+(:mod:`harness.campaign.two_arm_campaign`), its page (:mod:`harness.analysis.report.two_arms`)
 and its replay (:mod:`harness.render.replay_two_arms`). The regression gate has no figures for
 it. Its manifests record ``scenario.kind = "two_arms"``."""
 
@@ -12,8 +12,8 @@ from typing import Any
 
 import pyarrow as pa
 
-from harness.analysis.report_robots import TWO_ARM_REPLAY
-from harness.analysis.report_two_arms import render_two_arm_report, summary_table
+from harness.analysis.report.robot_sections import TWO_ARM_REPLAY
+from harness.analysis.report.two_arms import render_two_arm_report, summary_table
 from harness.campaign import dataset_schemas, store, two_arm_campaign
 from harness.campaign.shard import AnyTask
 from harness.errors import RegressionInputError

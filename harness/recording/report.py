@@ -21,7 +21,7 @@ import pandas as pd
 from harness.analysis import figures
 from harness.analysis.figures import si_length
 from harness.analysis.html_page import PAGE_CSS, escape, html_table
-from harness.analysis.report_table1 import table1_section
+from harness.analysis.report.table1_sections import table1_section
 from harness.campaign import dataset_schemas, store
 from harness.errors import HarnessError, OutputError
 from harness.recording.segmentation import SEGMENTATION

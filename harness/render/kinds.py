@@ -1,7 +1,8 @@
 """How a campaign's episodes are replayed: each experiment kind that has pictures carries a
 :class:`Replayer` (:attr:`harness.kinds.base.ExperimentKind.replay`; one arm's and two arms'
-are :data:`harness.analysis.report_robots.ONE_ARM_REPLAY` and ``TWO_ARM_REPLAY``), which its caller passes
-here and to :func:`harness.render.replay.open_campaign`: the renderer itself tests no kind.
+are :data:`harness.analysis.report.robot_sections.ONE_ARM_REPLAY` and ``TWO_ARM_REPLAY``),
+which its caller passes here and to :func:`harness.render.replay.open_campaign`: the renderer
+itself tests no kind.
 """
 
 from __future__ import annotations

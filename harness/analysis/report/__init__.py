@@ -24,7 +24,13 @@ directory, :mod:`~harness.analysis.report.setup_sections`,
 :mod:`~harness.analysis.report.error_sections` and
 :mod:`~harness.analysis.report.prediction_sections` write the sections (the HTML primitives
 and the style sheet are :mod:`harness.analysis.html_page`), and
-:mod:`~harness.analysis.report.page` puts the page together.
+:mod:`~harness.analysis.report.page` puts the page together; the polytopes', Table I's and
+the rendered robots' sections are :mod:`~harness.analysis.report.polytope_sections`,
+:mod:`~harness.analysis.report.table1_sections` and
+:mod:`~harness.analysis.report.robot_sections`. The other kinds' pages are in the package too:
+two arms (:mod:`~harness.analysis.report.two_arms`, its sections in
+:mod:`~harness.analysis.report.two_arms_sections`), N arms
+(:mod:`~harness.analysis.report.arms`) and sweeps (:mod:`~harness.analysis.report.sweep`).
 """
 
 from harness.analysis.report.loading import (

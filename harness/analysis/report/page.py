@@ -13,16 +13,16 @@ from harness.analysis.report.error_sections import (
     static_section,
 )
 from harness.analysis.report.loading import Campaign
+from harness.analysis.report.polytope_sections import polytope_section
 from harness.analysis.report.prediction_sections import (
     exact_section,
     has_limits_section,
     limits_section,
     linearity_section,
 )
+from harness.analysis.report.robot_sections import ONE_ARM_REPLAY, robots_section
 from harness.analysis.report.setup_sections import configurations_section, exclusion_section, scenario_section
-from harness.analysis.report_polytopes import polytope_section
-from harness.analysis.report_robots import ONE_ARM_REPLAY, robots_section
-from harness.analysis.report_table1 import table1_section
+from harness.analysis.report.table1_sections import table1_section
 from harness.errors import OutputError
 
 REPORT_DIR = "report"

@@ -1,4 +1,4 @@
-"""The sections of a two-arm campaign's report (:mod:`harness.analysis.report_two_arms`): the
+"""The sections of a two-arm campaign's report (:mod:`harness.analysis.report.two_arms`): the
 scenario, the errors of every prediction, the paper's Fig. 5, the compensation (eq. 23-24),
 the load shares and the welds' deflection."""
 

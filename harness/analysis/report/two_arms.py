@@ -27,8 +27,8 @@ import pandas as pd
 import pyarrow as pa
 
 from harness.analysis.html_page import PAGE_CSS, escape
-from harness.analysis.report_robots import TWO_ARM_REPLAY, robots_section
-from harness.analysis.report_two_arms_sections import (
+from harness.analysis.report.robot_sections import TWO_ARM_REPLAY, robots_section
+from harness.analysis.report.two_arms_sections import (
     TwoArmReportError,
     compensation_section,
     errors_section,
