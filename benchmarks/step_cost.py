@@ -9,6 +9,13 @@ Prints one JSON object on stdout:
   divided by episodes x steps;
 - ``naive_us_per_env_step``: the usual single-``MjData`` Python loop with the same Cartesian
   controller computed from ``mj_fullM`` / ``mj_jacSite`` per step;
+- ``breakdown_us_per_env_step``: per controller, where its controlled step goes, from the loop's
+  own timers (:data:`~harness.simulation.lockstep.LOOP_PARTS`: MuJoCo's step, the control law
+  with the force's torques, the kinematics read, the bookkeeping with the set-up of the batch,
+  the settle checks, the trace recording) and ``other`` (the results' assembly after the loop),
+  named without their ``_s``, medians over the repetitions; ``step_in_loop_over_bare``:
+  MuJoCo's step inside the loop over the bare step measured just before it (what the loop's
+  memory traffic costs the step);
 - ``ratio_controlled_over_bare`` per controller, ``ratio_naive_over_controlled`` for
   ``cartesian_ct`` (null when it is not timed); ``nsim``, ``nthread``, ``mujoco_version``,
   ``repeats``.
@@ -45,7 +52,8 @@ from harness.campaign.scenario import ControllerSpec, Scenario
 from harness.robot.kinematics import pose_error
 from harness.robot.model import TCP_SITE, load_robot
 from harness.simulation.episodes import simulate_episodes
-from harness.simulation.lockstep import Timeline
+from harness.simulation.lockstep import LOOP_PARTS, Timeline
+from harness.stopwatch import Stopwatch
 
 _READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 
@@ -74,8 +82,11 @@ def bare(model: mujoco.MjModel, q: np.ndarray, steps: int, nthread: int) -> floa
     return (time.perf_counter() - start) / (len(q) * steps)
 
 
-def controlled(model, controller, q, steps: int, nthread: int, scenario) -> float:
-    """Seconds per env-step of the harness's episode loop, force step and recording included."""
+def controlled(
+    model, controller, q, steps: int, nthread: int, scenario, parts: dict[str, float] | None = None
+) -> float:
+    """Seconds per env-step of the harness's episode loop, force step and recording included;
+    ``parts`` is given the same per part (the loop's timers, and ``other``)."""
     dt = model.opt.timestep
     third = steps * dt / 6.0
     timeline = Timeline.from_seconds(
@@ -86,6 +97,7 @@ def controlled(model, controller, q, steps: int, nthread: int, scenario) -> floa
         record_rate_hz=scenario.timing.record_rate_hz,
         settle_window=min(0.1, third),
     )
+    watch = Stopwatch()  # the loop times its parts whether given one or not: this costs nothing more
     start = time.perf_counter()
     simulate_episodes(
         model,
@@ -96,8 +108,14 @@ def controlled(model, controller, q, steps: int, nthread: int, scenario) -> floa
         settle_tol=scenario.criteria.settle_tol,
         max_joint_speed=scenario.criteria.max_joint_speed,
         nthread=nthread,
+        stopwatch=watch,
     )
-    return (time.perf_counter() - start) / (len(q) * timeline.end)
+    total = time.perf_counter() - start
+    env_steps = len(q) * timeline.end
+    if parts is not None:
+        parts.update({part: watch.seconds.get(part, 0.0) / env_steps for part in LOOP_PARTS})
+        parts["other"] = total / env_steps - sum(parts.values())
+    return total / env_steps
 
 
 def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -> float:
@@ -178,12 +196,18 @@ def main(argv: list[str] | None = None) -> int:
     controllers = [c.name for c in timed]
     times: dict[str, list[float]] = {name: [] for name in ["bare", "naive", *controllers]}
     ratios: dict[str, list[float]] = {name: [] for name in ["naive", *controllers]}
+    breakdown: dict[str, dict[str, list[float]]] = {name: {} for name in controllers}
+    step_excess: dict[str, list[float]] = {name: [] for name in controllers}
     # This machine's speed drifts by tens of percent over minutes: each ratio is taken between
     # two measurements made back to back, and its median over the repetitions is reported.
     for _ in range(args.repeat):
         for spec in timed:
             bare_s = bare(model, q, args.steps, args.nthread)
-            controlled_s = controlled(model, spec.build(), q, args.steps, args.nthread, scenario)
+            parts: dict[str, float] = {}
+            controlled_s = controlled(model, spec.build(), q, args.steps, args.nthread, scenario, parts)
+            for part, seconds in parts.items():
+                breakdown[spec.name].setdefault(part, []).append(seconds)
+            step_excess[spec.name].append(parts["mujoco_step_s"] / bare_s)
             times["bare"].append(bare_s)
             times[spec.name].append(controlled_s)
             ratios[spec.name].append(controlled_s / bare_s)
@@ -203,6 +227,11 @@ def main(argv: list[str] | None = None) -> int:
         "bare_us_per_env_step": us["bare"],
         "controlled_us_per_env_step": {name: us[name] for name in controllers},
         "naive_us_per_env_step": us.get("naive"),
+        "breakdown_us_per_env_step": {
+            name: {part.removesuffix("_s"): statistics.median(seconds) * 1e6 for part, seconds in of.items()}
+            for name, of in breakdown.items()
+        },
+        "step_in_loop_over_bare": {name: statistics.median(values) for name, values in step_excess.items()},
         "ratio_controlled_over_bare": {name: ratio[name] for name in controllers},
         "ratio_naive_over_controlled": ratio.get("naive"),
         "nsim": args.nsim,
