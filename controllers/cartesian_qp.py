@@ -263,19 +263,28 @@ def _qp_kernel(nv: int, stamp: int):
                     a_lo = max(a_lo, ((q_lower[i] - q[s, i]) / damper - v[s, i]) / dt)
                 d[i] = a_lo
                 d[nv + i] = -a_hi
-                for j in range(nv):  # M u ≥ −τ_max − (h + g), −M u ≥ −(τ_max − (h + g))
-                    C[2 * nv + i, j] = M[s, i, j]
-                    C[3 * nv + i, j] = -M[s, i, j]
+                # M u ≥ −τ_max − (h + g), −M u ≥ −(τ_max − (h + g)): C's rows M and −M, written
+                # into C only for the solver (below), read from M for the check
                 d[2 * nv + i] = -tau_max[i] - bias[s, i]
                 d[3 * nv + i] = -(tau_max[i] - bias[s, i])
+            # C u − d ≥ −tol, row by row, each row's sum in the order of C's columns
             feasible = True
-            for r in range(m):
+            for r in range(2 * nv):
                 acc = -d[r]
                 for j in range(nv):
                     acc += C[r, j] * u[j]
                 if acc < -QP_TOLERANCE:
                     feasible = False
                     break
+            for i in range(nv):
+                if not feasible:
+                    break
+                above, below = -d[2 * nv + i], -d[3 * nv + i]
+                for j in range(nv):
+                    above += M[s, i, j] * u[j]
+                    below += -M[s, i, j] * u[j]
+                if above < -QP_TOLERANCE or below < -QP_TOLERANCE:
+                    feasible = False
             status = QP_OPTIMAL
             if feasible:
                 n_active[s, 0] = 0
@@ -296,6 +305,10 @@ def _qp_kernel(nv: int, stamp: int):
                             acc += J[s, k, i] * J[s, k, j]
                         H[i, j] = acc
                         H[j, i] = acc
+                for i in range(nv):
+                    for j in range(nv):
+                        C[2 * nv + i, j] = M[s, i, j]
+                        C[3 * nv + i, j] = -M[s, i, j]
                 unconstrained = u.copy()
                 status, count = solve_qp(
                     H, g, C, d, u, active[s], n_active[s], multipliers, scratch, QP_TOLERANCE, QP_MAX_ITER

@@ -116,7 +116,9 @@ class KinematicsReader:
         self._flags[0] |= self._flags[1]  # J̇q̇ needs the twist
         self._site = model.site(site).id
         self._all = np.arange(n)
+        self._qpos = batch.bind("qpos")
         self._qvel = batch.bind("qvel")
+        self._no_state = np.zeros((0, nv))
         self._cdof = batch.bind("cdof")
         self._subtree_com = batch.bind("subtree_com")
         self._site_xpos = batch.bind("site_xpos")
@@ -137,13 +139,19 @@ class KinematicsReader:
         self._kernel = _reader_kernel(nv)
         self.state = BatchKinematics.zeros(n, nv)
 
-    def update(self, ids: np.ndarray | None = None) -> BatchKinematics:
+    def update(
+        self, ids: np.ndarray | None = None, state_out: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> BatchKinematics:
         """Refresh and return the state from the batch's current derived fields.
 
         Args:
             ids: the simulations to refresh (the others keep their values); all when None.
+            state_out: C-ordered (n, k) arrays given the first k coordinates of the batch's
+                ``qpos`` and ``qvel`` for the same simulations, in the same pass over the batch
+                (a driver's copy of the state for its controller); None: none.
         """
         s = self.state
+        q_out, v_out = (self._no_state, self._no_state) if state_out is None else state_out
         self._kernel(
             self._all if ids is None else ids,
             self._flags,
@@ -169,6 +177,9 @@ class KinematicsReader:
             s.M,
             s.bias,
             s.gravity,
+            self._qpos,
+            q_out,
+            v_out,
         )
         return s
 
@@ -202,7 +213,8 @@ def _reader_kernel(nv: int, stamp: int):
     @jit
     def kernel(
         ids, flags, blocks, site, qvel, cdof, cdof_dot, subtree_com, site_xpos, site_xmat, qM, M_index,
-        M_rows, M_cols, qfrc_bias, subtree_weight, p, R, J, twist, jdq, M, bias, gravity,
+        M_rows, M_cols, qfrc_bias, subtree_weight, p, R, J, twist, jdq, M, bias, gravity, qpos, q_out,
+        v_out,
     ):  # fmt: skip
         _ = stamp  # keys the disk cache to the inlined routines' sources
         d0, b0, root = blocks[0], blocks[1], blocks[2]
@@ -215,7 +227,12 @@ def _reader_kernel(nv: int, stamp: int):
         )
         r = np.empty(3)
         a = np.empty(6)
+        copy_state = q_out.shape[0] > 0
         for s in ids:
+            if copy_state:
+                for j in range(q_out.shape[1]):
+                    q_out[s, j] = qpos[s, j]
+                    v_out[s, j] = qvel[s, j]
             for i in range(3):
                 p[s, i] = site_xpos[s, site, i]
                 r[i] = p[s, i] - subtree_com[s, root, i]  # the tool point from O

@@ -182,7 +182,7 @@ class ToolForceDriver:
                 self._move = JointMove.between(start, q_star, timeline.move_steps * timeline.dt, own_model)
                 controller.track(self._move.reference)
         self._step = 0
-        self._measure(None)
+        self._measure()
         self._applied = np.zeros((n, nv))
         self.point = self._kin.p_world_tcp
         self.q_record = self._qpos
@@ -193,10 +193,10 @@ class ToolForceDriver:
     def failed(self) -> np.ndarray:
         return self._controller.failed
 
-    def _measure(self, ids: np.ndarray | None) -> None:
-        """What the controller reads at this step: the plant's state, or the loop's view of it
-        (noisy, filtered, delayed, or its own model's dynamics)."""
-        _copy_state(self._all if ids is None else ids, self._qpos, self._qvel, self._q_now, self._v_now)
+    def _measure(self, ids: np.ndarray | None = None) -> None:
+        """What the controller reads at this step: the plant's state (copied by the kinematics
+        read, :meth:`update`), or the loop's view of it (noisy, filtered, delayed, or its own
+        model's dynamics)."""
         if self._loop is None:
             self._view, self._q_ctrl, self._v_ctrl = self._kin, self._q_now, self._v_now
         else:
@@ -223,7 +223,8 @@ class ToolForceDriver:
         return failed
 
     def update(self, ids: np.ndarray | None) -> None:
-        self._kin = self._reader.update(ids)
+        # The state's copy for the controller in the same pass as the kinematics.
+        self._kin = self._reader.update(ids, (self._q_now, self._v_now))
         self._step += 1
         self._measure(ids)
 
@@ -232,15 +233,6 @@ class ToolForceDriver:
 
     def on_static(self, rows: np.ndarray) -> None:
         self.R_final[rows] = self._kin.R_world_tcp[rows]
-
-
-@jit
-def _copy_state(rows, qpos, qvel, q_now, v_now):
-    """q_now, v_now ← qpos, qvel for the rows (the batch's state into the controller's copy)."""
-    for s in rows:
-        for j in range(q_now.shape[1]):
-            q_now[s, j] = qpos[s, j]
-            v_now[s, j] = qvel[s, j]
 
 
 @jit
