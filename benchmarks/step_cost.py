@@ -27,10 +27,12 @@ scenario's ``[controllers.<name>]`` tables, a registered name, or an import path
 Every time is the median of ``--repeat`` runs measured in this one process, on the same
 model, batch size and thread count. Every ratio is the median over the repetitions of the
 ratio of two measurements made back to back (bare then controlled; controlled then naive for
-``cartesian_ct``), since this shared machine's speed drifts.
+``cartesian_ct``), since this shared machine's speed drifts. With ``--cpu-time``, every time is
+the process's processor time instead of wall time (the MuJoCo threads' included), which other
+work on a shared machine disturbs less: it still slows the caches MuJoCo's step relies on.
 
     python3 benchmarks/step_cost.py [--nsim 768] [--nthread 1] [--steps 600] [--repeat 7]
-                                    [--controller package.module:Class]
+                                    [--controller package.module:Class] [--cpu-time]
 """
 
 from __future__ import annotations
@@ -55,6 +57,26 @@ from harness.simulation.episodes import simulate_episodes
 from harness.simulation.lockstep import LOOP_PARTS, Timeline
 from harness.stopwatch import Stopwatch
 
+# The clock of every measurement: wall time, or with --cpu-time the process's processor time.
+clock = time.perf_counter
+
+
+class _Laps(Stopwatch):
+    """The loop's stopwatch on :data:`clock`."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._last = clock()
+
+    def lap(self, part: str) -> None:
+        now = clock()
+        self.seconds[part] = self.seconds.get(part, 0.0) + now - self._last
+        self._last = now
+
+    def restart(self) -> None:
+        self._last = clock()
+
+
 _READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 
 
@@ -76,10 +98,10 @@ def bare(model: mujoco.MjModel, q: np.ndarray, steps: int, nthread: int) -> floa
     batch.bind("qpos")[:] = q
     batch.forward()
     stage = mujoco.mjtStage.mjSTAGE_VEL  # the harness's call: derived fields kept current
-    start = time.perf_counter()
+    start = clock()
     for _ in range(steps):
         batch.step(stage=stage)
-    return (time.perf_counter() - start) / (len(q) * steps)
+    return (clock() - start) / (len(q) * steps)
 
 
 def controlled(
@@ -97,8 +119,8 @@ def controlled(
         record_rate_hz=scenario.timing.record_rate_hz,
         settle_window=min(0.1, third),
     )
-    watch = Stopwatch()  # the loop times its parts whether given one or not: this costs nothing more
-    start = time.perf_counter()
+    watch = _Laps()  # the loop times its parts whether given a stopwatch or not: no cost added
+    start = clock()
     simulate_episodes(
         model,
         controller,
@@ -110,7 +132,7 @@ def controlled(
         nthread=nthread,
         stopwatch=watch,
     )
-    total = time.perf_counter() - start
+    total = clock() - start
     env_steps = len(q) * timeline.end
     if parts is not None:
         parts.update({part: watch.seconds.get(part, 0.0) / env_steps for part in LOOP_PARTS})
@@ -127,7 +149,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
     M = np.zeros((model.nv, model.nv))
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     jdp, jdr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    start = time.perf_counter()
+    start = clock()
     for qs, f in zip(q_star, _forces(len(q_star)), strict=True):
         data.qpos[:] = qs
         data.qvel[:] = 0
@@ -150,7 +172,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
                 tau += jacp.T @ f
             data.qfrc_applied[:] = tau
             mujoco.mj_step(model, data)
-    return (time.perf_counter() - start) / (len(q_star) * steps)
+    return (clock() - start) / (len(q_star) * steps)
 
 
 def timed_controllers(scenario: Scenario, names: list[str] | None) -> list[ControllerSpec]:
@@ -185,7 +207,12 @@ def main(argv: list[str] | None = None) -> int:
         help="time this controller instead of the scenario's (repeatable): a scenario table's name, "
         "a registered name, or package.module:Class with its default gains",
     )
+    parser.add_argument(
+        "--cpu-time", action="store_true", help="processor time instead of wall time (a shared machine)"
+    )
     args = parser.parse_args(argv)
+    global clock
+    clock = time.process_time if args.cpu_time else time.perf_counter
 
     scenario = load_scenario(args.scenario)
     model = load_robot(scenario.robot).mujoco_model(scenario.timing.dt)
@@ -238,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         "nthread": args.nthread,
         "steps": args.steps,
         "repeats": args.repeat,
+        "clock": "processor" if args.cpu_time else "wall",
         "mujoco_version": mujoco.__version__,
     }
     json.dump(result, sys.stdout, indent=2)
