@@ -9,6 +9,13 @@ Prints one JSON object on stdout:
   divided by episodes x steps;
 - ``naive_us_per_env_step``: the usual single-``MjData`` Python loop with the same Cartesian
   controller computed from ``mj_fullM`` / ``mj_jacSite`` per step;
+- ``breakdown_us_per_env_step``: per controller, where its controlled step goes, from the loop's
+  own timers (:data:`~harness.simulation.lockstep.LOOP_PARTS`: MuJoCo's step, the control law
+  with the force's torques, the kinematics read, the bookkeeping with the set-up of the batch,
+  the settle checks, the trace recording) and ``other`` (the results' assembly after the loop),
+  named without their ``_s``, medians over the repetitions; ``step_in_loop_over_bare``:
+  MuJoCo's step inside the loop over the bare step measured just before it (what the loop's
+  memory traffic costs the step);
 - ``ratio_controlled_over_bare`` per controller, ``ratio_naive_over_controlled`` for
   ``cartesian_ct`` (null when it is not timed); ``nsim``, ``nthread``, ``mujoco_version``,
   ``repeats``.
@@ -20,10 +27,12 @@ scenario's ``[controllers.<name>]`` tables, a registered name, or an import path
 Every time is the median of ``--repeat`` runs measured in this one process, on the same
 model, batch size and thread count. Every ratio is the median over the repetitions of the
 ratio of two measurements made back to back (bare then controlled; controlled then naive for
-``cartesian_ct``), since this shared machine's speed drifts.
+``cartesian_ct``), since this shared machine's speed drifts. With ``--cpu-time``, every time is
+the process's processor time instead of wall time (the MuJoCo threads' included), which other
+work on a shared machine disturbs less: it still slows the caches MuJoCo's step relies on.
 
     python3 benchmarks/step_cost.py [--nsim 768] [--nthread 1] [--steps 600] [--repeat 7]
-                                    [--controller package.module:Class]
+                                    [--controller package.module:Class] [--cpu-time]
 """
 
 from __future__ import annotations
@@ -45,7 +54,28 @@ from harness.robot.model import TCP_SITE, load_robot
 from harness.scenario.loader import load_scenario
 from harness.scenario.model import ControllerSpec, Scenario
 from harness.simulation.episodes import simulate_episodes
-from harness.simulation.lockstep import Timeline
+from harness.simulation.lockstep import LOOP_PARTS, Timeline
+from harness.stopwatch import Stopwatch
+
+# The clock of every measurement: wall time, or with --cpu-time the process's processor time.
+clock = time.perf_counter
+
+
+class _Laps(Stopwatch):
+    """The loop's stopwatch on :data:`clock`."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._last = clock()
+
+    def lap(self, part: str) -> None:
+        now = clock()
+        self.seconds[part] = self.seconds.get(part, 0.0) + now - self._last
+        self._last = now
+
+    def restart(self) -> None:
+        self._last = clock()
+
 
 _READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 
@@ -68,14 +98,17 @@ def bare(model: mujoco.MjModel, q: np.ndarray, steps: int, nthread: int) -> floa
     batch.bind("qpos")[:] = q
     batch.forward()
     stage = mujoco.mjtStage.mjSTAGE_VEL  # the harness's call: derived fields kept current
-    start = time.perf_counter()
+    start = clock()
     for _ in range(steps):
         batch.step(stage=stage)
-    return (time.perf_counter() - start) / (len(q) * steps)
+    return (clock() - start) / (len(q) * steps)
 
 
-def controlled(model, controller, q, steps: int, nthread: int, scenario) -> float:
-    """Seconds per env-step of the harness's episode loop, force step and recording included."""
+def controlled(
+    model, controller, q, steps: int, nthread: int, scenario, parts: dict[str, float] | None = None
+) -> float:
+    """Seconds per env-step of the harness's episode loop, force step and recording included;
+    ``parts`` is given the same per part (the loop's timers, and ``other``)."""
     dt = model.opt.timestep
     third = steps * dt / 6.0
     timeline = Timeline.from_seconds(
@@ -86,7 +119,8 @@ def controlled(model, controller, q, steps: int, nthread: int, scenario) -> floa
         record_rate_hz=scenario.timing.record_rate_hz,
         settle_window=min(0.1, third),
     )
-    start = time.perf_counter()
+    watch = _Laps()  # the loop times its parts whether given a stopwatch or not: no cost added
+    start = clock()
     simulate_episodes(
         model,
         controller,
@@ -96,8 +130,14 @@ def controlled(model, controller, q, steps: int, nthread: int, scenario) -> floa
         settle_tol=scenario.criteria.settle_tol,
         max_joint_speed=scenario.criteria.max_joint_speed,
         nthread=nthread,
+        stopwatch=watch,
     )
-    return (time.perf_counter() - start) / (len(q) * timeline.end)
+    total = clock() - start
+    env_steps = len(q) * timeline.end
+    if parts is not None:
+        parts.update({part: watch.seconds.get(part, 0.0) / env_steps for part in LOOP_PARTS})
+        parts["other"] = total / env_steps - sum(parts.values())
+    return total / env_steps
 
 
 def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -> float:
@@ -109,7 +149,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
     M = np.zeros((model.nv, model.nv))
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     jdp, jdr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    start = time.perf_counter()
+    start = clock()
     for qs, f in zip(q_star, _forces(len(q_star)), strict=True):
         data.qpos[:] = qs
         data.qvel[:] = 0
@@ -132,7 +172,7 @@ def naive(model, q_star: np.ndarray, steps: int, kp: float, posture_kp: float) -
                 tau += jacp.T @ f
             data.qfrc_applied[:] = tau
             mujoco.mj_step(model, data)
-    return (time.perf_counter() - start) / (len(q_star) * steps)
+    return (clock() - start) / (len(q_star) * steps)
 
 
 def timed_controllers(scenario: Scenario, names: list[str] | None) -> list[ControllerSpec]:
@@ -167,7 +207,12 @@ def main(argv: list[str] | None = None) -> int:
         help="time this controller instead of the scenario's (repeatable): a scenario table's name, "
         "a registered name, or package.module:Class with its default gains",
     )
+    parser.add_argument(
+        "--cpu-time", action="store_true", help="processor time instead of wall time (a shared machine)"
+    )
     args = parser.parse_args(argv)
+    global clock
+    clock = time.process_time if args.cpu_time else time.perf_counter
 
     scenario = load_scenario(args.scenario)
     model = load_robot(scenario.robot).mujoco_model(scenario.timing.dt)
@@ -178,12 +223,18 @@ def main(argv: list[str] | None = None) -> int:
     controllers = [c.name for c in timed]
     times: dict[str, list[float]] = {name: [] for name in ["bare", "naive", *controllers]}
     ratios: dict[str, list[float]] = {name: [] for name in ["naive", *controllers]}
+    breakdown: dict[str, dict[str, list[float]]] = {name: {} for name in controllers}
+    step_excess: dict[str, list[float]] = {name: [] for name in controllers}
     # This machine's speed drifts by tens of percent over minutes: each ratio is taken between
     # two measurements made back to back, and its median over the repetitions is reported.
     for _ in range(args.repeat):
         for spec in timed:
             bare_s = bare(model, q, args.steps, args.nthread)
-            controlled_s = controlled(model, spec.build(), q, args.steps, args.nthread, scenario)
+            parts: dict[str, float] = {}
+            controlled_s = controlled(model, spec.build(), q, args.steps, args.nthread, scenario, parts)
+            for part, seconds in parts.items():
+                breakdown[spec.name].setdefault(part, []).append(seconds)
+            step_excess[spec.name].append(parts["mujoco_step_s"] / bare_s)
             times["bare"].append(bare_s)
             times[spec.name].append(controlled_s)
             ratios[spec.name].append(controlled_s / bare_s)
@@ -203,12 +254,18 @@ def main(argv: list[str] | None = None) -> int:
         "bare_us_per_env_step": us["bare"],
         "controlled_us_per_env_step": {name: us[name] for name in controllers},
         "naive_us_per_env_step": us.get("naive"),
+        "breakdown_us_per_env_step": {
+            name: {part.removesuffix("_s"): statistics.median(seconds) * 1e6 for part, seconds in of.items()}
+            for name, of in breakdown.items()
+        },
+        "step_in_loop_over_bare": {name: statistics.median(values) for name, values in step_excess.items()},
         "ratio_controlled_over_bare": {name: ratio[name] for name in controllers},
         "ratio_naive_over_controlled": ratio.get("naive"),
         "nsim": args.nsim,
         "nthread": args.nthread,
         "steps": args.steps,
         "repeats": args.repeat,
+        "clock": "processor" if args.cpu_time else "wall",
         "mujoco_version": mujoco.__version__,
     }
     json.dump(result, sys.stdout, indent=2)
