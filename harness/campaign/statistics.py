@@ -15,6 +15,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from harness.campaign import store
+
 QUANTILES = {"p05": 5, "q25": 25, "median": 50, "q75": 75, "p95": 95}
 # The linear prediction is "good enough" while its relative error against the exact one stays
 # within LINEARITY_TOLERANCE for LINEARITY_QUANTILE % of the episodes.
@@ -163,7 +165,8 @@ def against_reduction(kept: pd.DataFrame, name: str, reference: str) -> dict[str
     )
     gap = np.abs((pair["err_apriori_a"] - pair["err_apriori_b"]).to_numpy())
     finite = np.isfinite(gap)
-    apart = np.abs(_matrix(pair, "q_final_a") - _matrix(pair, "q_final_b")).max(axis=1, initial=0.0)
+    rests = store.column_matrix(pair, "q_final_a") - store.column_matrix(pair, "q_final_b")
+    apart = np.abs(rests).max(axis=1, initial=0.0)
     stats = {
         name: float(np.percentile(gap[finite], q)) if finite.any() else None
         for name, q in (("median_abs", 50), ("p99_abs", 99), ("max_abs", 100))
@@ -259,11 +262,6 @@ def _rows(table: pa.Table, column: str) -> tuple[np.ndarray, np.ndarray]:
     rows = np.full((len(array), width), False if values.dtype == bool else np.nan, dtype=values.dtype)
     rows[valid] = values.reshape(-1, width)
     return rows, valid
-
-
-def _matrix(frame: pd.DataFrame, column: str) -> np.ndarray:
-    """A pandas column of fixed-size float lists as an (n, k) array ((0, 0) when empty)."""
-    return np.stack(frame[column].to_numpy()) if len(frame) else np.zeros((0, 0))
 
 
 def with_measures(episodes: pd.DataFrame) -> pd.DataFrame:
