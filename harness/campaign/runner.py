@@ -383,8 +383,10 @@ def interrupt_flag(log: Callable[[str], None], *, raise_at_once: bool) -> Iterat
 def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str, Any]:
     """Write ``configs.parquet``, ``profile.parquet`` and ``summary.json`` from the shards, and
     ``polytopes.parquet`` when the forces have a box."""
-    # The statistics read a few values per episode, not the vectors: memory stays small.
-    episodes = store.read_episodes_compact(out_dir, statistics.measures, statistics.VECTORS_READ)
+    if scenario.forces.box_n is not None or scenario.configurations is not None:
+        episodes = store.read_episodes(out_dir)  # containment and Table I read the vectors
+    else:  # the statistics read a few values per episode, not the vectors: memory stays small
+        episodes = store.read_episodes_compact(out_dir, statistics.measures, statistics.VECTORS_READ)
     configs: dict[str, Any] = {
         "config_id": pa.array(np.arange(scenario.n_configs), pa.int32()),
         "q_star": store.vectors(plan.q_star),
@@ -406,8 +408,6 @@ def finalize(scenario: Scenario, plan: CampaignPlan, out_dir: Path) -> dict[str,
     summary = statistics.summarize(episodes, scenario.n_configs, scenario.reductions())
     summary["scenario"] = scenario.name
     summary["kept_episodes"] = int(statistics.kept_episodes(episodes).sum())
-    if scenario.forces.box_n is not None or scenario.configurations is not None:
-        episodes = store.read_episodes(out_dir)  # containment and Table I read the vectors
     if scenario.forces.box_n is not None:
         polytopes = containment.polytope_table(scenario, plan.q_star, episodes)
         store.write_parquet(containment.to_arrow(polytopes), out_dir / store.POLYTOPES)
