@@ -226,16 +226,16 @@ def measures(table: pa.Table) -> dict[str, np.ndarray]:
         not stable).
     """
     names = set(table.column_names)
-    out = {"deviation_norm": np.linalg.norm(_rows(table, "dev_sim")[0], axis=1)}
+    out = {"deviation_norm": np.linalg.norm(store.list_rows(table, "dev_sim")[0], axis=1)}
     if "limit_active" in names:
-        measured, measured_valid = _rows(table, "limit_active")
-        predicted, predicted_valid = _rows(table, "pred_limit_active")
+        measured, measured_valid = store.list_rows(table, "limit_active")
+        predicted, predicted_valid = store.list_rows(table, "pred_limit_active")
         out["limit_any"] = measured.any(axis=1) & measured_valid
         out["lock_set_predicted"] = predicted_valid & measured_valid & (predicted == measured).all(axis=1)
     if "q_pred" in names:
-        gap = np.abs(_rows(table, "q_pred")[0] - _rows(table, "q_final")[0])
+        gap = np.abs(store.list_rows(table, "q_pred")[0] - store.list_rows(table, "q_final")[0])
         out["q_pred_gap_rad"] = gap.max(axis=1, initial=0.0)
-        rotation = _rows(table, "rot_pred_exact")[0] - _rows(table, "rot_sim")[0]
+        rotation = store.list_rows(table, "rot_pred_exact")[0] - store.list_rows(table, "rot_sim")[0]
         out["rot_pred_gap_rad"] = np.linalg.norm(rotation, axis=1)
     if "dev_pred_exact" in names:
 
@@ -243,25 +243,15 @@ def measures(table: pa.Table) -> dict[str, np.ndarray]:
             return pc.fill_null(pc.equal(table[column], value), False).to_numpy(zero_copy_only=False)
 
         usable = equal("pred_status", "ok") & equal("pred_joint_limit", False) & equal("pred_stable", True)
-        exact, linear = _rows(table, "dev_pred_exact")[0][usable], _rows(table, "dev_pred_apriori")[0][usable]
+        exact, linear = (
+            store.list_rows(table, "dev_pred_exact")[0][usable],
+            store.list_rows(table, "dev_pred_apriori")[0][usable],
+        )
         relative = np.full(table.num_rows, np.nan)
         with np.errstate(invalid="ignore", divide="ignore"):
             relative[usable] = np.linalg.norm(linear - exact, axis=1) / np.linalg.norm(exact, axis=1)
         out["linear_relative_error"] = relative
     return out
-
-
-def _rows(table: pa.Table, column: str) -> tuple[np.ndarray, np.ndarray]:
-    """A column of equal-length lists as an (n, k) array, NaN (False for flags) in its null
-    rows, and whether each row is valid (n,)."""
-    array = table[column].combine_chunks()
-    valid = ~array.is_null().to_numpy(zero_copy_only=False)
-    values = array.flatten().to_numpy(zero_copy_only=False)
-    fixed = getattr(array.type, "list_size", None)  # a pandas column comes back as a list<>
-    width = fixed if fixed is not None else len(values) // max(int(valid.sum()), 1)
-    rows = np.full((len(array), width), False if values.dtype == bool else np.nan, dtype=values.dtype)
-    rows[valid] = values.reshape(-1, width)
-    return rows, valid
 
 
 def with_measures(episodes: pd.DataFrame) -> pd.DataFrame:

@@ -242,13 +242,25 @@ def read_episodes_compact(
         lists = [f.name for f in table.schema if pa.types.is_fixed_size_list(f.type)]
         frame = table.drop_columns(lists).to_pandas()
         for column in set(keep) & set(lists):
-            values = table[column].combine_chunks().flatten().to_numpy()
-            frame[column] = list(values.reshape(len(frame), -1))
+            frame[column] = list(list_rows(table, column)[0])
         frames.append(frame.assign(**measure(table)))
     if not frames:
         raise FileNotFoundError(f"{out_dir / EPISODES}: no shard files")
     frame = pd.concat(frames, ignore_index=True)
     return frame.sort_values("episode_id", kind="stable").reset_index(drop=True)
+
+
+def list_rows(table: pa.Table, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """A column of equal-length lists as an (n, k) array, NaN (False for flags) in its null
+    rows, and whether each row is valid (n,)."""
+    array = table[column].combine_chunks()
+    valid = ~array.is_null().to_numpy(zero_copy_only=False)
+    values = array.flatten().to_numpy(zero_copy_only=False)
+    fixed = getattr(array.type, "list_size", None)  # a pandas column comes back as a list<>
+    width = fixed if fixed is not None else len(values) // max(int(valid.sum()), 1)
+    rows = np.full((len(array), width), False if values.dtype == bool else np.nan, dtype=values.dtype)
+    rows[valid] = values.reshape(-1, width)
+    return rows, valid
 
 
 def read_episodes_table(out_dir: Path, schema: pa.Schema | None = None) -> pd.DataFrame:
